@@ -1,0 +1,1 @@
+"""DACLE: detection, alarm confirmation, localization and evaluation (paper §4)."""

@@ -1,0 +1,1 @@
+"""Deployment: the ``comets`` command, launcher, configurations and containers."""

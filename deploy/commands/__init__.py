@@ -1,0 +1,1 @@
+"""Subcommands of ``comets``: one module each, with ``register(subparsers)``."""

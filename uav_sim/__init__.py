@@ -1,0 +1,1 @@
+"""Simulated world, heterogeneous UAVs, their sensors and renderer, and the control centre."""
