@@ -1,0 +1,510 @@
+"""The application's message types: what travels in each slot of :mod:`comets_core.keys`.
+
+Every message is a frozen dataclass with ``to_dict()`` (plain Python + numpy arrays, ready for
+the blackboard codec) and ``from_dict(d)``, which validates and raises :class:`MessageError`
+naming the field that is wrong (missing, wrong shape, not finite, covariance not symmetric
+positive-definite). Units are SI, angles in radians, positions in the mission's local
+east-north-up frame (metres from the UTM origin), times in seconds of mission time (the time the
+data was *sensed*).
+
+Covariance layout of a pose, ``C_s`` (8×8): ``[E, N, U, roll, pitch, yaw, pan, tilt]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+POSE_STATE = ("E", "N", "U", "roll", "pitch", "yaw", "pan", "tilt")
+ALARM_STATUSES = ("tentative", "confirmed", "discarded")
+EVENT_TYPES = ("detected", "confirmed", "discarded", "relocated")
+TASK_KINDS = ("idle", "search", "hold", "goto_view", "observe", "overview")
+CAMERA_KINDS = ("visual", "ir", "photo")
+
+
+class MessageError(ValueError):
+    """A message field is missing or invalid; the text names the field and the reason."""
+
+
+# --------------------------------------------------------------------------- validation helpers
+
+
+def _get(d: dict[str, Any], name: str) -> Any:
+    if not isinstance(d, dict):
+        raise MessageError(f"expected a mapping, got {type(d).__name__}")
+    if name not in d:
+        raise MessageError(f"missing field {name!r}")
+    return d[name]
+
+
+def finite_float(value: Any, name: str) -> float:
+    """``value`` as a finite float, or :class:`MessageError` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise MessageError(f"{name}: expected a number, got {type(value).__name__}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise MessageError(f"{name}: not finite ({out})")
+    return out
+
+
+def probability(value: Any, name: str) -> float:
+    """A finite float in [0, 1]."""
+    out = finite_float(value, name)
+    if not 0.0 <= out <= 1.0:
+        raise MessageError(f"{name}: probability {out} outside [0, 1]")
+    return out
+
+
+def vector(value: Any, n: int, name: str) -> np.ndarray:
+    """A finite float64 vector of length ``n``."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise MessageError(f"{name}: not numeric ({exc})") from None
+    if arr.shape != (n,):
+        raise MessageError(f"{name}: expected shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise MessageError(f"{name}: contains NaN or infinity")
+    return arr
+
+
+def matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """A finite float64 array of the given shape (``-1`` matches any length)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise MessageError(f"{name}: not numeric ({exc})") from None
+    if arr.ndim != len(shape) or any(
+        s not in (-1, a) for s, a in zip(shape, arr.shape, strict=False)
+    ):
+        raise MessageError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise MessageError(f"{name}: contains NaN or infinity")
+    return arr
+
+
+def covariance(value: Any, n: int, name: str, *, rtol: float = 1e-9) -> np.ndarray:
+    """A symmetric positive-definite ``n×n`` covariance (checked by Cholesky)."""
+    arr = matrix(value, (n, n), name)
+    scale = max(float(np.max(np.abs(arr))), 1e-300)
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=rtol * scale):
+        raise MessageError(f"{name}: covariance not symmetric")
+    try:
+        np.linalg.cholesky(arr)
+    except np.linalg.LinAlgError:
+        raise MessageError(f"{name}: covariance not positive-definite") from None
+    return arr
+
+
+def text(value: Any, name: str, choices: tuple[str, ...] | None = None) -> str:
+    if not isinstance(value, str) or not value:
+        raise MessageError(f"{name}: expected a non-empty string")
+    if choices is not None and value not in choices:
+        raise MessageError(f"{name}: {value!r} not one of {', '.join(choices)}")
+    return value
+
+
+# --------------------------------------------------------------------------------- messages
+
+
+@dataclass(frozen=True)
+class Pose:
+    """``uav/<uav>/pose`` (telemetry): the navigation estimate with its covariance C_s.
+
+    ``true_*`` fields carry the simulator's ground truth (for evaluation only; a real vehicle
+    leaves them ``None``); no perception code may read them.
+    """
+
+    t: float
+    uav: str
+    position: np.ndarray  # [E, N, U] m
+    attitude: np.ndarray  # [roll, pitch, yaw] rad (DESIGN §4, comets_core.frames)
+    pan: float  # rad, gimbal encoder
+    tilt: float  # rad, gimbal encoder
+    cov: np.ndarray  # 8×8 over POSE_STATE
+    true_position: np.ndarray | None = None
+    true_attitude: np.ndarray | None = None
+    true_pan: float | None = None
+    true_tilt: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {
+            "t": self.t,
+            "uav": self.uav,
+            "position": self.position,
+            "attitude": self.attitude,
+            "pan": self.pan,
+            "tilt": self.tilt,
+            "cov": self.cov,
+        }
+        if self.true_position is not None:
+            d["true_position"] = self.true_position
+            d["true_attitude"] = self.true_attitude
+            d["true_pan"] = self.true_pan
+            d["true_tilt"] = self.true_tilt
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Pose:
+        truth: dict[str, Any] = {}
+        if isinstance(d, dict) and d.get("true_position") is not None:
+            truth = {
+                "true_position": vector(_get(d, "true_position"), 3, "true_position"),
+                "true_attitude": vector(_get(d, "true_attitude"), 3, "true_attitude"),
+                "true_pan": finite_float(_get(d, "true_pan"), "true_pan"),
+                "true_tilt": finite_float(_get(d, "true_tilt"), "true_tilt"),
+            }
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            position=vector(_get(d, "position"), 3, "position"),
+            attitude=vector(_get(d, "attitude"), 3, "attitude"),
+            pan=finite_float(_get(d, "pan"), "pan"),
+            tilt=finite_float(_get(d, "tilt"), "tilt"),
+            cov=covariance(_get(d, "cov"), 8, "cov"),
+            **truth,
+        )
+
+
+@dataclass(frozen=True)
+class FireSensorReading:
+    """``uav/<uav>/firesensor`` (control: every reading is fused, none may drop).
+
+    The sensor's field of view (paper §4.1.2): a cone of ``max_range`` metres around the axis
+    given by ``yaw``/``pitch`` (world frame, rad; pitch < 0 looks down), with horizontal and
+    vertical apertures in radians.
+    """
+
+    t: float
+    uav: str
+    value: float  # radiation reading, arbitrary units
+    detection: bool  # value above the sensor's threshold
+    position: np.ndarray  # sensor position [E, N, U] m (estimate)
+    yaw: float
+    pitch: float
+    max_range: float
+    h_aperture: float
+    v_aperture: float
+    position_cov: np.ndarray  # 3×3
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FireSensorReading:
+        detection = _get(d, "detection")
+        if not isinstance(detection, bool):
+            raise MessageError("detection: expected a boolean")
+        out = cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            value=finite_float(_get(d, "value"), "value"),
+            detection=detection,
+            position=vector(_get(d, "position"), 3, "position"),
+            yaw=finite_float(_get(d, "yaw"), "yaw"),
+            pitch=finite_float(_get(d, "pitch"), "pitch"),
+            max_range=finite_float(_get(d, "max_range"), "max_range"),
+            h_aperture=finite_float(_get(d, "h_aperture"), "h_aperture"),
+            v_aperture=finite_float(_get(d, "v_aperture"), "v_aperture"),
+            position_cov=covariance(_get(d, "position_cov"), 3, "position_cov"),
+        )
+        if out.max_range <= 0 or out.h_aperture <= 0 or out.v_aperture <= 0:
+            raise MessageError("max_range and apertures must be positive")
+        return out
+
+
+@dataclass(frozen=True)
+class CameraInfo:
+    """Intrinsics and mounting of one camera (see :mod:`comets_core.frames` for the frames).
+
+    ``K`` 3×3 pinhole matrix in pixels; ``dist`` OpenCV distortion ``(k1, k2, p1, p2, k3)``;
+    ``mount`` the 3×3 rotation from the camera optical frame to the gimbal frame and
+    ``mount_offset`` the camera's position in the body frame (m).
+    """
+
+    kind: str
+    width: int
+    height: int
+    K: np.ndarray
+    dist: np.ndarray
+    mount: np.ndarray = field(default_factory=lambda: np.eye(3))
+    mount_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CameraInfo:
+        width, height = _get(d, "width"), _get(d, "height")
+        if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
+            raise MessageError("width/height: expected positive integers")
+        return cls(
+            kind=text(_get(d, "kind"), "kind", CAMERA_KINDS),
+            width=width,
+            height=height,
+            K=matrix(_get(d, "K"), (3, 3), "K"),
+            dist=vector(_get(d, "dist"), 5, "dist"),
+            mount=matrix(d.get("mount", np.eye(3)), (3, 3), "mount"),
+            mount_offset=vector(d.get("mount_offset", np.zeros(3)), 3, "mount_offset"),
+        )
+
+
+@dataclass(frozen=True)
+class Frame:
+    """``uav/<uav>/cam/<cam>/frame`` (bulk: droppable, freshest wins): one JPEG image.
+
+    ``pose`` is the vehicle's navigation estimate at the sensing time ``t``. Images inside the
+    project are RGB (visual) or single-channel (IR) ``uint8``; OpenCV's BGR only at file I/O.
+    ``truth_mask`` (optional, simulator only, PNG bytes) is the ground-truth fire mask.
+    """
+
+    t: float
+    uav: str
+    cam: str
+    jpeg: bytes
+    quality: int
+    camera: CameraInfo
+    pose: Pose
+    truth_mask: bytes | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {
+            "t": self.t,
+            "uav": self.uav,
+            "cam": self.cam,
+            "jpeg": self.jpeg,
+            "quality": self.quality,
+            "camera": self.camera.to_dict(),
+            "pose": self.pose.to_dict(),
+        }
+        if self.truth_mask is not None:
+            d["truth_mask"] = self.truth_mask
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Frame:
+        jpeg = _get(d, "jpeg")
+        if not isinstance(jpeg, (bytes, bytearray)) or len(jpeg) < 4:
+            raise MessageError("jpeg: expected JPEG bytes")
+        quality = _get(d, "quality")
+        if not isinstance(quality, int) or not 1 <= quality <= 100:
+            raise MessageError("quality: expected an integer in 1..100")
+        mask = d.get("truth_mask")
+        if mask is not None and not isinstance(mask, (bytes, bytearray)):
+            raise MessageError("truth_mask: expected PNG bytes")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            cam=text(_get(d, "cam"), "cam"),
+            jpeg=bytes(jpeg),
+            quality=quality,
+            camera=CameraInfo.from_dict(_get(d, "camera")),
+            pose=Pose.from_dict(_get(d, "pose")),
+            truth_mask=None if mask is None else bytes(mask),
+        )
+
+
+@dataclass(frozen=True)
+class FireMeasure:
+    """One geolocated fire blob: ``[x_m, C_m]`` of paper §3.2 (eq. 1 through the UT)."""
+
+    position: np.ndarray  # [E, N, U] m
+    cov: np.ndarray  # 3×3 C_m
+    pixel: np.ndarray  # blob centroid [u, v] px
+    area_px: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FireMeasure:
+        return cls(
+            position=vector(_get(d, "position"), 3, "position"),
+            cov=covariance(_get(d, "cov"), 3, "cov"),
+            pixel=vector(_get(d, "pixel"), 2, "pixel"),
+            area_px=finite_float(_get(d, "area_px"), "area_px"),
+        )
+
+
+@dataclass(frozen=True)
+class Measures:
+    """``aiip/<uav>/<cam>/measures`` (control): the fire measures of one processed frame.
+
+    ``pd``/``pf`` are the characterized detection / false-alarm probabilities (paper §3.1.3,
+    Table I) of this sensor at the frame's JPEG quality. An empty ``measures`` list is a frame
+    that saw no fire (negative information needs the matching ``View``).
+    """
+
+    t: float
+    uav: str
+    cam: str
+    frame_seq: int
+    pd: float
+    pf: float
+    measures: tuple[FireMeasure, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "measures"}
+        d["measures"] = [m.to_dict() for m in self.measures]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Measures:
+        items = _get(d, "measures")
+        if not isinstance(items, (list, tuple)):
+            raise MessageError("measures: expected a list")
+        frame_seq = _get(d, "frame_seq")
+        if not isinstance(frame_seq, int):
+            raise MessageError("frame_seq: expected an integer")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            cam=text(_get(d, "cam"), "cam"),
+            frame_seq=frame_seq,
+            pd=probability(_get(d, "pd"), "pd"),
+            pf=probability(_get(d, "pf"), "pf"),
+            measures=tuple(FireMeasure.from_dict(m) for m in items),
+        )
+
+
+@dataclass(frozen=True)
+class View:
+    """``aiip/<uav>/<cam>/view`` (control): what one processed frame could see (for eq. 12).
+
+    The camera's world pose as used by geolocation: ``position`` [E, N, U] and ``R_world_cam``
+    (3×3, camera optical frame → world), with the intrinsics, so DACLE can test whether an alarm
+    projects inside the image, lies in front of the camera and within ``max_range``; terrain
+    occlusion is checked against the mission's DEM.
+    """
+
+    t: float
+    uav: str
+    cam: str
+    frame_seq: int
+    camera: CameraInfo
+    position: np.ndarray
+    R_world_cam: np.ndarray
+    max_range: float
+    pd: float
+    pf: float
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d["camera"] = self.camera.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> View:
+        frame_seq = _get(d, "frame_seq")
+        if not isinstance(frame_seq, int):
+            raise MessageError("frame_seq: expected an integer")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            cam=text(_get(d, "cam"), "cam"),
+            frame_seq=frame_seq,
+            camera=CameraInfo.from_dict(_get(d, "camera")),
+            position=vector(_get(d, "position"), 3, "position"),
+            R_world_cam=matrix(_get(d, "R_world_cam"), (3, 3), "R_world_cam"),
+            max_range=finite_float(_get(d, "max_range"), "max_range"),
+            pd=probability(_get(d, "pd"), "pd"),
+            pf=probability(_get(d, "pf"), "pf"),
+        )
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """``dacle/alarms/<id>`` (control): one tracked alarm ``[x_a, C_a, p]`` (paper §4.2)."""
+
+    id: int
+    t: float
+    position: np.ndarray
+    cov: np.ndarray
+    p: float
+    status: str
+    sources: tuple[str, ...]  # e.g. "marvin/firesensor", "heliv/ir"
+    n_measures: int
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d["sources"] = list(self.sources)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Alarm:
+        alarm_id, n = _get(d, "id"), _get(d, "n_measures")
+        if not isinstance(alarm_id, int) or not isinstance(n, int):
+            raise MessageError("id/n_measures: expected integers")
+        sources = _get(d, "sources")
+        if not isinstance(sources, (list, tuple)) or not all(isinstance(s, str) for s in sources):
+            raise MessageError("sources: expected a list of strings")
+        return cls(
+            id=alarm_id,
+            t=finite_float(_get(d, "t"), "t"),
+            position=vector(_get(d, "position"), 3, "position"),
+            cov=covariance(_get(d, "cov"), 3, "cov"),
+            p=probability(_get(d, "p"), "p"),
+            status=text(_get(d, "status"), "status", ALARM_STATUSES),
+            sources=tuple(sources),
+            n_measures=n,
+        )
+
+
+@dataclass(frozen=True)
+class Event:
+    """``dacle/events`` (control): a replanning event for the control centre."""
+
+    t: float
+    type: str
+    alarm: int
+    position: np.ndarray
+    p: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Event:
+        alarm = _get(d, "alarm")
+        if not isinstance(alarm, int):
+            raise MessageError("alarm: expected an integer id")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            type=text(_get(d, "type"), "type", EVENT_TYPES),
+            alarm=alarm,
+            position=vector(_get(d, "position"), 3, "position"),
+            p=probability(_get(d, "p"), "p"),
+        )
+
+
+@dataclass(frozen=True)
+class Task:
+    """``uav/<uav>/task`` (control): what the control centre asks of one vehicle."""
+
+    t: float
+    uav: str
+    kind: str
+    waypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (N, 3) ENU m
+    target: np.ndarray | None = None  # point to look at, ENU m
+    alarm: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Task:
+        target = d.get("target") if isinstance(d, dict) else None
+        alarm = d.get("alarm") if isinstance(d, dict) else None
+        if alarm is not None and not isinstance(alarm, int):
+            raise MessageError("alarm: expected an integer id or null")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            kind=text(_get(d, "kind"), "kind", TASK_KINDS),
+            waypoints=matrix(d.get("waypoints", np.zeros((0, 3))), (-1, 3), "waypoints"),
+            target=None if target is None else vector(target, 3, "target"),
+            alarm=alarm,
+        )

@@ -1,0 +1,76 @@
+"""Message round trips and the errors that name a bad field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from comets_core.messages import (
+    Alarm,
+    FireMeasure,
+    Measures,
+    MessageError,
+    Pose,
+    Task,
+)
+
+
+def _pose() -> Pose:
+    return Pose(
+        t=1.5,
+        uav="heliv",
+        position=np.array([10.0, 20.0, 230.0]),
+        attitude=np.zeros(3),
+        pan=0.1,
+        tilt=-0.8,
+        cov=np.eye(8) * 0.01,
+    )
+
+
+def test_pose_round_trip() -> None:
+    pose = Pose.from_dict(_pose().to_dict())
+    assert pose.uav == "heliv" and pose.true_position is None
+    np.testing.assert_array_equal(pose.position, [10.0, 20.0, 230.0])
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "reason"),
+    [
+        ("position", [1.0, np.nan, 2.0], "position: contains NaN"),
+        ("position", [1.0, 2.0], "position: expected shape (3,)"),
+        ("cov", -np.eye(8), "cov: covariance not positive-definite"),
+        ("cov", np.eye(8) + np.triu(np.ones((8, 8)), 1), "cov: covariance not symmetric"),
+        ("t", float("inf"), "t: not finite"),
+        ("uav", "", "uav: expected a non-empty string"),
+    ],
+)
+def test_pose_rejects_bad_fields(field: str, value: object, reason: str) -> None:
+    d = _pose().to_dict()
+    d[field] = value
+    with pytest.raises(MessageError, match=reason.replace("(", r"\(").replace(")", r"\)")):
+        Pose.from_dict(d)
+
+
+def test_missing_field_is_named() -> None:
+    d = _pose().to_dict()
+    del d["tilt"]
+    with pytest.raises(MessageError, match="missing field 'tilt'"):
+        Pose.from_dict(d)
+
+
+def test_measures_and_alarm_round_trip() -> None:
+    m = FireMeasure(np.array([1.0, 2.0, 3.0]), np.eye(3), np.array([100.0, 50.0]), 12.0)
+    ms = Measures.from_dict(Measures(2.0, "heliv", "ir", 7, 0.95, 0.05, (m,)).to_dict())
+    assert ms.measures[0].area_px == 12.0
+    alarm = Alarm(3, 2.0, m.position, m.cov, 0.5, "tentative", ("marvin/firesensor",), 1)
+    assert Alarm.from_dict(alarm.to_dict()).sources == ("marvin/firesensor",)
+    bad = alarm.to_dict() | {"status": "maybe"}
+    with pytest.raises(MessageError, match="status: 'maybe' not one of"):
+        Alarm.from_dict(bad)
+    with pytest.raises(MessageError, match="pd: probability 1.5 outside"):
+        Measures.from_dict(ms.to_dict() | {"pd": 1.5})
+
+
+def test_task_defaults() -> None:
+    task = Task.from_dict({"t": 0.0, "uav": "marvin", "kind": "search"})
+    assert task.waypoints.shape == (0, 3) and task.target is None
