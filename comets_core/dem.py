@@ -1,0 +1,431 @@
+"""Digital elevation map ``D`` of paper §3.2 (eq. 1) and ray casting onto it.
+
+Grid convention (node-registered, like ESRI's ``xllcenter``):
+
+* ``heights[i, j]`` is the terrain height (m, up) at east ``origin[0] + j * resolution`` and
+  north ``origin[1] + i * resolution`` in the mission's local ENU frame. **Row 0 is the
+  southernmost row** (north grows with the row index, unlike an ESRI file, whose first row is
+  the northernmost; :func:`load_dem` flips it).
+* ``origin`` is therefore the centre of the lower-left (south-west) cell of an ESRI grid.
+* Heights between nodes are bilinear; outside ``[origin, origin + (shape - 1) * resolution]``
+  the height is NaN and :meth:`DEM.contains` is ``False``.
+* ``utm_origin`` is the UTM (easting, northing) of the local ENU origin ``(0, 0)``, ``utm_zone``
+  its zone (for example ``"29N"``, Lousã); ``height_std`` is the 1-σ height error (scalar, or a
+  grid like ``heights``), which geolocation propagates through the Unscented Transform.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DEM:
+    """A regular elevation grid in the local ENU frame (module docstring for the convention)."""
+
+    heights: np.ndarray
+    origin: tuple[float, float] = (0.0, 0.0)
+    resolution: float = 1.0
+    height_std: float | np.ndarray = 0.0
+    utm_origin: tuple[float, float] | None = None
+    utm_zone: str | None = None
+    _range: tuple[float, float] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        h = np.asarray(self.heights, dtype=np.float64)
+        if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
+            raise ValueError(f"heights: expected a 2-D grid of at least 2×2, got {h.shape}")
+        if not np.any(np.isfinite(h)):
+            raise ValueError("heights: no finite value")
+        res = float(self.resolution)
+        if not (math.isfinite(res) and res > 0):
+            raise ValueError(f"resolution: expected a positive number of metres, got {res}")
+        origin = tuple(float(v) for v in np.asarray(self.origin, dtype=np.float64).ravel())
+        if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
+            raise ValueError(f"origin: expected finite (E, N), got {self.origin}")
+        std = self.height_std
+        if np.ndim(std) == 0:
+            std = float(std)
+            if not (math.isfinite(std) and std >= 0):
+                raise ValueError(f"height_std: expected a non-negative number, got {std}")
+        else:
+            std = np.asarray(std, dtype=np.float64)
+            if std.shape != h.shape:
+                raise ValueError(f"height_std: grid shape {std.shape} differs from {h.shape}")
+        h.setflags(write=False)
+        object.__setattr__(self, "heights", h)
+        object.__setattr__(self, "resolution", res)
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "height_std", std)
+        if self.utm_origin is not None:
+            utm = tuple(float(v) for v in self.utm_origin)
+            if len(utm) != 2:
+                raise ValueError(f"utm_origin: expected (easting, northing), got {utm}")
+            object.__setattr__(self, "utm_origin", utm)
+        object.__setattr__(self, "_range", (float(np.nanmin(h)), float(np.nanmax(h))))
+
+    # ------------------------------------------------------------------ geometry of the grid
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.heights.shape  # type: ignore[return-value]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(e_min, e_max, n_min, n_max)`` of the grid nodes, local ENU m."""
+        ny, nx = self.shape
+        e0, n0 = self.origin
+        return e0, e0 + (nx - 1) * self.resolution, n0, n0 + (ny - 1) * self.resolution
+
+    @property
+    def height_range(self) -> tuple[float, float]:
+        """``(min, max)`` finite height of the grid."""
+        return self._range
+
+    def contains(self, e: np.ndarray | float, n: np.ndarray | float) -> np.ndarray:
+        """True where ``(e, n)`` lies inside the grid (bilinear height defined)."""
+        e_min, e_max, n_min, n_max = self.extent
+        e_a, n_a = np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64)
+        tol = 1e-9 * self.resolution
+        return (
+            (e_a >= e_min - tol)
+            & (e_a <= e_max + tol)
+            & (n_a >= n_min - tol)
+            & (n_a <= n_max + tol)
+        )
+
+    def _bilinear(self, grid: np.ndarray, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        ny, nx = grid.shape
+        fx = (np.asarray(e, dtype=np.float64) - self.origin[0]) / self.resolution
+        fy = (np.asarray(n, dtype=np.float64) - self.origin[1]) / self.resolution
+        inside = (fx >= -1e-9) & (fx <= nx - 1 + 1e-9) & (fy >= -1e-9) & (fy <= ny - 1 + 1e-9)
+        fx = np.clip(np.nan_to_num(fx), 0.0, nx - 1)
+        fy = np.clip(np.nan_to_num(fy), 0.0, ny - 1)
+        j = np.minimum(fx.astype(np.intp), nx - 2)
+        i = np.minimum(fy.astype(np.intp), ny - 2)
+        wx, wy = fx - j, fy - i
+        h = (1 - wy) * ((1 - wx) * grid[i, j] + wx * grid[i, j + 1]) + wy * (
+            (1 - wx) * grid[i + 1, j] + wx * grid[i + 1, j + 1]
+        )
+        return np.where(inside, h, np.nan)
+
+    def height(self, e: np.ndarray | float, n: np.ndarray | float) -> np.ndarray:
+        """Bilinear terrain height at ``(e, n)`` (broadcast); NaN outside the grid."""
+        return self._bilinear(self.heights, e, n)
+
+    def height_std_at(self, e: np.ndarray | float, n: np.ndarray | float) -> np.ndarray:
+        """1-σ height error at ``(e, n)`` (the scalar, or the bilinear std grid)."""
+        if np.ndim(self.height_std) == 0:
+            shape = np.broadcast(np.asarray(e), np.asarray(n)).shape
+            return np.full(shape, float(self.height_std))
+        return self._bilinear(np.asarray(self.height_std), e, n)
+
+    def to_utm(self, e: np.ndarray | float, n: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Local ENU → UTM (easting, northing); needs ``utm_origin``."""
+        if self.utm_origin is None:
+            raise ValueError("utm_origin: this DEM has no UTM origin")
+        return np.asarray(e) + self.utm_origin[0], np.asarray(n) + self.utm_origin[1]
+
+
+# ------------------------------------------------------------------------------ construction
+
+
+def hilly_dem(
+    size: float = 1000.0,
+    resolution: float = 5.0,
+    *,
+    amplitude: float = 40.0,
+    n_hills: int = 12,
+    seed: int | np.random.Generator = 0,
+    height_std: float = 0.5,
+    base: float = 0.0,
+) -> DEM:
+    """A synthetic hilly terrain: Gaussian hills on a ``size``-metre square centred at (0, 0).
+
+    For tests, benchmarks and the simulator (deterministic for a given ``seed``).
+    """
+    rng = np.random.default_rng(seed)
+    n = int(round(size / resolution)) + 1
+    coords = -size / 2 + resolution * np.arange(n)
+    E, N = np.meshgrid(coords, coords)
+    h = np.full(E.shape, float(base))
+    centres = rng.uniform(-size / 2, size / 2, (n_hills, 2))
+    widths = rng.uniform(size / 20, size / 5, n_hills)
+    peaks = rng.uniform(0.2, 1.0, n_hills) * amplitude
+    for (ce, cn), w, p in zip(centres, widths, peaks, strict=True):  # loop over hills, not cells
+        h += p * np.exp(-((E - ce) ** 2 + (N - cn) ** 2) / (2 * w * w))
+    return DEM(h, (coords[0], coords[0]), resolution, height_std)
+
+
+def _read_asc(path: Path) -> tuple[dict[str, float], np.ndarray]:
+    header: dict[str, float] = {}
+    with path.open("r", encoding="ascii") as fh:
+        offset = 0
+        while True:
+            pos = fh.tell()
+            line = fh.readline()
+            if not line:
+                break
+            parts = line.split()
+            if len(parts) == 2 and parts[0][0].isalpha():
+                header[parts[0].lower()] = float(parts[1])
+                offset += 1
+                continue
+            fh.seek(pos)
+            break
+        data = np.loadtxt(fh, dtype=np.float64, ndmin=2)
+    for key in ("ncols", "nrows", "cellsize"):
+        if key not in header:
+            raise ValueError(f"{path}: ESRI ASCII grid header lacks {key!r}")
+    if data.shape != (int(header["nrows"]), int(header["ncols"])):
+        raise ValueError(
+            f"{path}: grid is {data.shape}, header says {int(header['nrows'])}×"
+            f"{int(header['ncols'])}"
+        )
+    return header, data
+
+
+def load_dem(
+    path: str | Path,
+    *,
+    utm_origin: tuple[float, float] | None = None,
+    utm_zone: str | None = None,
+    height_std: float | None = None,
+) -> DEM:
+    """Load a DEM from ``.npz`` (local ENU) or an ESRI ASCII grid ``.asc`` (UTM coordinates).
+
+    ``.npz`` keys: ``heights`` (row 0 south), ``origin`` (E, N of ``heights[0, 0]``, local
+    ENU m), ``resolution``, and optionally ``height_std``, ``utm_origin``, ``utm_zone``.
+
+    ``.asc``: the ESRI header (``ncols nrows xllcorner|xllcenter yllcorner|yllcenter cellsize
+    [nodata_value]``), rows from north to south, coordinates in UTM. The local origin is the
+    mission's ``utm_origin`` when given; otherwise the centre of the grid's south-west cell.
+    ``NODATA`` cells become NaN (rays pass through them as if there were no terrain).
+
+    Keyword arguments override what the file says.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"DEM file not found: {p}")
+    suffix = p.suffix.lower()
+    if suffix == ".npz":
+        with np.load(p, allow_pickle=False) as z:
+            if "heights" not in z:
+                raise ValueError(f"{p}: .npz DEM lacks 'heights'")
+            heights = z["heights"]
+            origin = tuple(z["origin"]) if "origin" in z else (0.0, 0.0)
+            res = float(z["resolution"]) if "resolution" in z else 1.0
+            std: float | np.ndarray = 0.0
+            if "height_std" in z:
+                std = z["height_std"] if z["height_std"].ndim else float(z["height_std"])
+            file_utm = tuple(z["utm_origin"]) if "utm_origin" in z else None
+            file_zone = str(z["utm_zone"]) if "utm_zone" in z else None
+        return DEM(
+            heights,
+            origin,
+            res,
+            std if height_std is None else height_std,
+            utm_origin if utm_origin is not None else file_utm,
+            utm_zone if utm_zone is not None else file_zone,
+        )
+    if suffix == ".asc":
+        header, data = _read_asc(p)
+        res = header["cellsize"]
+        if "xllcenter" in header:
+            e_ll, n_ll = header["xllcenter"], header["yllcenter"]
+        elif "xllcorner" in header:
+            e_ll, n_ll = header["xllcorner"] + res / 2, header["yllcorner"] + res / 2
+        else:
+            raise ValueError(f"{p}: ESRI header lacks xllcorner/xllcenter")
+        if "nodata_value" in header:
+            data = np.where(data == header["nodata_value"], np.nan, data)
+        utm = utm_origin if utm_origin is not None else (e_ll, n_ll)
+        return DEM(
+            data[::-1].copy(),
+            (e_ll - utm[0], n_ll - utm[1]),
+            res,
+            0.0 if height_std is None else height_std,
+            utm,
+            utm_zone,
+        )
+    raise ValueError(f"{p}: unknown DEM format {suffix!r} (expected .npz or .asc)")
+
+
+def save_dem(dem: DEM, path: str | Path) -> None:
+    """Write ``dem`` as ``.npz`` or ESRI ``.asc`` (UTM coordinates; needs ``utm_origin``)."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".npz":
+        extra: dict[str, np.ndarray] = {}
+        if dem.utm_origin is not None:
+            extra["utm_origin"] = np.asarray(dem.utm_origin)
+        if dem.utm_zone is not None:
+            extra["utm_zone"] = np.asarray(dem.utm_zone)
+        np.savez(
+            p,
+            heights=dem.heights,
+            origin=np.asarray(dem.origin),
+            resolution=np.asarray(dem.resolution),
+            height_std=np.asarray(dem.height_std),
+            **extra,
+        )
+        return
+    if suffix == ".asc":
+        utm = dem.utm_origin or (0.0, 0.0)
+        ny, nx = dem.shape
+        header = (
+            f"ncols {nx}\nnrows {ny}\nxllcenter {dem.origin[0] + utm[0]!r}\n"
+            f"yllcenter {dem.origin[1] + utm[1]!r}\ncellsize {dem.resolution!r}\n"
+            "NODATA_value -9999"
+        )
+        data = np.where(np.isfinite(dem.heights), dem.heights, -9999.0)[::-1]
+        np.savetxt(p, data, fmt="%.6f", header=header, comments="")
+        return
+    raise ValueError(f"{p}: unknown DEM format {suffix!r} (expected .npz or .asc)")
+
+
+# ------------------------------------------------------------------------------ ray casting
+
+
+class RayHits(NamedTuple):
+    """Result of :func:`intersect_rays`: ``points`` (N, 3) NaN where ``hit`` is False."""
+
+    points: np.ndarray
+    hit: np.ndarray
+
+
+def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Parameter interval ``[t_in, t_out]`` where ``lo <= o + t d <= hi`` (vectorized)."""
+    flat = np.abs(d) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (lo - o) / d
+        tb = (hi - o) / d
+    t_in = np.where(flat, np.where((o >= lo) & (o <= hi), -np.inf, np.inf), np.minimum(ta, tb))
+    t_out = np.where(flat, np.where((o >= lo) & (o <= hi), np.inf, -np.inf), np.maximum(ta, tb))
+    return t_in, t_out
+
+
+def intersect_rays(
+    dem: DEM,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    max_range: float = 5000.0,
+    *,
+    height_offset: np.ndarray | float = 0.0,
+    step: float | None = None,
+    tol: float = 1e-6,
+    block: int = 64,
+) -> RayHits:
+    """First intersection of rays with the terrain (eq. 1's ``f``: march, then bisect).
+
+    Each ray is first clipped to the box that can contain terrain (the grid's extent and its
+    height range), then marched in steps of ``step`` metres of *horizontal* travel (default half
+    a cell, so no ridge of the bilinear surface is stepped over at the sampling resolution) until
+    it goes from above to below the surface; the bracket is refined by bisection to ``tol``
+    metres along the ray. Everything is vectorized over rays; the only Python loops are over
+    blocks of ``block`` march steps and over bisection iterations.
+
+    Parameters
+    ----------
+    origins, directions : (N, 3) ENU; directions need not be unit (they are normalized).
+    max_range : metres along the ray beyond which a hit is not sought.
+    height_offset : (N,) or scalar, added to the terrain for each ray (the DEM height-error
+        sigma points of the Unscented Transform).
+
+    Returns
+    -------
+    RayHits(points (N, 3), hit (N,)): rays that leave the map, point upwards past every hill,
+    start below the terrain or exceed ``max_range`` get ``hit = False`` and NaN points.
+    """
+    O = np.asarray(origins, dtype=np.float64)
+    D = np.asarray(directions, dtype=np.float64)
+    if O.ndim != 2 or O.shape[1] != 3:
+        raise ValueError(f"origins: expected (N, 3), got {O.shape}")
+    if D.shape != O.shape:
+        raise ValueError(f"directions: expected {O.shape} like origins, got {D.shape}")
+    if not (np.all(np.isfinite(O)) and np.all(np.isfinite(D))):
+        raise ValueError("origins/directions: contain NaN or infinity")
+    norm = np.linalg.norm(D, axis=1)
+    if np.any(norm == 0):
+        raise ValueError("directions: zero-length direction")
+    D = D / norm[:, None]
+    n_rays = O.shape[0]
+    off = np.broadcast_to(np.asarray(height_offset, dtype=np.float64), (n_rays,))
+    if not np.all(np.isfinite(off)):
+        raise ValueError("height_offset: contains NaN or infinity")
+    if not (max_range > 0):
+        raise ValueError(f"max_range: expected positive metres, got {max_range}")
+    res = dem.resolution
+    step = 0.5 * res if step is None else float(step)
+
+    e_min, e_max, n_min, n_max = dem.extent
+    h_lo, h_hi = dem.height_range
+    ti_e, to_e = _slab(O[:, 0], D[:, 0], e_min, e_max)
+    ti_n, to_n = _slab(O[:, 1], D[:, 1], n_min, n_max)
+    ti_z, to_z = _slab(O[:, 2], D[:, 2], h_lo + off, h_hi + off)
+    t0 = np.maximum.reduce([ti_e, ti_n, ti_z, np.zeros(n_rays)])
+    t1 = np.minimum.reduce([to_e, to_n, to_z, np.full(n_rays, float(max_range))])
+    # Above the highest hill is always "above the terrain": start there even when the origin
+    # is inside the slab; only a start below the surface is a failure.
+    candidate = t1 >= t0
+
+    def f(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
+        # height of the ray above the terrain; NaN (no data) compares as "above"
+        if t.ndim == 1:
+            p, offs = O[idx] + t[:, None] * D[idx], off[idx]
+        else:
+            p, offs = O[idx, None, :] + t[..., None] * D[idx, None, :], off[idx, None]
+        return p[..., 2] - dem.height(p[..., 0], p[..., 1]) - offs
+
+    hit = np.zeros(n_rays, dtype=bool)
+    ta = np.zeros(n_rays)
+    tb = np.zeros(n_rays)
+    idx = np.flatnonzero(candidate)
+    if idx.size:
+        f0 = f(idx, t0[idx])
+        above = ~(f0 < 0)  # NaN counts as above
+        idx = idx[above]
+    if idx.size:
+        horiz = np.hypot(D[idx, 0], D[idx, 1])
+        seg = t1[idx] - t0[idx]
+        with np.errstate(divide="ignore"):
+            dt = np.minimum(np.where(horiz > 0, step / horiz, np.inf), seg)
+        dt = np.maximum(dt, 1e-9)
+        n_steps = np.ceil(seg / dt).astype(np.int64)
+        k = 0
+        prev_t = t0[idx].copy()
+        while idx.size:
+            ks = np.arange(k + 1, k + 1 + block)
+            t = np.minimum(t0[idx, None] + dt[:, None] * ks[None, :], t1[idx, None])
+            below = f(idx, t) <= 0
+            found = below.any(axis=1)
+            first = np.argmax(below, axis=1)
+            if found.any():
+                rows = np.flatnonzero(found)
+                j = first[rows]
+                prev = np.where(j > 0, t[rows, np.maximum(j - 1, 0)], prev_t[rows])
+                ta[idx[rows]] = prev
+                tb[idx[rows]] = t[rows, j]
+                hit[idx[rows]] = True
+            keep = ~found & (n_steps > k + block)
+            prev_t = t[keep, -1]
+            idx, dt, n_steps = idx[keep], dt[keep], n_steps[keep]
+            k += block
+    hidx = np.flatnonzero(hit)
+    if hidx.size:
+        lo, hi = ta[hidx], tb[hidx]
+        width = float(np.max(hi - lo))
+        iters = max(1, int(math.ceil(math.log2(max(width, tol) / tol))) + 1)
+        for _ in range(iters):
+            mid = 0.5 * (lo + hi)
+            below = f(hidx, mid) <= 0
+            hi = np.where(below, mid, hi)
+            lo = np.where(below, lo, mid)
+        tb[hidx] = 0.5 * (lo + hi)
+    points = np.full((n_rays, 3), np.nan)
+    points[hit] = O[hit] + tb[hit, None] * D[hit]
+    return RayHits(points, hit)
