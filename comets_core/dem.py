@@ -17,6 +17,7 @@ Grid convention (node-registered, like ESRI's ``xllcenter``):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -98,20 +99,28 @@ class DEM:
             & (n_a <= n_max + tol)
         )
 
-    def _bilinear(self, grid: np.ndarray, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+    def _bilinear(
+        self, grid: np.ndarray, e: np.ndarray, n: np.ndarray, checked: bool = True
+    ) -> np.ndarray:
         ny, nx = grid.shape
-        fx = (np.asarray(e, dtype=np.float64) - self.origin[0]) / self.resolution
-        fy = (np.asarray(n, dtype=np.float64) - self.origin[1]) / self.resolution
-        inside = (fx >= -1e-9) & (fx <= nx - 1 + 1e-9) & (fy >= -1e-9) & (fy <= ny - 1 + 1e-9)
-        fx = np.clip(np.nan_to_num(fx), 0.0, nx - 1)
-        fy = np.clip(np.nan_to_num(fy), 0.0, ny - 1)
+        fx = (np.asarray(e, dtype=np.float64) - self.origin[0]) * (1.0 / self.resolution)
+        fy = (np.asarray(n, dtype=np.float64) - self.origin[1]) * (1.0 / self.resolution)
+        if checked:
+            inside = (fx >= -1e-9) & (fx <= nx - 1 + 1e-9) & (fy >= -1e-9) & (fy <= ny - 1 + 1e-9)
+        # fmin/fmax map NaN to the bound, so indices stay valid (the result is masked anyway)
+        fx = np.fmax(np.fmin(fx, nx - 1.0), 0.0)
+        fy = np.fmax(np.fmin(fy, ny - 1.0), 0.0)
         j = np.minimum(fx.astype(np.intp), nx - 2)
         i = np.minimum(fy.astype(np.intp), ny - 2)
         wx, wy = fx - j, fy - i
-        h = (1 - wy) * ((1 - wx) * grid[i, j] + wx * grid[i, j + 1]) + wy * (
-            (1 - wx) * grid[i + 1, j] + wx * grid[i + 1, j + 1]
-        )
-        return np.where(inside, h, np.nan)
+        flat = grid.ravel()
+        k = i * nx + j
+        h0 = flat[k]
+        h0 += wx * (flat[k + 1] - h0)
+        h1 = flat[k + nx]
+        h1 += wx * (flat[k + nx + 1] - h1)
+        h = h0 + wy * (h1 - h0)
+        return np.where(inside, h, np.nan) if checked else h
 
     def height(self, e: np.ndarray | float, n: np.ndarray | float) -> np.ndarray:
         """Bilinear terrain height at ``(e, n)`` (broadcast); NaN outside the grid."""
@@ -291,6 +300,44 @@ def save_dem(dem: DEM, path: str | Path) -> None:
 # ------------------------------------------------------------------------------ ray casting
 
 
+def _refine(
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    idx: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tol: float,
+    max_iter: int = 60,
+) -> np.ndarray:
+    """Root of ``f`` in brackets ``[lo, hi]`` (f(lo) > 0 >= f(hi)) by the Illinois method.
+
+    Regula falsi keeps the bracket (robust like bisection) and, along a ray, the bilinear
+    surface is piecewise quadratic, so it converges in a handful of iterations where bisection
+    needs ~25 to reach a micrometre; the Illinois halving prevents one end from sticking.
+    """
+    flo, fhi = f(idx, lo), f(idx, hi)
+    flo = np.where(np.isnan(flo), 1.0, flo)
+    last_below = np.zeros(idx.size, dtype=bool)
+    last_above = np.zeros(idx.size, dtype=bool)
+    tn = hi
+    for _ in range(max_iter):
+        denom = flo - fhi
+        ok = denom > 0
+        tn = lo + flo * (hi - lo) / np.where(ok, denom, 1.0)
+        tn = np.where(ok & (tn > lo) & (tn < hi), tn, 0.5 * (lo + hi))
+        ft = f(idx, tn)
+        below = ft <= 0
+        above = ~below
+        # Illinois: halve the value of the end kept twice in a row
+        flo = np.where(below & last_below, 0.5 * flo, np.where(above, ft, flo))
+        fhi = np.where(above & last_above, 0.5 * fhi, np.where(below, ft, fhi))
+        hi = np.where(below, tn, hi)
+        lo = np.where(above, tn, lo)
+        last_below, last_above = below, above
+        if np.all((hi - lo < tol) | (np.abs(ft) < 1e-3 * tol)):
+            break
+    return tn
+
+
 class RayHits(NamedTuple):
     """Result of :func:`intersect_rays`: ``points`` (N, 3) NaN where ``hit`` is False."""
 
@@ -299,14 +346,16 @@ class RayHits(NamedTuple):
 
 
 def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Parameter interval ``[t_in, t_out]`` where ``lo <= o + t d <= hi`` (vectorized)."""
+    """Parameter interval ``[t_in, t_out]`` where ``lo <= o + t d <= hi``, over the last axis
+    (E, N, U slabs at once), intersected across it."""
     flat = np.abs(d) < 1e-12
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ta = (lo - o) / d
-        tb = (hi - o) / d
-    t_in = np.where(flat, np.where((o >= lo) & (o <= hi), -np.inf, np.inf), np.minimum(ta, tb))
-    t_out = np.where(flat, np.where((o >= lo) & (o <= hi), np.inf, -np.inf), np.maximum(ta, tb))
-    return t_in, t_out
+    inv = 1.0 / np.where(flat, 1.0, d)
+    ta = (lo - o) * inv
+    tb = (hi - o) * inv
+    inside = (o >= lo) & (o <= hi)
+    t_in = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+    t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+    return t_in.max(axis=-1), t_out.min(axis=-1)
 
 
 def intersect_rays(
@@ -317,17 +366,18 @@ def intersect_rays(
     *,
     height_offset: np.ndarray | float = 0.0,
     step: float | None = None,
-    tol: float = 1e-6,
+    tol: float = 1e-5,
     block: int = 64,
 ) -> RayHits:
-    """First intersection of rays with the terrain (eq. 1's ``f``: march, then bisect).
+    """First intersection of rays with the terrain (eq. 1's ``f``: march, then refine).
 
     Each ray is first clipped to the box that can contain terrain (the grid's extent and its
     height range), then marched in steps of ``step`` metres of *horizontal* travel (default half
     a cell, so no ridge of the bilinear surface is stepped over at the sampling resolution) until
-    it goes from above to below the surface; the bracket is refined by bisection to ``tol``
-    metres along the ray. Everything is vectorized over rays; the only Python loops are over
-    blocks of ``block`` march steps and over bisection iterations.
+    it goes from above to below the surface; the bracket is refined (Illinois regula falsi, a
+    bracketing method like bisection) to ``tol`` metres along the ray. Everything is vectorized
+    over rays; the only Python loops are over blocks of ``block`` march steps and over
+    refinement iterations.
 
     Parameters
     ----------
@@ -364,46 +414,51 @@ def intersect_rays(
 
     e_min, e_max, n_min, n_max = dem.extent
     h_lo, h_hi = dem.height_range
-    ti_e, to_e = _slab(O[:, 0], D[:, 0], e_min, e_max)
-    ti_n, to_n = _slab(O[:, 1], D[:, 1], n_min, n_max)
-    ti_z, to_z = _slab(O[:, 2], D[:, 2], h_lo + off, h_hi + off)
-    t0 = np.maximum.reduce([ti_e, ti_n, ti_z, np.zeros(n_rays)])
-    t1 = np.minimum.reduce([to_e, to_n, to_z, np.full(n_rays, float(max_range))])
-    # Above the highest hill is always "above the terrain": start there even when the origin
-    # is inside the slab; only a start below the surface is a failure.
-    candidate = t1 >= t0
+    lo = np.column_stack([np.full(n_rays, e_min), np.full(n_rays, n_min), h_lo + off])
+    hi = np.column_stack([np.full(n_rays, e_max), np.full(n_rays, n_max), h_hi + off])
+    t_in, t_out = _slab(O, D, lo, hi)
+    # Only the part of the ray inside the box that can hold terrain is searched; above the
+    # highest hill is always "above the terrain", so only a start below the surface fails.
+    t0 = np.maximum(t_in, 0.0)
+    t1 = np.minimum(t_out, float(max_range))
 
     def f(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
-        # height of the ray above the terrain; NaN (no data) compares as "above"
+        # height of the ray above the terrain (samples lie inside the clipped box, so the
+        # unchecked bilinear is safe)
         if t.ndim == 1:
             p, offs = O[idx] + t[:, None] * D[idx], off[idx]
         else:
             p, offs = O[idx, None, :] + t[..., None] * D[idx, None, :], off[idx, None]
-        return p[..., 2] - dem.height(p[..., 0], p[..., 1]) - offs
+        return p[..., 2] - dem._bilinear(dem.heights, p[..., 0], p[..., 1], False) - offs
 
     hit = np.zeros(n_rays, dtype=bool)
     ta = np.zeros(n_rays)
     tb = np.zeros(n_rays)
-    idx = np.flatnonzero(candidate)
-    if idx.size:
-        f0 = f(idx, t0[idx])
-        above = ~(f0 < 0)  # NaN counts as above
-        idx = idx[above]
+    idx = np.flatnonzero(t1 >= t0)
     if idx.size:
         horiz = np.hypot(D[idx, 0], D[idx, 1])
         seg = t1[idx] - t0[idx]
-        with np.errstate(divide="ignore"):
-            dt = np.minimum(np.where(horiz > 0, step / horiz, np.inf), seg)
+        # steps of `step` metres of horizontal travel; a vertical ray needs one step
+        dt = np.minimum(step / np.maximum(horiz, 1e-300), seg)
         dt = np.maximum(dt, 1e-9)
         n_steps = np.ceil(seg / dt).astype(np.int64)
+        # the first block includes t0 itself (a ray starting below the terrain is a miss)
+        width = int(min(block, n_steps.max() + 1))
         k = 0
-        prev_t = t0[idx].copy()
+        prev_t = t0[idx]
         while idx.size:
-            ks = np.arange(k + 1, k + 1 + block)
+            ks = np.arange(k, k + width)
             t = np.minimum(t0[idx, None] + dt[:, None] * ks[None, :], t1[idx, None])
-            below = f(idx, t) <= 0
+            fv = f(idx, t)
+            below = fv <= 0
             found = below.any(axis=1)
             first = np.argmax(below, axis=1)
+            if k == 0:
+                # on the surface at t0 (flat terrain entered through the box top) is a hit
+                start_below = found & (first == 0) & (fv[:, 0] < -tol)
+                found &= ~start_below
+            else:
+                start_below = np.zeros_like(found)
             if found.any():
                 rows = np.flatnonzero(found)
                 j = first[rows]
@@ -411,21 +466,14 @@ def intersect_rays(
                 ta[idx[rows]] = prev
                 tb[idx[rows]] = t[rows, j]
                 hit[idx[rows]] = True
-            keep = ~found & (n_steps > k + block)
+            keep = ~found & ~start_below & (n_steps >= k + width)
             prev_t = t[keep, -1]
             idx, dt, n_steps = idx[keep], dt[keep], n_steps[keep]
-            k += block
+            k += width
+            width = block
     hidx = np.flatnonzero(hit)
     if hidx.size:
-        lo, hi = ta[hidx], tb[hidx]
-        width = float(np.max(hi - lo))
-        iters = max(1, int(math.ceil(math.log2(max(width, tol) / tol))) + 1)
-        for _ in range(iters):
-            mid = 0.5 * (lo + hi)
-            below = f(hidx, mid) <= 0
-            hi = np.where(below, mid, hi)
-            lo = np.where(below, lo, mid)
-        tb[hidx] = 0.5 * (lo + hi)
+        tb[hidx] = _refine(f, hidx, ta[hidx], tb[hidx], tol)
     points = np.full((n_rays, 3), np.nan)
     points[hit] = O[hit] + tb[hit, None] * D[hit]
     return RayHits(points, hit)

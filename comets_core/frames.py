@@ -232,9 +232,12 @@ def undistort_normalized(
     """
     k1, k2, p1, p2, k3 = _dist5(dist)
     xy_d = np.asarray(xy_d, dtype=np.float64)
-    if not np.any([k1, k2, p1, p2, k3]):
+    if not np.any([k1, k2, p1, p2, k3]) or xy_d.size == 0:
         return xy_d.copy()
-    x, y = xy_d[..., 0].copy(), xy_d[..., 1].copy()
+    x, y = xy_d[..., 0], xy_d[..., 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    x, y = x / radial, y / radial  # one fixed-point step: a close start for Newton
     for _ in range(iterations):
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -251,7 +254,7 @@ def undistort_normalized(
         dy = (-jyx * fx + jxx * fy) / det
         x -= dx
         y -= dy
-        if np.all(np.abs(dx) + np.abs(dy) < 1e-15):
+        if np.max(np.abs(dx) + np.abs(dy)) < 1e-12:
             break
     return np.stack([x, y], axis=-1)
 
