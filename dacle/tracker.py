@@ -1,0 +1,520 @@
+"""The alarm tracker: prediction, association, fusion, probabilities, births, merges (§4.2).
+
+Composes the one-verb modules: :mod:`dacle.hypothesiser` (eq. 8 gate),
+:mod:`dacle.associator` (nearest per UAV), :mod:`dacle.fusion` (eqs. 9-10),
+:mod:`dacle.probability` (eqs. 3, 11, 12) and :mod:`dacle.visibility` (eq. 12's "in view").
+Alarms are static (§4.2.1: the prediction is the identity), so frames can be fused in any order.
+
+What the equations hide, and the choices made here (docs/dacle.md has the reasoning):
+
+* **Duplicate tracks.** The gate ``d² ≤ 9`` rejects ~2.9 % of correct associations in 3-D, so a
+  fire seen in many frames spawns duplicates. After every frame, tracks whose mutual distance
+  passes the (configurable) merge gate are fused: information adds, looks are united.
+* **P_D = 1.** Every ``P_D``/``P_F`` is clamped into ``[eps, 1 - eps]``, and an alarm is confirmed
+  only with ``p > confirm`` *and* at least ``min_witnesses`` independent witnesses (positive looks,
+  plus the fire-sensor grid), so eq. 3's ``p0 = 0.918`` from one infrared frame confirms nothing.
+* **Correlated frames.** Eq. 11 assumes independent measures; consecutive frames of one camera
+  are not. A camera's frames on one alarm are grouped into *looks*: a new look starts only when
+  the viewing direction (alarm → camera) has turned by ``look_min_angle`` from every earlier look
+  of that camera (or, optionally, after ``look_window`` seconds). A look contributes the *mean*
+  log-likelihood ratio of its frames (eq. 11 for a detection, eq. 12 for a miss), so thirty
+  frames of one sun-heated roof from one viewpoint are one witness. With ``look_min_angle=0`` every
+  frame is its own look and the tracker is exactly the paper's eqs. 11-12.
+* **Grid alarms.** A fire-sensor alarm is a *re-estimate* of the same region each time the grid
+  changes, not a new independent measure: the track holds the latest grid ``[x, C, p]`` as a
+  component that is replaced, never re-fused; camera information is kept apart and added to it.
+* Positions are fused from every associated frame (eqs. 9-10, as the paper does). This keeps the
+  paper's behaviour but is over-confident when the geolocation errors of consecutive frames are
+  correlated (same navigation bias): a documented limitation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comets_core.dem import DEM
+from comets_core.messages import Alarm, Event, View
+from dacle import probability as prob
+from dacle.associator import associate_nearest
+from dacle.fusion import inv3
+from dacle.grid import GridAlarm
+from dacle.hypothesiser import PAPER_GATE, gate, mahalanobis2
+from dacle.visibility import alarms_in_view
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracker parameters (defaults: the paper's, plus the documented fixes)."""
+
+    gate: float = PAPER_GATE  # eq. 8 d²
+    merge_gate: float = 16.27  # d² (χ²₃ 99.9 %) between two tracks below which they are one fire
+    confirm: float = 0.9
+    discard: float = 0.2
+    min_witnesses: int = 2
+    eps: float = prob.EPS  # P_D, P_F kept in [eps, 1 - eps]
+    look_min_angle: float = math.radians(10.0)  # new viewpoint => new independent look
+    look_window: float = math.inf  # s; a new look after this long even from the same viewpoint
+    relocate_distance: float = 5.0  # m; a "relocated" event when an alarm moves this far
+    margin_px: float = 0.0  # visibility: distance from the image border
+    clearance: float = 0.5  # visibility: terrain clearance of the line of sight, m
+    end_margin: float = 3.0  # visibility: ignore terrain this close to the alarm, m
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.discard < self.confirm < 1.0:
+            raise ValueError(f"need 0 < discard < confirm < 1, got {self.discard}, {self.confirm}")
+        if self.gate <= 0 or self.merge_gate < 0:
+            raise ValueError("gates must be positive")
+        if not 0.0 < self.eps < 0.5:
+            raise ValueError(f"eps={self.eps} outside (0, 0.5)")
+        if self.min_witnesses < 1:
+            raise ValueError("min_witnesses must be >= 1")
+
+
+@dataclass
+class Look:
+    """One independent view of an alarm by one camera: the frames it groups and their votes."""
+
+    direction: np.ndarray | None  # unit vector alarm → camera at the first frame
+    t0: float
+    n: int = 0
+    llr_sum: float = 0.0
+
+    @property
+    def llr(self) -> float:
+        return self.llr_sum / self.n if self.n else 0.0
+
+
+@dataclass
+class GridComponent:
+    """The latest fire-sensor estimate ``[x, C, p]`` of a track (replaced, not fused)."""
+
+    grid_id: int
+    position: np.ndarray
+    cov: np.ndarray
+    p: float
+    live: bool = True  # False once its region has left the grid's alarms
+
+
+@dataclass
+class Track:
+    """One alarm ``[x_a, C_a, p]`` (paper §4.2) and the evidence behind it."""
+
+    id: int
+    t: float
+    Y: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # Σ C_m⁻¹ of cameras
+    y: np.ndarray = field(default_factory=lambda: np.zeros(3))  # Σ C_m⁻¹ x_m
+    grid: GridComponent | None = None
+    looks: dict[str, list[Look]] = field(default_factory=dict)
+    status: str = "tentative"
+    n_measures: int = 0
+    sources: set[str] = field(default_factory=set)
+    merged_into: int | None = None
+    reported: np.ndarray | None = None  # position of the last detected/relocated event
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cov: np.ndarray = field(default_factory=lambda: np.eye(3))
+    p: float = 0.5
+
+    def refresh(self) -> None:
+        """Recompute ``x_a, C_a`` (eqs. 9-10 over grid + cameras) and ``p`` (eqs. 11-12)."""
+        Y, y = self.Y.copy(), self.y.copy()
+        lo = 0.0
+        if self.grid is not None:
+            Yg = inv3(self.grid.cov)
+            Y += Yg
+            y += Yg @ self.grid.position
+            lo += prob.logodds(self.grid.p)
+        self.cov = inv3(Y)
+        self.position = self.cov @ y
+        lo += sum(look.llr for looks in self.looks.values() for look in looks)
+        self.p = float(prob.from_logodds(lo))
+
+    def witnesses(self) -> int:
+        """Independent positive witnesses: positive looks plus a positive grid component."""
+        n = sum(1 for looks in self.looks.values() for look in looks if look.llr > 0)
+        return n + int(self.grid is not None and self.grid.p > 0.5)
+
+    @property
+    def active(self) -> bool:
+        return self.status != "discarded"
+
+    def to_alarm(self) -> Alarm:
+        return Alarm(
+            id=self.id,
+            t=self.t,
+            position=self.position.copy(),
+            cov=self.cov.copy(),
+            p=min(max(self.p, 0.0), 1.0),
+            status=self.status,
+            sources=tuple(sorted(self.sources)),
+            n_measures=self.n_measures,
+        )
+
+
+def _unit(v: np.ndarray) -> np.ndarray | None:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 0 else None
+
+
+class AlarmTracker:
+    """Static-alarm tracker of paper §4.2 (pure: no I/O; the node feeds it frames in time order).
+
+    Parameters
+    ----------
+    config
+        :class:`TrackerConfig`.
+    dem
+        Terrain for the line-of-sight test of eq. 12 (None: no occlusion test).
+    """
+
+    def __init__(self, config: TrackerConfig | None = None, dem: DEM | None = None) -> None:
+        self.config = config or TrackerConfig()
+        self.dem = dem
+        self.tracks: dict[int, Track] = {}
+        self._grid_tracks: dict[int, int] = {}  # grid alarm id -> track id
+        self._next_id = 1
+        self.changed: set[int] = set()  # tracks changed since the caller last cleared it
+        self.counts = {"suppressed": 0, "merged": 0, "births": 0}
+
+    # ------------------------------------------------------------------ helpers
+
+    def active_tracks(self) -> list[Track]:
+        return [t for t in self.tracks.values() if t.active]
+
+    def _new_track(self, t: float) -> Track:
+        track = Track(id=self._next_id, t=t)
+        self._next_id += 1
+        self.tracks[track.id] = track
+        self.counts["births"] += 1
+        return track
+
+    def _clamp(self, v: float) -> float:
+        return min(max(float(v), self.config.eps), 1.0 - self.config.eps)
+
+    def _vote(
+        self, track: Track, source: str, direction: np.ndarray | None, t: float, llr: float
+    ) -> None:
+        """Add one frame's vote to the look it belongs to (see the module docstring)."""
+        cfg = self.config
+        looks = track.looks.setdefault(source, [])
+        target: Look | None = None
+        if cfg.look_min_angle > 0:
+            best = math.inf
+            for look in looks:
+                if t - look.t0 >= cfg.look_window:
+                    continue
+                if direction is None or look.direction is None:
+                    angle = 0.0 if look is looks[-1] else math.inf
+                else:
+                    angle = math.acos(min(1.0, max(-1.0, float(direction @ look.direction))))
+                if angle < cfg.look_min_angle and angle < best:
+                    best, target = angle, look
+        if target is None:
+            target = Look(direction=direction, t0=t)
+            looks.append(target)
+        target.n += 1
+        target.llr_sum += llr
+
+    # ------------------------------------------------------------------ camera frames
+
+    def process_frame(
+        self,
+        t: float,
+        uav: str,
+        cam: str,
+        pd: float,
+        pf: float,
+        x_m: np.ndarray,
+        C_m: np.ndarray,
+        view: View | None = None,
+    ) -> tuple[list[Event], set[int]]:
+        """Fuse the measures of one processed frame (eqs. 8-12, births, merges).
+
+        Parameters
+        ----------
+        t
+            Sensing time of the frame.
+        uav, cam
+            Its camera (the source of eq. 12 and of the look grouping).
+        pd, pf
+            Characterization of the frame's segmentation (Table I), clamped into the margin.
+        x_m, C_m
+            ``(N, 3)`` and ``(N, 3, 3)`` geolocated measures (N may be 0).
+        view
+            What the frame could see; None skips negative information (eq. 12).
+
+        Returns
+        -------
+        events, associated
+            Replanning events, and the ids of the tracks a measure of this frame went to (a View
+            arriving late applies eq. 12 to the others with :meth:`apply_view`).
+        """
+        cfg = self.config
+        pd, pf = self._clamp(pd), self._clamp(pf)
+        source = f"{uav}/{cam}"
+        x_m = np.asarray(x_m, dtype=np.float64).reshape(-1, 3)
+        C_m = np.asarray(C_m, dtype=np.float64).reshape(-1, 3, 3)
+        active = self.active_tracks()
+        touched: set[int] = set()
+        associated: set[int] = set()
+        new_ids: list[int] = []
+        pos_llr = float(prob.detected_llr(pd, pf))
+        cam_pos = None if view is None else np.asarray(view.position, dtype=np.float64)
+        if active:
+            xa = np.array([tr.position for tr in active])
+            Ca = np.array([tr.cov for tr in active])
+        else:
+            xa, Ca = np.zeros((0, 3)), np.zeros((0, 3, 3))
+        ai, mj, d2 = gate(xa, Ca, x_m, C_m, cfg.gate)
+        asc = associate_nearest(ai, mj, d2, np.zeros(len(x_m), dtype=np.int64), len(x_m))
+        self.counts["suppressed"] += int(asc.suppressed.sum())
+        for j in np.flatnonzero(asc.alarm >= 0):
+            track = active[int(asc.alarm[j])]
+            Ym = inv3(C_m[j])
+            track.Y += Ym
+            track.y += Ym @ x_m[j]
+            track.n_measures += 1
+            track.sources.add(source)
+            d = None if cam_pos is None else _unit(cam_pos - track.position)
+            self._vote(track, source, d, t, pos_llr)
+            track.t = max(track.t, t)
+            touched.add(track.id)
+            associated.add(track.id)
+        for j in np.flatnonzero(asc.unassociated):
+            track = self._new_track(t)
+            Ym = inv3(C_m[j])
+            track.Y, track.y = Ym, Ym @ x_m[j]
+            track.n_measures = 1
+            track.sources.add(source)
+            d = None if cam_pos is None else _unit(cam_pos - x_m[j])
+            self._vote(track, source, d, t, pos_llr)
+            touched.add(track.id)
+            new_ids.append(track.id)
+            associated.add(track.id)
+        if view is not None:
+            touched |= self._negative(view, t, [tr for tr in active if tr.id not in associated])
+        for tid in touched:
+            self.tracks[tid].refresh()
+        events, merged_ids = self._births_and_merges(t, touched, new_ids)
+        self.changed |= touched | merged_ids
+        return events, associated
+
+    def _births_and_merges(
+        self, t: float, touched: set[int], new_ids: list[int]
+    ) -> tuple[list[Event], set[int]]:
+        """Merge duplicates, then the events: a track born and merged at once is never seen."""
+        merged_ids, merge_events = self._merge(touched, t)
+        born = set(new_ids)
+        events: list[Event] = []
+        for tid in new_ids:
+            track = self.tracks[tid]
+            if track.merged_into is None:
+                track.reported = track.position.copy()
+                events.append(Event(t, "detected", tid, track.position.copy(), self._p(track)))
+        events += [e for e in merge_events if e.alarm not in born]
+        events += self._statuses((touched | merged_ids) & set(self.tracks), t)
+        return events, merged_ids
+
+    def apply_view(self, view: View, associated: set[int]) -> list[Event]:
+        """Eq. 12 for a View that arrived after its frame's measures were fused."""
+        others = [tr for tr in self.active_tracks() if tr.id not in associated]
+        touched = self._negative(view, view.t, others)
+        for tid in touched:
+            self.tracks[tid].refresh()
+        self.changed |= touched
+        return self._statuses(touched, view.t)
+
+    def _negative(self, view: View, t: float, candidates: list[Track]) -> set[int]:
+        """Eq. 12 on the candidate tracks in the view of ``view`` (one miss vote each)."""
+        if not candidates:
+            return set()
+        cfg = self.config
+        pts = np.array([tr.position for tr in candidates])
+        seen = alarms_in_view(
+            view,
+            pts,
+            self.dem,
+            margin_px=cfg.margin_px,
+            clearance=cfg.clearance,
+            end_margin=cfg.end_margin,
+        )
+        pd, pf = self._clamp(view.pd), self._clamp(view.pf)
+        neg_llr = float(prob.missed_llr(pd, pf))
+        source = f"{view.uav}/{view.cam}"
+        out = set()
+        for k in np.flatnonzero(seen):
+            track = candidates[int(k)]
+            d = _unit(np.asarray(view.position) - track.position)
+            self._vote(track, source, d, t, neg_llr)
+            track.t = max(track.t, t)
+            out.add(track.id)
+        return out
+
+    # ------------------------------------------------------------------ fire-sensor grid
+
+    def update_grid(
+        self,
+        t: float,
+        alarms: list[GridAlarm],
+        stale_p: dict[int, float] | None = None,
+        source: str = "firesensor",
+    ) -> list[Event]:
+        """Enter the grid's current alarms (§4.1.2) into the tracker.
+
+        A known grid alarm replaces its track's grid component; a new one joins the nearest
+        gated track that has no live grid component, or starts a track. Grid alarms that left
+        the extraction keep their last position with probability ``stale_p[id]`` (the grid's
+        current belief there), so negative fire-sensor readings still lower the track.
+        """
+        cfg = self.config
+        touched: set[int] = set()
+        new_ids: list[int] = []
+        present = set()
+        for ga in alarms:
+            present.add(ga.id)
+            comp = GridComponent(ga.id, ga.position.copy(), ga.cov.copy(), self._clamp(ga.p))
+            tid = self._grid_tracks.get(ga.id)
+            if tid is not None and self.tracks[tid].active:
+                track = self.tracks[tid]
+            else:
+                cands = [tr for tr in self.active_tracks() if tr.grid is None or not tr.grid.live]
+                track = None
+                if cands:
+                    xa = np.array([tr.position for tr in cands])
+                    Ca = np.array([tr.cov for tr in cands])
+                    d2 = mahalanobis2(xa - ga.position, Ca + ga.cov)
+                    k = int(np.argmin(d2))
+                    if d2[k] <= cfg.gate:
+                        track = cands[k]
+                if track is None:
+                    track = self._new_track(t)
+                    new_ids.append(track.id)
+                if track.grid is not None:
+                    self._grid_tracks.pop(track.grid.grid_id, None)
+                self._grid_tracks[ga.id] = track.id
+            track.grid = comp
+            track.sources.add(source)
+            track.t = max(track.t, t)
+            touched.add(track.id)
+        for gid, tid in list(self._grid_tracks.items()):
+            track = self.tracks[tid]
+            if gid in present or track.grid is None or not track.active:
+                continue
+            p = (stale_p or {}).get(gid)
+            if track.grid.live or (p is not None and p != track.grid.p):
+                track.grid.live = False
+                if p is not None:
+                    track.grid.p = self._clamp(p)
+                track.t = max(track.t, t)
+                touched.add(tid)
+        for tid in touched:
+            self.tracks[tid].refresh()
+        events, merged_ids = self._births_and_merges(t, touched, new_ids)
+        self.changed |= touched | merged_ids
+        return events
+
+    # ------------------------------------------------------------------ merge and status
+
+    @staticmethod
+    def _p(track: Track) -> float:
+        return min(max(track.p, 0.0), 1.0)
+
+    def _merge(self, touched: set[int], t: float) -> tuple[set[int], list[Event]]:
+        """Fuse tracks whose mutual distance passes the merge gate (one fire, one alarm)."""
+        cfg = self.config
+        changed: set[int] = set()
+        events: list[Event] = []
+        if cfg.merge_gate <= 0:
+            return changed, events
+        queue = [tid for tid in sorted(touched) if self.tracks[tid].active]
+        while queue:
+            tid = queue.pop(0)
+            a = self.tracks[tid]
+            if not a.active:
+                continue
+            others = [tr for tr in self.active_tracks() if tr.id != a.id]
+            if a.grid is not None and a.grid.live:
+                others = [tr for tr in others if tr.grid is None or not tr.grid.live]
+            if not others:
+                continue
+            xb = np.array([tr.position for tr in others])
+            Cb = np.array([tr.cov for tr in others])
+            d2 = mahalanobis2(xb - a.position, Cb + a.cov)
+            k = int(np.argmin(d2))
+            if d2[k] > cfg.merge_gate:
+                continue
+            b = others[k]
+            keep, gone = (a, b) if a.id < b.id else (b, a)
+            self._absorb(keep, gone)
+            gone.status = "discarded"
+            gone.merged_into = keep.id
+            gone.t = max(gone.t, t)
+            keep.t = max(keep.t, t)
+            keep.refresh()
+            self.counts["merged"] += 1
+            changed |= {keep.id, gone.id}
+            events.append(Event(t, "discarded", gone.id, gone.position.copy(), self._p(gone)))
+            queue.append(keep.id)  # the merged track may now reach a third one
+        return changed, events
+
+    def _absorb(self, keep: Track, gone: Track) -> None:
+        keep.Y = keep.Y + gone.Y
+        keep.y = keep.y + gone.y
+        keep.n_measures += gone.n_measures
+        keep.sources |= gone.sources
+        if gone.grid is not None and (keep.grid is None or not keep.grid.live):
+            if keep.grid is not None:
+                self._grid_tracks.pop(keep.grid.grid_id, None)
+            keep.grid = gone.grid
+            self._grid_tracks[gone.grid.grid_id] = keep.id
+        for source, looks in gone.looks.items():
+            mine = keep.looks.setdefault(source, [])
+            for look in looks:
+                # The same viewpoint of the same camera is one look, whichever track held it.
+                twin = None
+                if self.config.look_min_angle > 0 and look.direction is not None:
+                    for m in mine:
+                        if (
+                            m.direction is not None
+                            and math.acos(min(1.0, max(-1.0, float(m.direction @ look.direction))))
+                            < self.config.look_min_angle
+                        ):
+                            twin = m
+                            break
+                if twin is None:
+                    mine.append(look)
+                else:
+                    twin.n += look.n
+                    twin.llr_sum += look.llr_sum
+
+    def _statuses(self, ids: set[int], t: float) -> list[Event]:
+        """Confirm / discard (§4.2.3 thresholds + the witness rule) and relocation events."""
+        cfg = self.config
+        events: list[Event] = []
+        for tid in sorted(ids):
+            tr = self.tracks[tid]
+            if not tr.active:
+                continue
+            if tr.p < cfg.discard:
+                tr.status = "discarded"
+                events.append(Event(t, "discarded", tid, tr.position.copy(), self._p(tr)))
+                continue
+            if (
+                tr.status == "tentative"
+                and tr.p > cfg.confirm
+                and tr.witnesses() >= cfg.min_witnesses
+            ):
+                tr.status = "confirmed"
+                events.append(Event(t, "confirmed", tid, tr.position.copy(), self._p(tr)))
+            if tr.reported is None:
+                tr.reported = tr.position.copy()
+            elif np.linalg.norm(tr.position - tr.reported) >= cfg.relocate_distance:
+                tr.reported = tr.position.copy()
+                events.append(Event(t, "relocated", tid, tr.position.copy(), self._p(tr)))
+        return events
+
+    def alarms(self) -> list[Alarm]:
+        """Every track as an :class:`~comets_core.messages.Alarm` (discarded ones included)."""
+        return [tr.to_alarm() for tr in self.tracks.values()]
