@@ -1,0 +1,184 @@
+"""Robust homography: LMedS refined by the Fair M-estimator (paper §3.3.2; Zhang 1995/1996).
+
+``x_j ~ H x_i`` between two images of a plane (or of a rotating camera). The paper estimates H
+with LMedS and refines it with the Fair M-estimator. Two points the paper leaves open are
+settled here (docs/geometry.md):
+
+* A Fair IRLS over *all* matches does not reject outliers (the Fair weight
+  ``1 / (1 + |r| / c)`` never reaches zero, so gross outliers still pull the solution; on the
+  real graffiti pair 1→3 it raised the corner error from 3.2 to 7.9 px). The refinement starts
+  from LMedS's estimate and runs **on LMedS's inliers only** (transfer error below 2 robust σ
+  of the LMedS fit).
+* The iterations run in **Hartley-normalized coordinates** (centroid at the origin, mean
+  distance √2), where the Gauss-Newton normal equations are well conditioned.
+
+The Fair ρ(x) = c²(|x|/c − log(1 + |x|/c)) with ``c = 1.3998`` (95 % efficiency under Gaussian
+noise) of the residual scaled by the robust σ; IRLS weights ``w = 1 / (1 + |r| / (c σ))``, each
+step a weighted Gauss-Newton update of the 8 parameters of H (``h33 = 1``) on the transfer error
+in the second image.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+FAIR_C = 1.3998
+METHODS = ("lmeds+fair", "lmeds", "ransac", "magsac")
+
+
+class HomographyResult(NamedTuple):
+    """``H`` (3×3, maps image-A pixels to image-B pixels, ``H[2, 2] = 1``) and the inlier mask;
+    ``sigma`` is the robust residual scale (px). ``H`` is None when estimation failed."""
+
+    H: np.ndarray | None
+    inliers: np.ndarray
+    sigma: float
+
+
+def _points(p: np.ndarray, name: str) -> np.ndarray:
+    a = np.asarray(p, dtype=np.float64).reshape(-1, 2) if np.size(p) else np.zeros((0, 2))
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: contains NaN or infinity")
+    return a
+
+
+def hartley_normalization(p: np.ndarray) -> np.ndarray:
+    """3×3 similarity taking ``p`` (N, 2) to zero centroid and mean distance √2."""
+    c = p.mean(axis=0)
+    d = np.sqrt(((p - c) ** 2).sum(axis=1)).mean()
+    s = np.sqrt(2.0) / d if d > 0 else 1.0
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def apply_h(H: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Map points ``p`` (N, 2) by the homography ``H``."""
+    q = p @ H[:, :2].T + H[:, 2]
+    return q[:, :2] / q[:, 2:3]
+
+
+def transfer_errors(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Euclidean transfer error ``|H src - dst|`` (px) per match."""
+    return np.linalg.norm(apply_h(H, src) - dst, axis=1)
+
+
+def corner_error(H_est: np.ndarray, H_true: np.ndarray, width: int, height: int) -> float:
+    """Mean distance (px) between the image corners mapped by the estimate and by the truth."""
+    corners = np.array([[0, 0], [width - 1, 0], [width - 1, height - 1], [0, height - 1.0]])
+    return float(
+        np.mean(np.linalg.norm(apply_h(H_est, corners) - apply_h(H_true, corners), axis=1))
+    )
+
+
+def robust_sigma(residuals: np.ndarray, n_params: int = 8) -> float:
+    """Rousseeuw's LMedS scale ``1.4826 (1 + 5 / (n - p)) sqrt(median r²)``."""
+    n = residuals.size
+    return float(1.4826 * (1.0 + 5.0 / max(n - n_params, 1)) * np.sqrt(np.median(residuals**2)))
+
+
+def fair_refine(
+    H0: np.ndarray,
+    src: np.ndarray,
+    dst: np.ndarray,
+    sigma: float,
+    *,
+    c: float = FAIR_C,
+    iterations: int = 15,
+) -> np.ndarray:
+    """Fair M-estimator IRLS of H from ``H0`` on the given matches, in normalized coordinates.
+
+    Minimizes ``Σ ρ_Fair(|H src_i - dst_i| / σ)``: each iteration recomputes the weights
+    ``1 / (1 + |r_i| / (c σ))`` and takes one weighted Gauss-Newton step on ``h`` (8 unknowns).
+    """
+    T1, T2 = hartley_normalization(src), hartley_normalization(dst)
+    s2 = T2[0, 0]
+    a = src @ T1[:2, :2].T + T1[:2, 2]
+    b = dst @ T2[:2, :2].T + T2[:2, 2]
+    Hn = T2 @ H0 @ np.linalg.inv(T1)
+    Hn = Hn / Hn[2, 2]
+    h = Hn.ravel()[:8].copy()
+    x, y = a[:, 0], a[:, 1]
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    sig_n = max(sigma, 1e-6) * s2
+    prev = np.inf
+    for _ in range(iterations):
+        w_den = h[6] * x + h[7] * y + 1.0
+        u = (h[0] * x + h[1] * y + h[2]) / w_den
+        v = (h[3] * x + h[4] * y + h[5]) / w_den
+        ru, rv = u - b[:, 0], v - b[:, 1]
+        r = np.hypot(ru, rv)
+        wt = 1.0 / (1.0 + r / (c * sig_n))
+        # Jacobians of (u, v) with respect to h1..h8 (rows: matches)
+        Ju = np.column_stack([x, y, one, zero, zero, zero, -u * x, -u * y]) / w_den[:, None]
+        Jv = np.column_stack([zero, zero, zero, x, y, one, -v * x, -v * y]) / w_den[:, None]
+        A = (Ju * wt[:, None]).T @ Ju + (Jv * wt[:, None]).T @ Jv
+        g = (Ju * wt[:, None]).T @ ru + (Jv * wt[:, None]).T @ rv
+        try:
+            step = np.linalg.solve(A + 1e-12 * np.trace(A) * np.eye(8), g)
+        except np.linalg.LinAlgError:
+            break
+        h -= step
+        cost = float(np.sum(wt * r * r))
+        if np.max(np.abs(step)) < 1e-12 or abs(prev - cost) <= 1e-12 * max(cost, 1e-300):
+            break
+        prev = cost
+    Hn = np.append(h, 1.0).reshape(3, 3)
+    H = np.linalg.inv(T2) @ Hn @ T1
+    return H / H[2, 2]
+
+
+def find_homography(
+    src: np.ndarray,
+    dst: np.ndarray,
+    method: str = "lmeds+fair",
+    *,
+    threshold: float = 3.0,
+    inlier_sigmas: float = 2.0,
+    fair_c: float = FAIR_C,
+    seed: int = 0,
+) -> HomographyResult:
+    """Robust homography from matches ``src`` → ``dst`` (N, 2 each, pixels).
+
+    Parameters
+    ----------
+    method : ``"lmeds+fair"`` (the paper's §3.3.2 estimator, module docstring), ``"lmeds"``
+        (``cv2.findHomography(..., cv2.LMEDS)`` alone), ``"ransac"`` or ``"magsac"``
+        (``cv2.USAC_MAGSAC``) with reprojection ``threshold`` px, for comparison.
+    inlier_sigmas : matches whose transfer error is below this many robust σ are inliers.
+    seed : OpenCV's RNG seed (LMedS and RANSAC sample at random).
+
+    Returns
+    -------
+    HomographyResult; ``H`` is None (no inlier) with fewer than 4 matches or a degenerate set.
+    """
+    a, b = _points(src, "src"), _points(dst, "dst")
+    if a.shape != b.shape:
+        raise ValueError(f"src/dst: {a.shape[0]} and {b.shape[0]} points differ")
+    if method not in METHODS:
+        raise ValueError(f"method: {method!r} not one of {', '.join(METHODS)}")
+    n = a.shape[0]
+    none = HomographyResult(None, np.zeros(n, dtype=bool), float("nan"))
+    if n < 4:
+        return none
+    cv2.setRNGSeed(seed)
+    flag = {"lmeds+fair": cv2.LMEDS, "lmeds": cv2.LMEDS, "ransac": cv2.RANSAC}.get(
+        method, cv2.USAC_MAGSAC
+    )
+    H, mask = cv2.findHomography(a, b, flag, threshold)
+    if H is None or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+        return none
+    H = H / H[2, 2]
+    r = transfer_errors(H, a, b)
+    sigma = robust_sigma(r)
+    if method != "lmeds+fair":
+        inl = mask.ravel().astype(bool) if mask is not None else r < threshold
+        return HomographyResult(H, inl, sigma)
+    inl = r <= inlier_sigmas * max(sigma, 1e-6)
+    if inl.sum() >= 4:
+        H = fair_refine(H, a[inl], b[inl], sigma, c=fair_c)
+        r = transfer_errors(H, a, b)
+        sigma = robust_sigma(r[inl])
+        inl = r <= inlier_sigmas * max(robust_sigma(r), 1e-6)
+    return HomographyResult(H, inl, sigma)
