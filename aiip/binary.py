@@ -1,0 +1,119 @@
+"""Binary correction of segmented fire masks (paper §3.1, after Haralick & Shapiro 1992)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from aiip._checks import check_mask
+
+__all__ = ["Correction", "binary_correction", "confirm_regions", "remove_small"]
+
+_CROSS = np.ones((3, 3), np.uint8)
+
+
+@dataclass(frozen=True)
+class Correction:
+    """Parameters of :func:`binary_correction`.
+
+    Attributes
+    ----------
+    min_neighbors : int
+        A fire pixel with fewer fire pixels among its 8 neighbours is isolated noise and removed.
+    fill_neighbors : int
+        A background pixel with at least this many fire neighbours is a hole and filled.
+    closing : int
+        Side of the square structuring element of a final closing (0 or 1 disables it): joins the
+        fragments of one flame split by dark smoke or JPEG blocking.
+    """
+
+    min_neighbors: int = 2
+    fill_neighbors: int = 5
+    closing: int = 3
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.min_neighbors <= 8 or not 1 <= self.fill_neighbors <= 9:
+            raise ValueError("Correction: min_neighbors must be 0..8 and fill_neighbors 1..9")
+        if self.closing < 0:
+            raise ValueError(f"Correction.closing: expected >= 0, got {self.closing}")
+
+
+def binary_correction(mask: np.ndarray, params: Correction | None = None) -> np.ndarray:
+    """Remove isolated fire pixels and fill isolated background pixels (paper §3.1).
+
+    Neighbour counts come from one 3x3 box filter, so the correction costs a few whole-frame
+    passes regardless of the number of regions.
+
+    Parameters
+    ----------
+    mask : HxW bool (or numeric, non-zero = fire)
+        Raw segmentation.
+    params : Correction, optional
+        Thresholds; the defaults suit 320x240 mission frames.
+
+    Returns
+    -------
+    numpy.ndarray
+        Corrected bool mask of the same shape.
+
+    Examples
+    --------
+    >>> m = np.zeros((5, 5), bool); m[2, 2] = True
+    >>> binary_correction(m).any()
+    False
+    """
+    p = params or Correction()
+    m = np.ascontiguousarray(check_mask(mask)).view(np.uint8)
+    # 3x3 sum including the centre pixel; border pixels see a zero outside.
+    counts = cv2.boxFilter(m, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    keep = cv2.compare(counts, p.min_neighbors + 1, cv2.CMP_GE)
+    fill = cv2.compare(counts, p.fill_neighbors, cv2.CMP_GE)
+    out = cv2.bitwise_or(cv2.bitwise_and(keep, m * np.uint8(255)), fill)
+    if p.closing > 1:
+        kernel = np.ones((p.closing, p.closing), np.uint8)
+        out = cv2.morphologyEx(
+            out, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0
+        )
+    return out > 0
+
+
+def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
+    """Drop connected regions (8-adjacency) of fewer than ``min_area`` pixels (paper §3.1).
+
+    After :func:`binary_correction` this is the last step before blobs become fire alarms: a
+    region of a couple of pixels is below what a mission camera resolves as a fire.
+    """
+    if min_area < 1:
+        raise ValueError(f"min_area: expected >= 1, got {min_area}")
+    m = np.ascontiguousarray(check_mask(mask)).view(np.uint8)
+    if min_area == 1:
+        return m.view(bool).copy()
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_area
+    keep[0] = False
+    return keep[labels]
+
+
+def confirm_regions(
+    mask: np.ndarray, core: np.ndarray | None, *, min_area: int = 1, core_min: int = 1
+) -> np.ndarray:
+    """Keep the regions of ``mask`` with ``min_area`` pixels of which ``core_min`` are ``core``.
+
+    Hysteresis at region level: a fire region is grown from permissive colours / levels but
+    confirmed only by strong evidence inside it (a flame's yellow-white core, a saturated IR
+    core) that red paint or a warm roof rarely shows. ``core=None`` only applies ``min_area``.
+    """
+    m = np.ascontiguousarray(check_mask(mask)).view(np.uint8)
+    if min_area < 1 or core_min < 0:
+        raise ValueError("min_area must be >= 1 and core_min >= 0")
+    n, labels = cv2.connectedComponents(m, connectivity=8)
+    if n <= 1:
+        return np.zeros(m.shape, bool)
+    keep = np.bincount(labels.ravel(), minlength=n) >= min_area
+    if core is not None and core_min > 0:
+        c = check_mask(core, m.shape, "core")
+        keep &= np.bincount(labels[c], minlength=n) >= core_min
+    keep[0] = False
+    return keep[labels]

@@ -1,0 +1,90 @@
+"""The fire detector an AIIP node runs per frame: segment, correct, blobs, P_D / P_F (§3.1).
+
+:class:`FireDetector` wraps a trained model (visual look-up table or infrared ANFIS threshold)
+with its binary correction and minimum blob size, all stored in the model file, and answers the
+characterized (P_D, P_F) at a frame's JPEG quality from the table stored with the model.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from aiip._model_io import open_model
+from aiip.binary import binary_correction, confirm_regions
+from aiip.blobs import Blob, extract_blobs
+from aiip.ir_threshold import IRThresholdModel
+from aiip.visual_lut import VisualLUT
+
+__all__ = ["DEFAULT_MODELS", "FireDetector", "default_model_path", "load_model"]
+
+#: Shipped models (trained on simulated frames by ``scripts`` documented in docs/segmentation.md).
+DEFAULT_MODELS = {"visual": "visual_lut.npz", "ir": "ir_anfis.npz"}
+
+Model = VisualLUT | IRThresholdModel
+
+
+def default_model_path(sensor: str) -> Path:
+    """Path of the model shipped with the package for ``sensor`` ("visual" or "ir")."""
+    if sensor not in DEFAULT_MODELS:
+        raise ValueError(f"sensor: expected 'visual' or 'ir', got {sensor!r}")
+    return Path(str(resources.files("aiip") / "models" / DEFAULT_MODELS[sensor]))
+
+
+def load_model(path_or_sensor: str | os.PathLike) -> Model:
+    """Load a model file, or the shipped default when given "visual" or "ir"."""
+    if isinstance(path_or_sensor, str) and path_or_sensor in DEFAULT_MODELS:
+        path = default_model_path(path_or_sensor)
+    else:
+        path = Path(path_or_sensor)
+    kind = str(open_model(path, None).get("kind", "?"))
+    if kind == "visual_lut":
+        return VisualLUT.load(path)
+    if kind == "ir_anfis":
+        return IRThresholdModel.load(path)
+    raise ValueError(f"model file {str(path)!r}: unknown model kind {kind!r}")
+
+
+@dataclass
+class FireDetector:
+    """Per-frame fire detection with a trained model (paper §3.1.1-3.1.3).
+
+    Examples
+    --------
+    >>> det = FireDetector.load("visual")                      # doctest: +SKIP
+    >>> blobs = det.detect(rgb_frame)                          # doctest: +SKIP
+    >>> pd, pf = det.probabilities(quality=60)                 # doctest: +SKIP
+    """
+
+    model: Model
+
+    @classmethod
+    def load(cls, path_or_sensor: str | os.PathLike) -> FireDetector:
+        return cls(load_model(path_or_sensor))
+
+    @property
+    def sensor(self) -> str:
+        return self.model.sensor
+
+    def mask(self, img: np.ndarray) -> np.ndarray:
+        """Final fire mask: segmentation, binary correction, region confirmation (area, core)."""
+        raw, core = self.model.segment_core(img)
+        m = self.model
+        return confirm_regions(
+            binary_correction(raw, m.correction), core, min_area=m.min_area, core_min=m.core_min
+        )
+
+    def detect(self, img: np.ndarray) -> list[Blob]:
+        """Fire blobs (centroid, pixel covariance C_o, area) of one frame, largest first."""
+        return extract_blobs(self.mask(img))
+
+    def probabilities(self, quality: float | None) -> tuple[float, float]:
+        """Characterized (P_D, P_F) of this detector at JPEG ``quality`` (§3.1.3)."""
+        table = self.model.characterization
+        if table is None:
+            raise ValueError("model has no characterization table: run `comets characterize` on it")
+        return table.lookup(quality)

@@ -1,0 +1,395 @@
+"""Visual fire segmentation by a trained RGB look-up table (paper §3.1.1).
+
+Training (after Kjeldsen & Kender 1996, Phillips et al. 2002, as in the paper): an RGB histogram
+gets a Gaussian kernel added at the colour of every pixel marked fire and one subtracted at the
+colour of every pixel marked background; thresholding it gives a Boolean table over RGB, and
+segmentation is one table lookup per pixel.
+
+Choices the paper leaves open (see docs/segmentation.md):
+
+* **Bins.** RGB is quantized to ``levels`` = 32 per channel (bins of 8 levels, 32 768 cells):
+  the table fits in the L1/L2 cache, so the lookup runs at memory speed, and JPEG / sensor noise
+  (several levels) is smaller than a bin anyway. Adding a Gaussian at every pixel equals a
+  histogram of counts smoothed by a Gaussian (linearity), which is how it is computed: one
+  ``bincount`` per class plus one separable filter, seconds for millions of pixels.
+* **Class imbalance.** Background outnumbers fire by orders of magnitude, so the literal
+  add/subtract marks everything background. Each class's histogram is normalized to unit mass
+  (``weight`` scales the background one) before subtracting; the score is then
+  ``p(c | fire) - weight * p(c | background)`` per colour cell.
+* **Weight and threshold.** Chosen together on a validation split of images (never the training
+  images): the pair with the best validation P_D among those with validation P_F under a target
+  (the detector's purpose is alarms, §3.1.3), read off each weight's pixel precision/recall
+  curve; the chosen weight's curve is kept in the model. Only positive thresholds are
+  considered, so colours never seen in training stay background.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+from scipy.ndimage import gaussian_filter
+
+from aiip import _model_io
+from aiip._checks import check_mask, check_rgb
+from aiip.binary import Correction, binary_correction, confirm_regions
+from aiip.characterization_table import CharacterizationTable
+from aiip.confirmation import choose_core_level
+
+__all__ = ["PRCurve", "VisualLUT", "pr_curve", "rgb_histograms", "train_visual_lut"]
+
+KIND = "visual_lut"
+_LEVELS = (16, 32)
+
+
+@dataclass(frozen=True)
+class PRCurve:
+    """Pixel precision and recall of a score threshold sweep (descending thresholds)."""
+
+    thresholds: np.ndarray
+    precision: np.ndarray
+    recall: np.ndarray
+
+    def f_beta(self, beta: float = 1.0) -> np.ndarray:
+        p, r = self.precision, self.recall
+        b2 = beta * beta
+        return np.where(p + r > 0, (1 + b2) * p * r / np.maximum(b2 * p + r, 1e-300), 0.0)
+
+
+def pr_curve(scores: np.ndarray, labels: np.ndarray, max_points: int = 256) -> PRCurve:
+    """Precision/recall of ``scores > t`` against bool ``labels`` for t over the score values.
+
+    Only positive thresholds are swept (see module notes). At most ``max_points`` thresholds,
+    taken at score quantiles, are returned.
+    """
+    s = np.asarray(scores, np.float64).ravel()
+    y = np.asarray(labels, bool).ravel()
+    pos = s > 0
+    s, y = s[pos], y[pos]
+    n_fire = max(int(np.asarray(labels, bool).sum()), 1)
+    if s.size == 0:
+        return PRCurve(np.array([np.inf]), np.array([1.0]), np.array([0.0]))
+    cand = np.unique(np.quantile(s, np.linspace(0.0, 1.0, max_points), method="lower"))
+    # "score > t" with t just below each candidate so that the candidate value itself is in.
+    t = np.nextafter(cand, -np.inf)[::-1]
+    order = np.sort(s)
+    order_fire = np.sort(s[y])
+    n_above = s.size - np.searchsorted(order, t, side="right")
+    tp = order_fire.size - np.searchsorted(order_fire, t, side="right")
+    precision = np.where(n_above > 0, tp / np.maximum(n_above, 1), 1.0)
+    return PRCurve(t, precision, tp / n_fire)
+
+
+def _index_tables(levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    shift = 8 - int(np.log2(levels))
+    bits = int(np.log2(levels))
+    q = (np.arange(256) >> shift).astype(np.uint16)
+    return q << (2 * bits), q << bits, q
+
+
+def _color_index(img: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    r, g, b = cv2.split(img)
+    # Three cv2.LUT calls and two adds beat numpy shifts: uint16 throughout, no temporaries.
+    return cv2.add(cv2.add(cv2.LUT(r, tables[0]), cv2.LUT(g, tables[1])), cv2.LUT(b, tables[2]))
+
+
+def rgb_histograms(
+    images: Sequence[np.ndarray], masks: Sequence[np.ndarray], levels: int = 32
+) -> tuple[np.ndarray, np.ndarray]:
+    """Colour-cell counts of fire and background pixels over image/mask pairs (levels³ each)."""
+    if levels not in _LEVELS:
+        raise ValueError(f"levels: expected one of {_LEVELS}, got {levels}")
+    if len(images) != len(masks) or len(images) == 0:
+        raise ValueError(
+            f"images/masks: expected equal non-zero counts, got {len(images)}/{len(masks)}"
+        )
+    tables = _index_tables(levels)
+    cells = levels**3
+    fire = np.zeros(cells, np.float64)
+    bg = np.zeros(cells, np.float64)
+    for k, (img, mask) in enumerate(zip(images, masks, strict=True)):
+        img = check_rgb(img, f"images[{k}]")
+        m = check_mask(mask, img.shape, f"masks[{k}]")
+        idx = _color_index(img, tables)
+        fire += np.bincount(idx[m], minlength=cells)
+        bg += np.bincount(idx[~m], minlength=cells)
+    return fire, bg
+
+
+@dataclass
+class VisualLUT:
+    """A trained RGB fire look-up table (paper §3.1.1) and its detection settings.
+
+    Attributes
+    ----------
+    score : (levels, levels, levels) float32
+        Smoothed, class-normalized fire-minus-background histogram over (R, G, B) cells.
+    threshold : float
+        A colour is fire where ``score > threshold``.
+    levels, sigma, weight : training parameters (cells per channel, kernel sigma in RGB levels,
+        background weight after normalization).
+    pr : PRCurve or None
+        Validation precision/recall curve the threshold was chosen from.
+    core_table, core_min : (levels, levels, levels) bool or None, int
+        Region confirmation: a region becomes a fire alarm only with ``core_min`` pixels whose
+        colour is in the strict ``core_table`` (flame-core colours; ``core_min=0`` disables it).
+    correction, min_area : binary correction and smallest blob (pixels) used by the detector.
+    characterization : CharacterizationTable or None
+        P_D / P_F against JPEG quality measured for this model (``comets characterize``).
+    meta : dict
+        How the model was made (command, seed, set sizes).
+    """
+
+    score: np.ndarray
+    threshold: float
+    levels: int = 32
+    sigma: float = 8.0
+    weight: float = 1.0
+    pr: PRCurve | None = None
+    core_table: np.ndarray | None = None
+    core_min: int = 0
+    correction: Correction = field(default_factory=Correction)
+    min_area: int = 4
+    characterization: CharacterizationTable | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.levels not in _LEVELS:
+            raise ValueError(f"VisualLUT.levels: expected one of {_LEVELS}, got {self.levels}")
+        s = np.asarray(self.score, np.float32)
+        if s.shape != (self.levels,) * 3:
+            raise ValueError(f"VisualLUT.score: expected shape {(self.levels,) * 3}, got {s.shape}")
+        self.score = s
+        self._tables = _index_tables(self.levels)
+        self._table = (s.ravel() > self.threshold).astype(np.uint8)
+        if self.core_table is None:
+            self._core = np.zeros(s.size, np.uint8)
+        else:
+            core = np.asarray(self.core_table, bool)
+            if core.shape != s.shape:
+                raise ValueError(
+                    f"VisualLUT.core_table: expected shape {s.shape}, got {core.shape}"
+                )
+            self._core = core.ravel().astype(np.uint8)
+
+    @property
+    def sensor(self) -> str:
+        return "visual"
+
+    @property
+    def table(self) -> np.ndarray:
+        """The Boolean look-up table (levels³ over R, G, B)."""
+        return self._table.view(bool).reshape((self.levels,) * 3)
+
+    def with_threshold(self, threshold: float) -> VisualLUT:
+        """The same table thresholded at ``threshold``."""
+        return replace(self, threshold=float(threshold))
+
+    def scores(self, img: np.ndarray) -> np.ndarray:
+        """Per-pixel table score (float32 HxW) of an RGB uint8 image."""
+        return self.score.ravel()[_color_index(check_rgb(img), self._tables)]
+
+    def segment(self, img: np.ndarray) -> np.ndarray:
+        """Raw fire mask (bool HxW) of an RGB uint8 image: one table lookup per pixel (§3.1.1)."""
+        return np.take(self._table, _color_index(check_rgb(img), self._tables)).view(bool)
+
+    def segment_core(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Raw fire mask and the confirmation (core) mask of one frame, from one index pass."""
+        idx = _color_index(check_rgb(img), self._tables)
+        raw = np.take(self._table, idx).view(bool)
+        return raw, (np.take(self._core, idx).view(bool) if self.core_min > 0 else None)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the model as ``.npz`` (score table, threshold, parameters, PR curve, P_D/P_F)."""
+        arrays = _model_io.common_arrays(
+            KIND, self.correction, self.min_area, self.characterization, self.meta
+        )
+        arrays.update(
+            score=self.score,
+            threshold=np.array(self.threshold),
+            levels=np.array(self.levels),
+            sigma=np.array(self.sigma),
+            weight=np.array(self.weight),
+            core_min=np.array(self.core_min),
+        )
+        if self.core_table is not None:
+            arrays["core_table"] = np.asarray(self.core_table, bool)
+        if self.pr is not None:
+            arrays.update(
+                pr_thresholds=self.pr.thresholds,
+                pr_precision=self.pr.precision,
+                pr_recall=self.pr.recall,
+            )
+        _model_io.save_npz(path, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> VisualLUT:
+        """Read a model written by :meth:`save` (clear error for a wrong or corrupt file)."""
+        a = _model_io.open_model(path, KIND)
+        pr = None
+        if "pr_thresholds" in a:
+            pr = PRCurve(a["pr_thresholds"], a["pr_precision"], a["pr_recall"])
+        return cls(
+            score=a["score"],
+            threshold=float(a["threshold"]),
+            levels=int(a["levels"]),
+            sigma=float(a["sigma"]),
+            weight=float(a["weight"]),
+            pr=pr,
+            core_table=a.get("core_table"),
+            core_min=int(a["core_min"]),
+            **_model_io.common_fields(a),
+        )
+
+
+def _score_table(
+    fire: np.ndarray, bg: np.ndarray, levels: int, sigma: float, weight: float
+) -> np.ndarray:
+    if fire.sum() == 0:
+        raise ValueError("training set has no fire pixels: cannot train a fire look-up table")
+    if bg.sum() == 0:
+        raise ValueError("training set has no background pixels")
+    shape = (levels,) * 3
+    s = sigma / (256 / levels)  # kernel sigma in cells
+    pf = gaussian_filter((fire / fire.sum()).reshape(shape), s, mode="constant", truncate=3.0)
+    pb = gaussian_filter((bg / bg.sum()).reshape(shape), s, mode="constant", truncate=3.0)
+    return (pf - weight * pb).astype(np.float32)
+
+
+def train_visual_lut(
+    images: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    *,
+    levels: int = 32,
+    sigma: float = 8.0,
+    weights: Sequence[float] = (1.0, 10.0, 100.0, 1000.0, 10000.0),
+    val_fraction: float = 0.3,
+    beta: float = 1.0,
+    core_min: int = 3,
+    pf_target: float = 0.01,
+    seed: int = 0,
+    correction: Correction | None = None,
+    min_area: int = 4,
+    meta: dict | None = None,
+) -> VisualLUT:
+    """Train the RGB look-up table of paper §3.1.1 from image/mask pairs.
+
+    Two tables come from the same fire/background histograms: the segmentation table (the
+    paper's; its weight and threshold give the best pixel F-beta on the validation images, so
+    blobs have the right extent for C_o) and a stricter confirmation table (its weight and level
+    give the best validation P_D with validation P_F <= ``pf_target``, fire objects and images as
+    in §3.1.3): a segmented region is an alarm only with ``core_min`` confirmation pixels.
+
+    Parameters
+    ----------
+    images, masks : sequences of RGB uint8 HxWx3 and HxW bool (non-zero = fire)
+        Training pairs, ideally compressed as the channel compresses them (paper §6).
+    levels : 16 or 32
+        Cells per colour channel.
+    sigma : float
+        Standard deviation of the added/subtracted Gaussian kernel, in RGB levels.
+    weights : sequence of float
+        Candidate weights of the (unit-mass) background histogram against the (unit-mass) fire one.
+    val_fraction : float
+        Share of the images held out for the choices above (0 < f < 1).
+    beta : float
+        F-beta of the segmentation threshold (beta < 1 favours precision).
+    core_min, pf_target : int, float
+        Region confirmation; ``core_min=0`` disables it.
+    seed : int
+        Seed of the train/validation split.
+    """
+    n = len(images)
+    if n < 2:
+        raise ValueError(f"images: need at least 2 pairs (train + validation), got {n}")
+    if len(masks) != n:
+        raise ValueError(f"images/masks: counts differ, {n} vs {len(masks)}")
+    if not 0 < val_fraction < 1:
+        raise ValueError(f"val_fraction: expected 0 < f < 1, got {val_fraction}")
+    weights = [float(w) for w in np.atleast_1d(weights)]
+    if sigma <= 0 or beta <= 0 or not weights or min(weights) <= 0:
+        raise ValueError("sigma, beta and weights must be positive")
+    correction = correction or Correction()
+    order = np.random.default_rng(seed).permutation(n)
+    n_val = min(n - 1, max(1, int(round(val_fraction * n))))
+    val, train = order[:n_val], order[n_val:]
+    fire, bg = rgb_histograms([images[i] for i in train], [masks[i] for i in train], levels)
+    truths = [check_mask(masks[i], images[i].shape) for i in val]
+    vy = np.concatenate([t.ravel() for t in truths])
+    tables = _index_tables(levels)
+    val_idx = [_color_index(check_rgb(images[i]), tables) for i in val]
+    scores = {w: _score_table(fire, bg, levels, sigma, w) for w in weights}
+
+    seg = None
+    for w, score in scores.items():
+        curve = pr_curve(np.concatenate([score.ravel()[i].ravel() for i in val_idx]), vy)
+        j = int(np.argmax(curve.f_beta(beta)))
+        if seg is None or curve.f_beta(beta)[j] > seg[3]:
+            seg = (w, curve, j, float(curve.f_beta(beta)[j]))
+    w_seg, curve, j, _ = seg  # type: ignore[misc]
+    info = dict(meta or {})
+    info.update(
+        train_images=int(train.size),
+        val_images=int(val.size),
+        train_fire_pixels=int(fire.sum()),
+        train_background_pixels=int(bg.sum()),
+        seed=seed,
+        beta=beta,
+        weight=w_seg,
+        val_precision=float(curve.precision[j]),
+        val_recall=float(curve.recall[j]),
+    )
+    model = VisualLUT(
+        scores[w_seg],
+        threshold=float(curve.thresholds[j]),
+        levels=levels,
+        sigma=sigma,
+        weight=w_seg,
+        pr=curve,
+        correction=correction,
+        min_area=min_area,
+    )
+    if core_min > 0:
+        finals = [
+            confirm_regions(
+                binary_correction(np.take(model._table, idx).view(bool), correction),
+                None,
+                min_area=min_area,
+            )
+            for idx in val_idx
+        ]
+        conf = None
+        for w, score in scores.items():
+            evid = [score.ravel()[idx] for idx in val_idx]
+            # positive levels only: colours never seen in training (score 0) never confirm
+            pos = np.concatenate([e[f] for e, f in zip(evid, finals, strict=True)])
+            pos = pos[pos > 0]
+            if pos.size == 0:
+                continue
+            cand = np.unique(np.quantile(pos, np.linspace(0, 1, 200)))
+            level, roc = choose_core_level(
+                finals, evid, truths, core_min=core_min, pf_target=pf_target, candidates=cand
+            )
+            k = int(np.argmin(np.abs(roc["level"] - level)))
+            pd, pf = float(roc["pd"][k]), float(roc["pf"][k])
+            key = (pf <= pf_target, pd, -pf)
+            if conf is None or key > conf[0]:
+                conf = (key, w, level, pd, pf)
+        if conf is None:
+            raise ValueError("validation images have no segmented region: cannot set confirmation")
+        _, w_conf, level, pd, pf = conf
+        # "score > level" must include the chosen level itself
+        core = (scores[w_conf].ravel() > np.nextafter(level, -np.inf)).reshape((levels,) * 3)
+        model = replace(model, core_table=core, core_min=core_min)
+        info.update(
+            core_weight=w_conf,
+            core_level=level,
+            val_object_pd=pd,
+            val_object_pf=pf,
+            pf_target=pf_target,
+        )
+    model.meta = info
+    return model
