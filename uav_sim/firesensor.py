@@ -37,7 +37,7 @@ class FireSensorModel:
     mount_yaw: float = 0.0  # axis azimuth in the body frame (0 = forward)
     mount_pitch: float = math.radians(-50.0)  # axis elevation in the body frame (< 0 down)
     max_range: float = 80.0
-    h_aperture: float = math.radians(40.0)
+    h_aperture: float = math.radians(60.0)
     v_aperture: float = math.radians(30.0)
     threshold: float = 1.0
     noise_std: float = 0.12

@@ -37,7 +37,7 @@ import numpy as np
 from comets_core.messages import CameraInfo
 from uav_sim.appearance import COVER_SKY, SceneLayers, render_ir, render_visual
 from uav_sim.scenario import Fire
-from uav_sim.terrain import TerrainRasters
+from uav_sim.terrain import TerrainRasters, remap_points
 
 
 @dataclass(frozen=True)
@@ -106,28 +106,11 @@ class TerrainCaster:
 
     def height(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Bilinear height (NaN outside the raster)."""
-        shape = np.shape(e)
-        x = ((np.ravel(e) - self.e0) / self.res).astype(np.float32)
-        y = ((np.ravel(n) - self.n0) / self.res).astype(np.float32)
-        size = x.size
-        # cv2.remap wants maps narrower than 32767: fold long vectors into rows of 1024.
-        width = min(size, 1024)
-        rows = -(-size // width)
-        pad = rows * width - size
-        if pad:
-            x = np.concatenate([x, np.zeros(pad, np.float32)])
-            y = np.concatenate([y, np.zeros(pad, np.float32)])
-        out = cv2.remap(
-            self.h_img,
-            x.reshape(rows, width),
-            y.reshape(rows, width),
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=np.nan,
-        ).ravel()[:size]
-        inside = (x[:size] >= 0) & (x[:size] <= self.cols - 1)
-        inside &= (y[:size] >= 0) & (y[:size] <= self.rows - 1)
-        return np.where(inside, out, np.nan).reshape(shape)
+        x = (np.asarray(e, np.float64) - self.e0) / self.res
+        y = (np.asarray(n, np.float64) - self.n0) / self.res
+        out = remap_points(self.h_img, x, y, cv2.INTER_LINEAR, cv2.BORDER_CONSTANT, np.nan)
+        inside = (x >= 0) & (x <= self.cols - 1) & (y >= 0) & (y <= self.rows - 1)
+        return np.where(inside, out.reshape(np.shape(x)), np.nan)
 
     def _box(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ray interval inside the raster's footprint and height range."""

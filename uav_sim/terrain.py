@@ -50,12 +50,38 @@ class Raster:
     def sample(self, e: np.ndarray, n: np.ndarray, *, nearest: bool = False) -> np.ndarray:
         """Bilinear (or nearest) values at points; outside the raster: edge value."""
         x, y = self.pixel(np.asarray(e, np.float64), np.asarray(n, np.float64))
-        shape = np.shape(x)
-        mx = np.ascontiguousarray(np.reshape(x, (1, -1)), dtype=np.float32)
-        my = np.ascontiguousarray(np.reshape(y, (1, -1)), dtype=np.float32)
         interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
-        out = cv2.remap(self.data, mx, my, interp, borderMode=cv2.BORDER_REPLICATE)
-        return out.reshape(shape + self.data.shape[2:])
+        out = remap_points(self.data, x, y, interp, cv2.BORDER_REPLICATE)
+        return out.reshape(np.shape(x) + self.data.shape[2:])
+
+
+def remap_points(
+    img: np.ndarray, x: np.ndarray, y: np.ndarray, interp: int, border: int, value: float = 0.0
+) -> np.ndarray:
+    """``cv2.remap`` at scattered points (any shape), flattened to ``(size,) + channels``.
+
+    cv2.remap wants maps narrower than 32767 columns, so long vectors are folded into rows.
+    """
+    xf = np.ravel(x).astype(np.float32)
+    yf = np.ravel(y).astype(np.float32)
+    size = xf.size
+    if size == 0:
+        return np.zeros((0,) + img.shape[2:], img.dtype)
+    width = min(size, 1024)
+    rows = -(-size // width)
+    pad = rows * width - size
+    if pad:
+        xf = np.concatenate([xf, np.zeros(pad, np.float32)])
+        yf = np.concatenate([yf, np.zeros(pad, np.float32)])
+    out = cv2.remap(
+        img,
+        xf.reshape(rows, width),
+        yf.reshape(rows, width),
+        interp,
+        borderMode=border,
+        borderValue=value,
+    )
+    return out.reshape((rows * width,) + img.shape[2:])[:size]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,372 @@
+"""The control centre: DACLE's replanning events become vehicle tasks (paper §5, pure logic).
+
+The mission has three stages (paper §5.1):
+
+- **search**: the searcher (Marvin, the fire-sensor carrier) flies a lawnmower path over the
+  area at the search altitude;
+- **confirmation** (on a ``detected`` event): the searcher holds at a safe distance from the
+  alarm, looking at it, while the confirmer (Heliv, infrared camera) flies to a viewpoint and
+  points its cameras at it; further alarms queue up. A ``discarded`` event drops the alarm;
+  with none left, the search resumes where it stopped;
+- **observation** (on a ``confirmed`` event): two camera vehicles hover about 120° apart around
+  the fire, pointing at it (synchronized stabilized images), and the airship (Karma) flies an
+  overview pattern for the mosaic.
+
+Roles go to vehicles by capability, so a vehicle that leaves (liveliness) is replanned around:
+another vehicle takes its role (e.g. Heliv searches with its infrared camera if Marvin is gone)
+and the stage's tasks are reissued. Every method returns the list of
+:class:`~comets_core.messages.Task` to send; nothing here does I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from comets_core.messages import Event, Pose, Task
+from uav_sim.scenario import Area
+
+CAPABILITIES = {
+    "marvin": ("firesensor", "photo"),
+    "heliv": ("ir", "visual"),
+    "karma": ("stereo", "overview"),
+}
+SEARCH_PREFERENCE = ("firesensor", "ir", "visual", "photo")
+CONFIRM_PREFERENCE = ("ir", "visual", "photo")
+OBSERVE_PREFERENCE = ("ir", "visual", "photo")
+
+
+def lawnmower(
+    area: Area,
+    spacing: float,
+    altitude: float,
+    ground_height: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    *,
+    start: np.ndarray | None = None,
+    step: float = 50.0,
+) -> np.ndarray:
+    """Boustrophedon search path over ``area`` at ``altitude`` m above the terrain, (N, 3).
+
+    Legs run north-south, ``spacing`` m apart, inset by half a spacing from the edges; points
+    every ``step`` m along the legs let the vehicle follow the terrain. The sweep starts from
+    the west or east side, whichever is nearer ``start``.
+    """
+    if spacing <= 0 or altitude <= 0:
+        raise ValueError("spacing and altitude must be positive")
+    e0, e1 = area.e_min + spacing / 2, area.e_max - spacing / 2
+    n0, n1 = area.n_min + spacing / 2, area.n_max - spacing / 2
+    n_legs = max(1, int(math.floor((e1 - e0) / spacing)) + 1)
+    es = e0 + spacing * np.arange(n_legs)
+    if start is not None and abs(start[0] - e1) < abs(start[0] - e0):
+        es = es[::-1]
+    south_first = start is None or abs(start[1] - n0) <= abs(start[1] - n1)
+    n_pts = max(2, int(math.ceil((n1 - n0) / step)) + 1)
+    leg = np.linspace(n0, n1, n_pts)
+    pts = []
+    for i, e in enumerate(es):
+        ns = leg if (i % 2 == 0) == south_first else leg[::-1]
+        pts.append(np.column_stack([np.full(ns.size, e), ns]))
+    xy = np.concatenate(pts)
+    z = np.asarray(ground_height(xy[:, 0], xy[:, 1]), np.float64) + altitude
+    return np.column_stack([xy, z])
+
+
+@dataclass
+class AlarmInfo:
+    id: int
+    position: np.ndarray
+    status: str  # tentative | confirmed | discarded
+
+
+class ControlCentre:
+    """Mission planner reacting to DACLE events and to vehicles joining/leaving.
+
+    Parameters
+    ----------
+    area : the search area.
+    ground_height : terrain height function ``(e, n) -> h``.
+    vehicles : vehicle name → type (``marvin``/``heliv``/``karma``), those present at start.
+    search_altitude, search_spacing : lawnmower parameters (m).
+    safe_distance : how far the searcher holds from an alarm (m).
+    view_distance, view_altitude : confirmer viewpoint, horizontal distance and height AGL (m).
+    observe_radius, observe_altitude : observation hover circle (m).
+    overview_altitude : airship overview height AGL (m).
+    """
+
+    def __init__(
+        self,
+        area: Area,
+        ground_height: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        vehicles: dict[str, str],
+        *,
+        search_altitude: float = 40.0,
+        search_spacing: float = 30.0,
+        safe_distance: float = 60.0,
+        view_distance: float = 45.0,
+        view_altitude: float = 35.0,
+        observe_radius: float = 50.0,
+        observe_altitude: float = 35.0,
+        overview_altitude: float = 100.0,
+    ) -> None:
+        for name, vtype in vehicles.items():
+            if vtype not in CAPABILITIES:
+                raise ValueError(f"vehicle {name!r}: unknown type {vtype!r}")
+        self.area = area
+        self.ground_height = ground_height
+        self.types = dict(vehicles)
+        self.present = set(vehicles)
+        self.search_altitude = search_altitude
+        self.search_spacing = search_spacing
+        self.safe_distance = safe_distance
+        self.view_distance = view_distance
+        self.view_altitude = view_altitude
+        self.observe_radius = observe_radius
+        self.observe_altitude = observe_altitude
+        self.overview_altitude = overview_altitude
+        self.stage = "idle"
+        self.alarms: dict[int, AlarmInfo] = {}
+        self.positions: dict[str, np.ndarray] = {}
+        self.search_path: np.ndarray | None = None
+        self.search_progress = 0
+        self.searcher: str | None = None
+        self.confirming: int | None = None  # alarm id being viewed
+        self.observing: int | None = None
+        self.tasks: dict[str, Task] = {}
+        self.log: list[tuple[float, str]] = []
+
+    # ------------------------------------------------------------------ helpers
+
+    def _z(self, e: float, n: float, agl: float) -> float:
+        return float(np.asarray(self.ground_height(np.array([e]), np.array([n])))[0]) + agl
+
+    def _pick(self, preference: tuple[str, ...], exclude: set[str] = frozenset()) -> str | None:
+        for cap in preference:
+            for name in sorted(self.present - set(exclude)):
+                if cap in CAPABILITIES[self.types[name]]:
+                    return name
+        return None
+
+    def _pos(self, name: str) -> np.ndarray | None:
+        return self.positions.get(name)
+
+    def _task(self, t: float, uav: str, kind: str, **kw: object) -> Task:
+        task = Task(t=float(t), uav=uav, kind=kind, **kw)
+        self.tasks[uav] = task
+        return task
+
+    def _standoff(self, target: np.ndarray, uav: str, dist: float, agl: float) -> np.ndarray:
+        """A point ``dist`` m from ``target`` on the side where ``uav`` is now."""
+        p = self._pos(uav)
+        d = (p[:2] - target[:2]) if p is not None else np.array([-1.0, 0.0])
+        if float(np.hypot(*d)) < 1e-3:
+            d = np.array([-1.0, 0.0])
+        d = d / float(np.hypot(*d))
+        xy = target[:2] + dist * d
+        return np.array([xy[0], xy[1], self._z(xy[0], xy[1], agl)])
+
+    def _pending(self) -> list[AlarmInfo]:
+        return [a for a in self.alarms.values() if a.status == "tentative"]
+
+    # ------------------------------------------------------------------ inputs
+
+    def on_pose(self, pose: Pose) -> list[Task]:
+        """Track vehicle positions (viewpoints, search progress); returns no task."""
+        self.positions[pose.uav] = np.asarray(pose.position, np.float64)
+        if self.stage == "search" and pose.uav == self.searcher and self.search_path is not None:
+            path = self.search_path
+            k = self.search_progress
+            while k < len(path) and np.linalg.norm(path[k] - pose.position) < 8.0:
+                k += 1
+            self.search_progress = k
+        return []
+
+    def start(self, t: float) -> list[Task]:
+        """Begin the mission: the search stage."""
+        self.stage = "search"
+        self.log.append((t, "search"))
+        return self._plan(t)
+
+    def on_event(self, event: Event) -> list[Task]:
+        """React to one DACLE event (``detected``/``confirmed``/``discarded``/``relocated``)."""
+        t, aid = event.t, event.alarm
+        pos = np.asarray(event.position, np.float64)
+        if event.type == "detected":
+            if aid in self.alarms and self.alarms[aid].status != "tentative":
+                return []
+            self.alarms[aid] = AlarmInfo(aid, pos, "tentative")
+            if self.stage == "search":
+                self.stage = "confirmation"
+                self.log.append((t, f"confirmation of alarm {aid}"))
+                return self._plan(t)
+            return []
+        if aid not in self.alarms:
+            self.alarms[aid] = AlarmInfo(aid, pos, "tentative")
+        alarm = self.alarms[aid]
+        if event.type == "relocated":
+            alarm.position = pos
+            if aid in (self.confirming, self.observing):
+                return self._plan(t)
+            return []
+        if event.type == "discarded":
+            alarm.status = "discarded"
+            if self.stage == "confirmation":
+                if aid == self.confirming:
+                    self.confirming = None
+                if not self._pending():
+                    self.stage = "search"
+                    self.log.append((t, "search resumed"))
+                return self._plan(t)
+            return []
+        if event.type == "confirmed":
+            alarm.status = "confirmed"
+            alarm.position = pos
+            if self.stage != "observation":
+                self.stage = "observation"
+                self.observing = aid
+                self.log.append((t, f"observation of fire {aid}"))
+                return self._plan(t)
+            return []
+        raise ValueError(f"unknown event type {event.type!r}")
+
+    def on_vehicle(self, event: str, uav: str, t: float, vtype: str | None = None) -> list[Task]:
+        """Liveliness: ``"join"`` or ``"leave"`` of a vehicle; replan the current stage."""
+        if event == "leave":
+            if uav not in self.present:
+                return []
+            self.present.discard(uav)
+            self.tasks.pop(uav, None)
+            self.log.append((t, f"{uav} left"))
+        elif event == "join":
+            if vtype is not None:
+                self.types[uav] = vtype
+            if uav not in self.types:
+                raise ValueError(f"joining vehicle {uav!r} has no known type")
+            if uav in self.present:
+                return []
+            self.present.add(uav)
+            self.log.append((t, f"{uav} joined"))
+        else:
+            raise ValueError(f"unknown liveliness event {event!r}")
+        if self.stage == "idle":
+            return []
+        return self._plan(t)
+
+    # ------------------------------------------------------------------ planning
+
+    def _plan(self, t: float) -> list[Task]:
+        if self.stage == "search":
+            return self._plan_search(t)
+        if self.stage == "confirmation":
+            return self._plan_confirmation(t)
+        if self.stage == "observation":
+            return self._plan_observation(t)
+        return []
+
+    def _plan_search(self, t: float) -> list[Task]:
+        out = []
+        searcher = self._pick(SEARCH_PREFERENCE)
+        if searcher != self.searcher or self.search_path is None:
+            start = self._pos(searcher) if searcher else None
+            if self.search_path is None and searcher is not None:
+                self.search_path = lawnmower(
+                    self.area,
+                    self.search_spacing,
+                    self.search_altitude,
+                    self.ground_height,
+                    start=start,
+                )
+                self.search_progress = 0
+            self.searcher = searcher
+        if searcher is not None and self.search_path is not None:
+            remaining = self.search_path[self.search_progress :]
+            out.append(self._task(t, searcher, "search", waypoints=remaining))
+        for name in sorted(self.present - {searcher}):
+            p = self._pos(name)
+            wp = np.zeros((0, 3)) if p is None else p[None, :]
+            out.append(self._task(t, name, "idle", waypoints=wp))
+        return out
+
+    def _plan_confirmation(self, t: float) -> list[Task]:
+        pending = self._pending()
+        if not pending:
+            self.stage = "search"
+            return self._plan_search(t)
+        searcher = self.searcher if self.searcher in self.present else self._pick(SEARCH_PREFERENCE)
+        confirmer = self._pick(CONFIRM_PREFERENCE, exclude={searcher} if searcher else set())
+        if confirmer is None:  # alone: the searcher confirms itself with its camera
+            confirmer, searcher = searcher, None
+        out = []
+        if self.confirming is None or self.confirming not in {a.id for a in pending}:
+            ref = self._pos(confirmer) if confirmer else None
+            if ref is None:
+                self.confirming = pending[0].id
+            else:
+                self.confirming = min(
+                    pending, key=lambda a: float(np.linalg.norm(a.position[:2] - ref[:2]))
+                ).id
+        target = self.alarms[self.confirming].position
+        if searcher is not None:
+            hold = self._standoff(target, searcher, self.safe_distance, self.search_altitude)
+            out.append(
+                self._task(
+                    t, searcher, "hold", waypoints=hold[None], target=target, alarm=self.confirming
+                )
+            )
+        if confirmer is not None:
+            view = self._standoff(target, confirmer, self.view_distance, self.view_altitude)
+            out.append(
+                self._task(
+                    t,
+                    confirmer,
+                    "goto_view",
+                    waypoints=view[None],
+                    target=target,
+                    alarm=self.confirming,
+                )
+            )
+        for name in sorted(self.present - {searcher, confirmer}):
+            p = self._pos(name)
+            wp = np.zeros((0, 3)) if p is None else p[None, :]
+            out.append(self._task(t, name, "idle", waypoints=wp))
+        return out
+
+    def _plan_observation(self, t: float) -> list[Task]:
+        fire = self.alarms[self.observing].position
+        out = []
+        cams = [n for n in sorted(self.present) if self.types[n] in ("marvin", "heliv")]
+        # Prefer infrared first, then the others, at most two observers 120° apart.
+        cams.sort(key=lambda n: 0 if "ir" in CAPABILITIES[self.types[n]] else 1)
+        observers = cams[:2]
+        if observers:
+            p0 = self._pos(observers[0])
+            theta0 = 0.0 if p0 is None else math.atan2(p0[1] - fire[1], p0[0] - fire[0])
+            for k, name in enumerate(observers):
+                th = theta0 + k * math.radians(120.0)
+                xy = fire[:2] + self.observe_radius * np.array([math.cos(th), math.sin(th)])
+                wp = np.array([[xy[0], xy[1], self._z(xy[0], xy[1], self.observe_altitude)]])
+                out.append(
+                    self._task(t, name, "observe", waypoints=wp, target=fire, alarm=self.observing)
+                )
+        for name in sorted(self.present - set(observers)):
+            if "overview" in CAPABILITIES[self.types[name]]:
+                r = 2.0 * self.observe_radius
+                ang = np.linspace(0, 2 * np.pi, 9)[:-1]
+                ring = fire[:2] + r * np.column_stack([np.cos(ang), np.sin(ang)])
+                z = np.asarray(self.ground_height(ring[:, 0], ring[:, 1])) + self.overview_altitude
+                out.append(
+                    self._task(
+                        t,
+                        name,
+                        "overview",
+                        waypoints=np.column_stack([ring, z]),
+                        alarm=self.observing,
+                    )
+                )
+            else:
+                p = self._pos(name)
+                wp = np.zeros((0, 3)) if p is None else p[None, :]
+                out.append(self._task(t, name, "idle", waypoints=wp))
+        return out

@@ -1,0 +1,221 @@
+"""The simulated world, steppable in-process: ``World.step(dt)`` returns what each vehicle sensed.
+
+A :class:`World` holds a scenario's terrain (and the mission :class:`~comets_core.dem.DEM`),
+its fires and UV sources, and the fleet (:mod:`uav_sim.vehicles`). Each step advances the
+vehicles at ``physics_dt`` and emits, on their own schedules, poses (``pose_period``),
+fire-sensor readings (every 2 s, paper §2.1) and camera frames (each camera's period, rendered
+from the *true* pose, stamped with the navigation *estimate*, JPEG at the channel's quality,
+with the ground-truth fire mask). The same seed gives the same mission. The blackboard nodes
+(:mod:`uav_sim.node`) only move these messages; the mission can also run without them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comets_core.dem import DEM
+from comets_core.frames import camera_pose
+from comets_core.messages import FireSensorReading, Frame, Pose, Task
+from uav_sim.firesensor import read_sensor, uv_sources
+from uav_sim.render import Renderer, encode_jpeg, encode_mask_png, place_fires
+from uav_sim.scenario import Scenario, load_scenario
+from uav_sim.terrain import TerrainRasters, build_terrain, scenario_dem
+from uav_sim.vehicles import Vehicle, VehicleModel, vehicle_model
+
+
+@dataclass
+class Sensed:
+    """What the fleet sensed during one :meth:`World.step` (in sensing-time order per kind)."""
+
+    t: float
+    poses: list[Pose] = field(default_factory=list)
+    readings: list[FireSensorReading] = field(default_factory=list)
+    frames: list[Frame] = field(default_factory=list)
+
+
+class World:
+    """A running simulation of one scenario.
+
+    Parameters
+    ----------
+    scenario : a :class:`Scenario` or the name/path of one (``"lousa"``).
+    seed : overrides the scenario's seed (every random stream derives from it).
+    cameras : ``True`` renders every camera, ``False`` none, or a set of ``"uav/cam"`` names.
+    pose_period, physics_dt : seconds.
+    models : optional vehicle models by vehicle name (default: the presets of their types).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario | str,
+        *,
+        seed: int | None = None,
+        cameras: bool | set[str] = True,
+        pose_period: float = 0.2,
+        physics_dt: float = 0.1,
+        models: dict[str, VehicleModel] | None = None,
+        terrain: TerrainRasters | None = None,
+    ) -> None:
+        self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if pose_period <= 0 or physics_dt <= 0:
+            raise ValueError("pose_period and physics_dt must be positive")
+        self.seed = self.scenario.seed if seed is None else int(seed)
+        self.terrain = terrain if terrain is not None else build_terrain(self.scenario)
+        self.dem: DEM = scenario_dem(self.scenario, self.terrain)
+        self.ground_height = self.terrain.heights.sample
+        self.fires = place_fires(self.scenario.fires, self.ground_height)
+        self.sources = uv_sources(self.scenario, self.ground_height)
+        self.pose_period = pose_period
+        self.physics_dt = physics_dt
+        self.t = 0.0
+        root = np.random.SeedSequence(self.seed)
+        streams = root.spawn(2 + len(self.scenario.vehicles))
+        self._sensor_rng = np.random.default_rng(streams[0])
+        self._render_rng = np.random.default_rng(streams[1])
+        self.vehicles: dict[str, Vehicle] = {}
+        models = models or {}
+        for spec, ss in zip(self.scenario.vehicles, streams[2:], strict=True):
+            model = models.get(spec.name) or vehicle_model(spec.type)
+            z = float(self.ground_height(np.array([spec.start[0]]), np.array([spec.start[1]]))[0])
+            start = np.array([spec.start[0], spec.start[1], z + spec.start[2]])
+            self.vehicles[spec.name] = Vehicle(
+                spec.name,
+                model,
+                start,
+                spec.yaw,
+                np.random.default_rng(ss),
+                self.ground_height,
+                wind=self.scenario.wind if model.airship else self.scenario.wind,
+            )
+        self._cam_filter = cameras
+        self._renderers: dict[tuple[str, str], Renderer] = {}
+        self._next: dict[tuple[str, str], float] = {}
+        for name, v in self.vehicles.items():
+            self._next[(name, "pose")] = 0.0
+            if v.model.fire_sensor is not None:
+                self._next[(name, "firesensor")] = v.model.fire_sensor.period
+            for cam in v.model.cameras:
+                if self._camera_on(name, cam.name):
+                    self._next[(name, cam.name)] = cam.period
+        self.frame_count = 0
+
+    # ------------------------------------------------------------------ control
+
+    def _camera_on(self, uav: str, cam: str) -> bool:
+        f = self._cam_filter
+        return bool(f) if isinstance(f, bool) else f"{uav}/{cam}" in f
+
+    def set_task(self, task: Task) -> None:
+        """Hand a task from the control centre to its vehicle."""
+        if task.uav not in self.vehicles:
+            raise KeyError(f"no vehicle {task.uav!r} in this world")
+        self.vehicles[task.uav].set_task(task)
+
+    def set_active(self, uav: str, active: bool) -> None:
+        """A vehicle that is inactive (left the mission) neither moves nor senses."""
+        self.vehicles[uav].active = active
+
+    def renderer(self, uav: str, cam: str) -> Renderer:
+        key = (uav, cam)
+        if key not in self._renderers:
+            info = self.vehicles[uav].model.camera(cam).info
+            self._renderers[key] = Renderer(self.terrain, self.fires, info)
+        return self._renderers[key]
+
+    # ------------------------------------------------------------------ stepping
+
+    def step(self, dt: float) -> Sensed:
+        """Advance ``dt`` seconds; return every pose, reading and frame sensed meanwhile."""
+        if not dt > 0 or not math.isfinite(dt):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+        out = Sensed(t=self.t + dt)
+        end = self.t + dt
+        while self.t < end - 1e-9:
+            h = min(self.physics_dt, end - self.t)
+            for v in self.vehicles.values():
+                if v.active:
+                    v.step(h)
+            self.t += h
+            self._sense(out)
+        out.t = self.t
+        return out
+
+    def _sense(self, out: Sensed) -> None:
+        t = self.t
+        for name, v in self.vehicles.items():
+            if not v.active:
+                continue
+            key = (name, "pose")
+            if t >= self._next[key] - 1e-9:
+                out.poses.append(v.pose(t))
+                self._next[key] += self.pose_period
+            fs = v.model.fire_sensor
+            if fs is not None and t >= self._next[(name, "firesensor")] - 1e-9:
+                out.readings.append(self.fire_sensor_reading(name))
+                self._next[(name, "firesensor")] += fs.period
+            for cam in v.model.cameras:
+                k = (name, cam.name)
+                if k in self._next and t >= self._next[k] - 1e-9:
+                    out.frames.append(self.frame(name, cam.name))
+                    self._next[k] += cam.period
+
+    # ------------------------------------------------------------------ sensors
+
+    def fire_sensor_reading(self, uav: str) -> FireSensorReading:
+        """Marvin's UV reading now (physics from the true pose, FoV reported from the estimate)."""
+        v = self.vehicles[uav]
+        fs = v.model.fire_sensor
+        if fs is None:
+            raise ValueError(f"{uav} has no fire sensor")
+        s = v.state
+        _, _, R_true = fs.axis_world(s.attitude)
+        value, detection, _ = read_sensor(
+            fs, s.position, R_true, self.sources, self.t, self._sensor_rng
+        )
+        est = v.pose(self.t)
+        yaw, pitch, _ = fs.axis_world(est.attitude)
+        return FireSensorReading(
+            t=self.t,
+            uav=uav,
+            value=value,
+            detection=detection,
+            position=est.position,
+            yaw=yaw,
+            pitch=pitch,
+            max_range=fs.max_range,
+            h_aperture=fs.h_aperture,
+            v_aperture=fs.v_aperture,
+            position_cov=est.cov[:3, :3].copy(),
+        )
+
+    def true_camera_pose(self, uav: str, cam: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_world_cam, C_world)`` of a camera at the vehicle's *true* pose."""
+        v = self.vehicles[uav]
+        info = v.model.camera(cam).info
+        s = v.state
+        return camera_pose(s.position, s.attitude, s.pan, s.tilt, info)
+
+    def frame(self, uav: str, cam: str) -> Frame:
+        """Render one camera now into a :class:`~comets_core.messages.Frame` message."""
+        v = self.vehicles[uav]
+        setup = v.model.camera(cam)
+        R, C = self.true_camera_pose(uav, cam)
+        rendered = self.renderer(uav, cam).render(R, C, self.t, self._render_rng)
+        self.frame_count += 1
+        return Frame(
+            t=self.t,
+            uav=uav,
+            cam=cam,
+            jpeg=encode_jpeg(rendered.image, setup.quality),
+            quality=setup.quality,
+            camera=setup.info,
+            pose=v.pose(self.t),
+            truth_mask=encode_mask_png(rendered.fire_mask),
+        )
+
+    def fire_positions(self) -> np.ndarray:
+        """Ground truth: (F, 3) fire base positions (evaluation only)."""
+        return np.array([f.centre for f in self.fires]).reshape(-1, 3)
