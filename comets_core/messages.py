@@ -508,3 +508,36 @@ class Task:
             target=None if target is None else vector(target, 3, "target"),
             alarm=alarm,
         )
+
+
+@dataclass(frozen=True)
+class Grid:
+    """``dacle/grid`` (telemetry, keep-latest): the fire-sensor probability grid (§4.1.2).
+
+    ``probabilities[row, col]`` (float32, downsampled for monitoring): row 0 at the south edge;
+    cell ``(i, j)`` covers east ``origin[0] + j * resolution`` to ``+ resolution`` and north
+    ``origin[1] + i * resolution`` likewise (``origin`` is the south-west corner, metres).
+    """
+
+    t: float
+    origin: np.ndarray  # [E, N] m
+    resolution: float  # m per (downsampled) cell
+    probabilities: np.ndarray  # (rows, cols)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Grid:
+        probs = matrix(_get(d, "probabilities"), (-1, -1), "probabilities")
+        if probs.size == 0 or probs.min() < 0.0 or probs.max() > 1.0:
+            raise MessageError("probabilities: expected a non-empty grid of values in [0, 1]")
+        resolution = finite_float(_get(d, "resolution"), "resolution")
+        if resolution <= 0:
+            raise MessageError("resolution: must be positive")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            origin=vector(_get(d, "origin"), 2, "origin"),
+            resolution=resolution,
+            probabilities=probs.astype(np.float32),
+        )
