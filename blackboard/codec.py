@@ -1,0 +1,338 @@
+"""Record codec: a small versioned msgpack envelope, numpy arrays as an ext type, validation.
+
+Wire format (documented for other languages in ``docs/blackboard.md``). One record is a msgpack
+map with short string keys::
+
+    {"v": 1,            # envelope version
+     "w": "dacle",      # writer node name
+     "i": 1234567,      # writer incarnation (uint64, random per Blackboard.open)
+     "b": 1.7e9,        # incarnation start, float seconds since the Unix epoch (HLC)
+     "s": 42,           # sequence number of this writer incarnation on this slot (from 1)
+     "t": 1.7e9,        # HLC timestamp of the write, float seconds since the Unix epoch
+     "c": 0,            # channel class: 0 control, 1 telemetry, 2 bulk
+     "d": <value>}      # the value: nil, bool, int, float, str, bin, array, map (str keys), nd
+
+A numpy array is msgpack ext type 1 whose data is ``msgpack([dtype_str, [shape...], bin])``
+(C order, ``dtype_str`` as numpy writes it, e.g. ``"<f8"``, ``"|u1"``).
+
+Validation on decode (and on encode, so a writer learns at once): only those types; floats and
+float arrays finite; map keys strings; nesting depth, string, bin and array sizes bounded; an
+array's byte length equals its dtype and shape; fields named ``cov`` or ``*_cov`` are square,
+symmetric, positive-definite (Cholesky). Failures raise :class:`RecordError` carrying a short
+machine ``reason`` (counted by the blackboard) and a human message naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+import numpy as np
+
+ENVELOPE_VERSION = 1
+EXT_NDARRAY = 1
+
+#: dtypes allowed in an array (kind + itemsize); object/void/str arrays never travel.
+ALLOWED_DTYPES = frozenset(
+    np.dtype(t).str
+    for t in (
+        "bool",
+        "int8",
+        "int16",
+        "int32",
+        "int64",
+        "uint8",
+        "uint16",
+        "uint32",
+        "uint64",
+        "float16",
+        "float32",
+        "float64",
+        ">i2",
+        ">i4",
+        ">i8",
+        ">u2",
+        ">u4",
+        ">u8",
+        ">f2",
+        ">f4",
+        ">f8",
+    )
+)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Size limits applied to every record (bytes and counts)."""
+
+    max_record_bytes: int = 32 * 1024 * 1024
+    max_depth: int = 32
+    max_str_len: int = 1 << 20
+    max_bin_len: int = 32 * 1024 * 1024
+    max_items: int = 1 << 20  # per list / map
+    max_ndim: int = 8
+
+
+DEFAULT_LIMITS = Limits()
+
+
+class RecordError(ValueError):
+    """A record that cannot be encoded or was rejected on decode.
+
+    ``reason`` is a short stable token (``"garbage"``, ``"truncated"``, ``"not_finite"``,
+    ``"covariance"``, ``"too_large"``, ``"type"``, ``"array"``, ``"envelope"``, ``"version"``,
+    ``"validator"`` ...) used as the key of the rejection counters.
+    """
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(f"{reason}: {message}")
+        self.reason = reason
+        self.detail = message
+
+
+# ------------------------------------------------------------------------------ numpy ext
+
+
+def _default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        dt = obj.dtype.str
+        if dt not in ALLOWED_DTYPES:
+            raise RecordError("array", f"dtype {obj.dtype} cannot travel")
+        arr = np.ascontiguousarray(obj)
+        return msgpack.ExtType(
+            EXT_NDARRAY, msgpack.packb([dt, list(arr.shape), arr.tobytes()], use_bin_type=True)
+        )
+    if isinstance(obj, np.generic):  # numpy scalars become plain Python numbers
+        return obj.item()
+    if isinstance(obj, tuple):
+        return list(obj)
+    raise RecordError("type", f"{type(obj).__name__} is not a blackboard value")
+
+
+def _ext_hook(code: int, data: bytes) -> Any:
+    if code != EXT_NDARRAY:
+        raise RecordError("type", f"unknown msgpack ext type {code}")
+    try:
+        dt, shape, raw = msgpack.unpackb(data, raw=False, use_list=True)
+    except Exception as exc:  # any malformed inner payload
+        raise RecordError("array", f"malformed array ({exc})") from None
+    if not isinstance(dt, str) or dt not in ALLOWED_DTYPES:
+        raise RecordError("array", f"dtype {dt!r} not allowed")
+    if (
+        not isinstance(shape, list)
+        or len(shape) > DEFAULT_LIMITS.max_ndim
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)
+    ):
+        raise RecordError("array", f"bad shape {shape!r}")
+    if not isinstance(raw, bytes):
+        raise RecordError("array", "array data is not bytes")
+    dtype = np.dtype(dt)
+    if math.prod(shape) * dtype.itemsize != len(raw):
+        raise RecordError(
+            "array", f"{len(raw)} bytes do not match dtype {dt} and shape {tuple(shape)}"
+        )
+    # read-only view on the received bytes: no copy, and a replica cannot be mutated in place
+    return np.frombuffer(raw, dtype=dtype).reshape(shape)
+
+
+# ------------------------------------------------------------------------------ validation
+
+
+def _check_cov(arr: Any, path: str) -> None:
+    if not isinstance(arr, np.ndarray):
+        try:
+            arr = np.asarray(arr, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise RecordError("covariance", f"{path}: covariance is not numeric") from None
+    if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] == 0:
+        raise RecordError("covariance", f"{path}: covariance must be square, got {arr.shape}")
+    if arr.dtype.kind not in "fiu":
+        raise RecordError("covariance", f"{path}: covariance dtype {arr.dtype} is not numeric")
+    a = arr.astype(np.float64, copy=False)
+    if not np.isfinite(a).all():
+        raise RecordError("not_finite", f"{path}: covariance contains NaN or infinity")
+    scale = max(float(np.abs(a).max()), 1e-300)
+    if not np.allclose(a, a.T, rtol=0.0, atol=1e-9 * scale):
+        raise RecordError("covariance", f"{path}: covariance not symmetric")
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        raise RecordError("covariance", f"{path}: covariance not positive-definite") from None
+
+
+def _is_cov_name(name: str) -> bool:
+    return name == "cov" or name.endswith("_cov")
+
+
+def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
+    """Check a value against the generic rules; raise :class:`RecordError` naming the field.
+
+    The walk is iterative (no recursion limit games) and touches each container once.
+    """
+    stack: list[tuple[Any, str, int]] = [(value, "value", 0)]
+    pop = stack.pop
+    push = stack.append
+    while stack:
+        v, path, depth = pop()
+        t = type(v)
+        if t is float:
+            if v - v != 0.0:  # NaN or ±inf, cheaper than math.isfinite on the hot path
+                raise RecordError("not_finite", f"{path}: {v} is not finite")
+        elif t is int or t is bool or v is None:
+            continue
+        elif t is str:
+            if len(v) > limits.max_str_len:
+                raise RecordError("too_large", f"{path}: string of {len(v)} characters")
+        elif t is bytes or t is bytearray or t is memoryview:
+            if len(v) > limits.max_bin_len:
+                raise RecordError("too_large", f"{path}: {len(v)} bytes")
+        elif t is dict:
+            if depth >= limits.max_depth:
+                raise RecordError("too_large", f"{path}: nested deeper than {limits.max_depth}")
+            if len(v) > limits.max_items:
+                raise RecordError("too_large", f"{path}: map of {len(v)} items")
+            for k, item in v.items():
+                if type(k) is not str:
+                    raise RecordError("type", f"{path}: map key {k!r} is not a string")
+                sub = f"{path}.{k}"
+                if _is_cov_name(k):
+                    _check_cov(item, sub)
+                push((item, sub, depth + 1))
+        elif t is list or t is tuple:
+            if depth >= limits.max_depth:
+                raise RecordError("too_large", f"{path}: nested deeper than {limits.max_depth}")
+            if len(v) > limits.max_items:
+                raise RecordError("too_large", f"{path}: list of {len(v)} items")
+            for n, item in enumerate(v):
+                push((item, f"{path}[{n}]", depth + 1))
+        elif isinstance(v, np.ndarray):
+            if v.dtype.str not in ALLOWED_DTYPES:
+                raise RecordError("array", f"{path}: dtype {v.dtype} cannot travel")
+            if v.ndim > limits.max_ndim:
+                raise RecordError("array", f"{path}: {v.ndim} dimensions")
+            if v.nbytes > limits.max_bin_len:
+                raise RecordError("too_large", f"{path}: array of {v.nbytes} bytes")
+            if v.dtype.kind == "f" and v.size and not np.isfinite(v).all():
+                raise RecordError("not_finite", f"{path}: array contains NaN or infinity")
+        elif isinstance(v, float):  # float subclasses (numpy float64 is one)
+            if not math.isfinite(v):
+                raise RecordError("not_finite", f"{path}: {v} is not finite")
+        elif isinstance(v, (int, np.integer, np.bool_)):
+            continue
+        elif isinstance(v, np.floating):
+            if not math.isfinite(float(v)):
+                raise RecordError("not_finite", f"{path}: {v} is not finite")
+        else:
+            raise RecordError("type", f"{path}: {type(v).__name__} is not a blackboard value")
+
+
+# ------------------------------------------------------------------------------ envelope
+
+
+def encode(
+    *,
+    writer: str,
+    incarnation: int,
+    born: float,
+    seq: int,
+    timestamp: float,
+    channel: int,
+    value: Any,
+    limits: Limits = DEFAULT_LIMITS,
+    validate: bool = True,
+) -> bytes:
+    """Encode one record (validating ``value`` first unless ``validate`` is false)."""
+    if validate:
+        validate_value(value, limits)
+    env = {
+        "v": ENVELOPE_VERSION,
+        "w": writer,
+        "i": incarnation,
+        "b": born,
+        "s": seq,
+        "t": timestamp,
+        "c": channel,
+        "d": value,
+    }
+    try:
+        data = msgpack.packb(env, default=_default, use_bin_type=True)
+    except RecordError:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise RecordError("type", f"value cannot be encoded ({exc})") from None
+    if len(data) > limits.max_record_bytes:
+        raise RecordError("too_large", f"record of {len(data)} bytes")
+    return data
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """A decoded, validated envelope."""
+
+    writer: str
+    incarnation: int
+    born: float
+    seq: int
+    timestamp: float
+    channel: int
+    value: Any
+
+
+def _num(env: dict, key: str, kind: type) -> Any:
+    v = env.get(key)
+    if type(v) is not kind and not (kind is float and type(v) is int):
+        raise RecordError("envelope", f"field {key!r} missing or not {kind.__name__}")
+    return v
+
+
+def decode(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Envelope:
+    """Decode and validate one record; raise :class:`RecordError` with a reason."""
+    if len(data) > limits.max_record_bytes:
+        raise RecordError("too_large", f"record of {len(data)} bytes")
+    try:
+        env = msgpack.unpackb(
+            data,
+            raw=False,
+            ext_hook=_ext_hook,
+            strict_map_key=False,
+            max_str_len=limits.max_str_len,
+            max_bin_len=limits.max_bin_len,
+            max_array_len=limits.max_items,
+            max_map_len=limits.max_items,
+            max_ext_len=limits.max_bin_len + 1024,
+        )
+    except RecordError:
+        raise
+    except msgpack.OutOfData:
+        raise RecordError("truncated", "record ends before its msgpack value does") from None
+    except msgpack.ExtraData:
+        raise RecordError("garbage", "trailing bytes after the record") from None
+    except (ValueError, TypeError, msgpack.UnpackException) as exc:
+        # msgpack raises ValueError for both truncated input and bad bytes; tell them apart
+        msg = str(exc)
+        reason = "truncated" if "incomplete" in msg.lower() else "garbage"
+        raise RecordError(reason, f"not msgpack ({msg})") from None
+    except RecursionError:
+        raise RecordError("too_large", "nested too deep") from None
+    if type(env) is not dict:
+        raise RecordError("envelope", f"record is a {type(env).__name__}, not a map")
+    version = env.get("v")
+    if version != ENVELOPE_VERSION:
+        raise RecordError("version", f"envelope version {version!r}, expected {ENVELOPE_VERSION}")
+    writer = env.get("w")
+    if type(writer) is not str or not writer:
+        raise RecordError("envelope", "field 'w' (writer) missing or not a string")
+    inc = _num(env, "i", int)
+    born = float(_num(env, "b", float))
+    seq = _num(env, "s", int)
+    ts = float(_num(env, "t", float))
+    ch = _num(env, "c", int)
+    if seq < 1 or ch not in (0, 1, 2) or not (math.isfinite(ts) and math.isfinite(born)):
+        raise RecordError("envelope", f"bad seq/channel/timestamp ({seq}, {ch}, {ts})")
+    if "d" not in env:
+        raise RecordError("envelope", "field 'd' (value) missing")
+    value = env["d"]
+    validate_value(value, limits)
+    return Envelope(writer, inc, born, seq, ts, ch, value)
