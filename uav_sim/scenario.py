@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,7 @@ COVER_CODES = {"grass": 0, "trees": 1, "concrete": 2, "rock": 3}
 DISTRACTOR_SENSORS = ("uv", "ir", "visual")
 DISTRACTOR_KINDS = ("glint", "engine", "rock", "roof", "object")
 VEHICLE_TYPES = ("marvin", "heliv", "karma")
+_BUILTIN = Path(__file__).resolve().parent / "scenarios"  # shipped as package data
 
 
 class ScenarioError(ValueError):
@@ -400,7 +400,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     """Read a scenario TOML file, or a built-in scenario by name (e.g. ``"lousa"``)."""
     p = Path(path_or_name)
     if p.suffix != ".toml" and not p.exists():
-        ref = resources.files("uav_sim").joinpath("scenarios", f"{path_or_name}.toml")
+        ref = _BUILTIN / f"{path_or_name}.toml"
         if not ref.is_file():
             raise ScenarioError(f"no scenario file or built-in scenario named {path_or_name!r}")
         text, base = ref.read_text(), None
@@ -419,5 +419,4 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
 
 def builtin_scenarios() -> list[str]:
-    folder = resources.files("uav_sim").joinpath("scenarios")
-    return sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".toml"))
+    return sorted(f.stem for f in _BUILTIN.glob("*.toml"))

@@ -94,7 +94,7 @@ class World:
         self._renderers: dict[tuple[str, str], Renderer] = {}
         self._next: dict[tuple[str, str], float] = {}
         for name, v in self.vehicles.items():
-            self._next[(name, "pose")] = 0.0
+            self._next[(name, "pose")] = pose_period
             if v.model.fire_sensor is not None:
                 self._next[(name, "firesensor")] = v.model.fire_sensor.period
             for cam in v.model.cameras:
