@@ -73,9 +73,8 @@ def binary_correction(mask: np.ndarray, params: Correction | None = None) -> np.
     out = cv2.bitwise_or(cv2.bitwise_and(keep, m * np.uint8(255)), fill)
     if p.closing > 1:
         kernel = np.ones((p.closing, p.closing), np.uint8)
-        out = cv2.morphologyEx(
-            out, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0
-        )
+        # default border: the closing neither grows nor erodes regions touching the frame edge
+        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, kernel)
     return out > 0
 
 

@@ -193,7 +193,7 @@ def train_ir_threshold(
     correction: Correction | None = None,
     min_area: int = 4,
     core_min: int = 3,
-    pf_target: float = 0.02,
+    pf_target: float = 0.03,
     meta: dict | None = None,
 ) -> IRThresholdModel:
     """Train the ANFIS threshold selector of paper §3.1.2 from infrared image/mask pairs.

@@ -297,26 +297,28 @@ def render_ir(
     img = cv2.add(img, cv2.LUT(layers.cover, _LUT_IR_BASE))
     gain = rng.uniform(0.95, 1.05)  # automatic gain control of the camera, per frame
     img = cv2.multiply(img, heat8, scale=gain / 128)
+    offset = int(rng.integers(-6, 7))  # and its offset
+    img = cv2.add(img, offset) if offset >= 0 else cv2.subtract(img, -offset)
 
     dis = np.nonzero(layers.distractor & DISTRACTOR_HOT)
     if dis[0].size:
         level = rng.uniform(0.5, 1.15) if sun is None else float(sun)
         t = layers.texture[dis]
         hot = 150.0 + 100.0 * level * (0.6 + 0.4 * t) * layers.shade[dis] / 1.2
-        img[dis] = np.clip(hot * gain, 0, 255)
+        img[dis] = np.clip(hot * gain + offset, 0, 255)
 
     fy, fx = np.nonzero(layers.fire)
     if fy.size:
         f = layers.fire[fy, fx] * rng.uniform(0.85, 1.1)
         # Flames saturate the non-thermal sensor from low occupancy on; only the fringe is grey.
-        img[fy, fx] = np.clip(np.maximum(img[fy, fx], 205.0 + 450.0 * f), 0, 255)
+        img[fy, fx] = np.clip(np.maximum(img[fy, fx], 205.0 + 450.0 * f + offset), 0, 255)
 
-    offset = int(rng.integers(-6, 7))
-    img = cv2.add(img, offset) if offset >= 0 else cv2.subtract(img, -offset)
     if blur > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur)
     if noise > 0:
-        img = _add_noise(img, noise, rng)
+        # the converter clips after the noise: saturated pixels stay exactly 255
+        saturated = cv2.compare(img, 254, cv2.CMP_GE)
+        img = cv2.max(_add_noise(img, noise, rng), saturated)
     return img
 
 

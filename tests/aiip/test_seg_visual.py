@@ -1,0 +1,94 @@
+"""aiip.visual_lut: RGB look-up table trained by Gaussian add/subtract (§3.1.1)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aiip.visual_lut import VisualLUT, pr_curve, rgb_histograms, train_visual_lut
+from uav_sim.appearance import JPEG_QUALITY_FLOOR
+from uav_sim.imagesets import make_set
+
+
+@pytest.fixture(scope="module")
+def sim_sets() -> tuple:
+    train = make_set(160, "visual", seed=11, jpeg_quality=list(range(JPEG_QUALITY_FLOOR, 96, 10)))
+    test = make_set(80, "visual", seed=12, jpeg_quality=JPEG_QUALITY_FLOOR)
+    return train, test
+
+
+@pytest.fixture(scope="module")
+def model(sim_sets: tuple) -> VisualLUT:
+    (images, masks), _ = sim_sets
+    return train_visual_lut(images, masks, seed=0)
+
+
+def test_class_normalization_recovers_fire_colours_literal_histogram_loses(sim_sets: tuple) -> None:
+    # the paper's add/subtract without normalization: background outnumbers fire ~100:1, so
+    # every colour cell fire shares with background goes negative and that fire is lost
+    from scipy.ndimage import gaussian_filter
+
+    (images, masks), _ = sim_sets
+    fire, bg = rgb_histograms(images, masks)
+    assert fire.sum() < 0.05 * bg.sum()
+
+    def smooth(h: np.ndarray) -> np.ndarray:
+        return gaussian_filter(h.reshape(32, 32, 32), 1.0, mode="constant").ravel()
+
+    literal = smooth(fire) - smooth(bg)
+    normalized = smooth(fire / fire.sum()) - smooth(bg / bg.sum())
+    recall_literal = fire[literal > 0].sum() / fire.sum()
+    recall_normalized = fire[normalized > 0].sum() / fire.sum()
+    assert recall_normalized > 0.95
+    assert recall_literal < recall_normalized - 0.15
+
+
+def test_trained_table_segments_fire_pixels(model: VisualLUT, sim_sets: tuple) -> None:
+    _, (images, masks) = sim_sets
+    tp = fp = fn = 0
+    for img, m in zip(images, masks, strict=True):
+        seg = model.segment(img)
+        tp += int((seg & m).sum())
+        fp += int((seg & ~m).sum())
+        fn += int((~seg & m).sum())
+    assert tp / (tp + fp) > 0.6 and tp / (tp + fn) > 0.5
+    assert model.meta["val_images"] > 0 and model.pr is not None
+    # the chosen threshold sits on the stored validation curve
+    assert np.isclose(model.pr.thresholds, model.threshold).any()
+
+
+def test_save_load_round_trip(model: VisualLUT, sim_sets: tuple, tmp_path) -> None:
+    path = tmp_path / "lut.npz"
+    model.save(path)
+    again = VisualLUT.load(path)
+    img = sim_sets[1][0][0]
+    np.testing.assert_array_equal(again.segment(img), model.segment(img))
+    assert again.threshold == model.threshold and again.core_min == model.core_min
+    assert again.meta == model.meta
+
+
+def test_pr_curve_is_monotone_in_recall() -> None:
+    rng = np.random.default_rng(0)
+    labels = rng.random(5000) < 0.1
+    scores = np.where(labels, rng.normal(2, 1, 5000), rng.normal(0, 1, 5000)) + 3
+    c = pr_curve(scores, labels)
+    assert np.all(np.diff(c.thresholds) < 0)  # thresholds descend, so recall grows
+    assert np.all(np.diff(c.recall) >= -1e-12)
+    assert c.precision[0] > c.precision[-1]
+
+
+def test_bad_inputs_are_clear_errors(model: VisualLUT, tmp_path) -> None:
+    with pytest.raises(ValueError, match=r"img: expected shape HxWx3"):
+        model.segment(np.zeros((10, 10), np.uint8))
+    with pytest.raises(ValueError, match="img: expected dtype uint8"):
+        model.segment(np.zeros((10, 10, 3), np.float32))
+    with pytest.raises(ValueError, match=r"masks\[0\]: shape"):
+        rgb_histograms([np.zeros((4, 4, 3), np.uint8)], [np.zeros((5, 4), bool)])
+    with pytest.raises(ValueError, match="no fire pixels"):
+        train_visual_lut([np.zeros((4, 4, 3), np.uint8)] * 3, [np.zeros((4, 4), bool)] * 3)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a readable .npz"):
+        VisualLUT.load(bad)
+    with pytest.raises(ValueError, match="does not exist"):
+        VisualLUT.load(tmp_path / "missing.npz")
