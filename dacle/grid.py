@@ -108,6 +108,8 @@ class FireGrid:
         self._ids = np.zeros(self.shape, dtype=np.int64)  # alarm id per cell of the last extraction
         self._next_id = 1
         self.n_updates = 0
+        self._relabel = True  # some cell crossed the threshold since the last labelling
+        self._cache: tuple[np.ndarray, np.ndarray, list[GridAlarm]] | None = None
 
     # ------------------------------------------------------------------ field of view
 
@@ -244,6 +246,11 @@ class FireGrid:
         inside, pd, pf = self.pd_pf(r, rows, cols)
         sub = self.p[rows, cols]
         new = np.clip(self.bayes(sub, r.detection, pd, pf), self.p_min, self.p_max)
+        # Region membership changes only when a cell crosses the threshold: remember it so that
+        # alarms() can skip the whole-grid labelling otherwise.
+        if not self._relabel:
+            thr = self.threshold
+            self._relabel = bool(np.any(((sub > thr) != (new > thr)) & inside))
         np.copyto(sub, new, where=inside)
         return int(np.count_nonzero(inside))
 
@@ -254,6 +261,7 @@ class FireGrid:
         new = np.clip(self.bayes(self.p, r.detection, pd, pf), self.p_min, self.p_max)
         np.copyto(self.p, new, where=inside)
         self.n_updates += 1
+        self._relabel = True
         return int(np.count_nonzero(inside))
 
     # ------------------------------------------------------------------ alarms
@@ -264,6 +272,9 @@ class FireGrid:
         A region takes the id of the previous region it overlaps most (each old id goes to at
         most one region, the one with the largest overlap); a region overlapping none is new.
         """
+        if not self._relabel and self._cache is not None:
+            return self._refresh_cached(t)
+        self._relabel = False
         labels, count = ndimage.label(self.p > self.threshold, structure=_EIGHT)
         ids = np.zeros(count + 1, dtype=np.int64)
         if count:
@@ -285,8 +296,22 @@ class FireGrid:
                     self._next_id += 1
         self._ids = ids[labels]
         if not count:
+            self._cache = (np.zeros(0, np.int64), np.zeros(0, np.int64), [])
             return []
         return self._moments(labels, count, ids, t)
+
+    def _refresh_cached(self, t: float) -> list[GridAlarm]:
+        """Same regions as last time (no cell crossed the threshold): only ``p`` changes."""
+        flat, lab, alarms = self._cache  # type: ignore[misc]
+        if not alarms:
+            return []
+        psum = np.bincount(lab, weights=self.p.ravel()[flat], minlength=len(alarms) + 1)[1:]
+        out = [
+            GridAlarm(a.id, float(t), a.position, a.cov, float(psum[k] / a.n_cells), a.n_cells)
+            for k, a in enumerate(alarms)
+        ]
+        self._cache = (flat, lab, out)
+        return out
 
     def _moments(
         self, labels: np.ndarray, count: int, ids: np.ndarray, t: float
@@ -314,7 +339,7 @@ class FireGrid:
         second[:, 0, 0] += self.cell**2 / 12.0
         second[:, 1, 1] += self.cell**2 / 12.0
         second[:, 2, 2] += self.height_sigma**2
-        return [
+        out = [
             GridAlarm(
                 id=int(ids[k + 1]),
                 t=float(t),
@@ -325,6 +350,12 @@ class FireGrid:
             )
             for k in range(count)
         ]
+        self._cache = (rows_i * self.shape[1] + cols_j, lab.astype(np.int64), out)
+        return out
+
+    def mark_changed(self) -> None:
+        """Force the next :meth:`alarms` to relabel (after writing :attr:`p` directly)."""
+        self._relabel = True
 
     def cell_ids(self) -> np.ndarray:
         """Alarm id per cell of the last :meth:`alarms` call (0: no alarm)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -146,3 +147,26 @@ def section5_story(
             seq += 1
             t += 1.0
     return story
+
+
+def story_records(story: Story) -> list[Any]:
+    """The story as blackboard-like records (``dacle.core.Inbound``) in publication order."""
+    from comets_core import keys
+    from dacle.core import Inbound
+
+    out: list[Any] = []
+    seq: dict[str, int] = {}
+
+    def nxt(writer: str) -> int:
+        seq[writer] = seq.get(writer, -1) + 1
+        return seq[writer]
+
+    for m in story.messages:
+        if isinstance(m, FireSensorReading):
+            out.append(Inbound(keys.uav_firesensor(m.uav), m.to_dict(), m.uav, nxt(m.uav)))
+        else:
+            meas, view = m
+            w = f"aiip-{meas.uav}-{meas.cam}"
+            out.append(Inbound(keys.aiip_measures(meas.uav, meas.cam), meas.to_dict(), w, nxt(w)))
+            out.append(Inbound(keys.aiip_view(view.uav, view.cam), view.to_dict(), w, nxt(w)))
+    return out

@@ -142,17 +142,20 @@ def test_alarm_identity_persists_splits_and_new_regions() -> None:
     (a,) = g.alarms(0.0)
     g.p[10:20, 18:20] = 0.5  # shrinks, still the same region
     g.p[40:45, 40:45] = 0.9  # a new one
+    g.mark_changed()
     b = {x.id: x for x in g.alarms(1.0)}
     assert a.id in b and len(b) == 2
     assert b[a.id].n_cells == 80
     g.p[14:16, 10:20] = 0.5  # split in two: the larger part keeps the id
     g.p[10:14, 10:18] = 0.95
+    g.mark_changed()
     c = g.alarms(2.0)
     ids = sorted(x.id for x in c)
     assert a.id in ids and len(ids) == 3
     keep = next(x for x in c if x.id == a.id)
     assert keep.n_cells == 32
     g.p[:] = 0.5
+    g.mark_changed()
     assert g.alarms(3.0) == []
 
 
@@ -173,3 +176,23 @@ def test_bad_configuration() -> None:
         FireGrid(p_min=0.6)
     with pytest.raises(ValueError, match="pd0"):
         FireSensorModel(pd0=0.1, pf0=0.2)
+
+
+def test_cached_alarms_equal_a_fresh_labelling() -> None:
+    rng = np.random.default_rng(7)
+    a, b = FireGrid(), FireGrid()
+    for k in range(300):
+        r = reading(
+            pos=(rng.uniform(100, 200), rng.uniform(150, 250), 40.0),
+            yaw=rng.uniform(-3, 3),
+            pitch=-1.2,
+            det=bool(rng.random() < 0.6),
+        )
+        a.update(r)
+        b.update(r)
+        b.mark_changed()
+        fa, fb = a.alarms(float(k)), b.alarms(float(k))
+        assert [(x.id, x.n_cells) for x in fa] == [(x.id, x.n_cells) for x in fb]
+        for x, y in zip(fa, fb, strict=True):
+            assert x.p == pytest.approx(y.p, abs=1e-12)
+            np.testing.assert_allclose(x.position, y.position)

@@ -1,0 +1,209 @@
+"""The alarm tracker (§4.2) and each "What the equations hide" point (docs/dacle.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dacle import probability as prob
+from dacle.grid import GridAlarm
+from dacle.scenario import IR_PD, IR_PF, look_at_view
+from dacle.tracker import AlarmTracker, TrackerConfig
+
+FIRE = np.array([100.0, 100.0, 0.0])
+C_M = np.diag([4.0, 4.0, 1.0])
+
+
+def orbit_view(t, angle, seq=0, target=FIRE, cam="ir", pd=IR_PD, pf=IR_PF):
+    pos = target + np.array([80 * math.cos(angle), 80 * math.sin(angle), 50.0])
+    return look_at_view(t, "heliv", cam, pos, target, frame_seq=seq, pd=pd, pf=pf)
+
+
+def frame(tr: AlarmTracker, t: float, xs, view=None, pd=IR_PD, pf=IR_PF, uav="heliv", cam="ir"):
+    xs = np.asarray(xs, dtype=float).reshape(-1, 3)
+    return tr.process_frame(t, uav, cam, pd, pf, xs, np.repeat(C_M[None], len(xs), 0), view)
+
+
+def test_new_image_alarm_starts_at_eq3() -> None:
+    tr = AlarmTracker()
+    events, _ = frame(tr, 0.0, [FIRE], pd=0.892, pf=0.031)
+    (track,) = tr.tracks.values()
+    assert track.p == pytest.approx(prob.initial_probability(0.892, 0.031), abs=1e-12)
+    assert [e.type for e in events] == ["detected"]
+    np.testing.assert_allclose(track.position, FIRE)
+    np.testing.assert_allclose(track.cov, C_M)
+
+
+def test_paper_exact_mode_reproduces_eq11_and_eq12_sequence() -> None:
+    cfg = TrackerConfig(look_min_angle=0.0, eps=1e-6, min_witnesses=1, confirm=0.999999)
+    tr = AlarmTracker(cfg)
+    pd, pf = 0.8, 0.1
+    frame(tr, 0.0, [FIRE], orbit_view(0.0, 0.0, 0, pd=pd, pf=pf), pd, pf)
+    frame(tr, 1.0, [FIRE + 0.5], orbit_view(1.0, 0.01, 1, pd=pd, pf=pf), pd, pf)
+    frame(tr, 2.0, [], orbit_view(2.0, 0.02, 2, pd=pd, pf=pf), pd, pf)  # a miss: eq. 12
+    (track,) = tr.tracks.values()
+    p = prob.initial_probability(pd, pf)
+    p = prob.update_detected(p, [pd], [pf])
+    p = prob.update_missed(p, pd, pf)
+    assert track.p == pytest.approx(p, abs=1e-12)
+    # position: eqs. 9-10 of the two measures
+    np.testing.assert_allclose(track.cov, C_M / 2, atol=1e-12)
+    np.testing.assert_allclose(track.position, FIRE + 0.25, atol=1e-12)
+
+
+def test_ir_pd_one_neither_confirms_on_first_frame_nor_zeroes_on_a_miss() -> None:
+    tr = AlarmTracker()
+    events, _ = frame(tr, 0.0, [FIRE], orbit_view(0.0, 0.0))
+    (track,) = tr.tracks.values()
+    assert track.p > 0.9  # eq. 3 with the clamped P_D = 0.99: 0.9175
+    assert track.status == "tentative" and "confirmed" not in [e.type for e in events]
+    # a miss from a new viewpoint lowers p but does not make it exactly 0
+    frame(tr, 5.0, [], orbit_view(5.0, math.radians(40), 1))
+    assert 0.0 < track.p < 0.9
+
+
+def test_independent_viewpoints_confirm_a_real_fire() -> None:
+    tr = AlarmTracker()
+    rng = np.random.default_rng(0)
+    types = []
+    for k, a in enumerate(np.linspace(0.0, math.radians(60), 12)):
+        ev, _ = frame(tr, float(k), [FIRE + rng.normal(size=3)], orbit_view(float(k), a, k))
+        types += [e.type for e in ev]
+    active = [t for t in tr.tracks.values() if t.active]
+    assert len(active) == 1 and active[0].status == "confirmed"
+    assert types.count("confirmed") == 1
+
+
+def test_persistent_distractor_seen_by_one_camera_is_not_confirmed() -> None:
+    """Thirty frames of one sun-heated roof from one hovering camera: one witness, not 30."""
+    rng = np.random.default_rng(1)
+    roof = np.array([50.0, 60.0, 8.0])
+
+    def run(cfg: TrackerConfig) -> AlarmTracker:
+        tr = AlarmTracker(cfg)
+        for k in range(30):
+            v = orbit_view(float(k), 1.0 + 0.002 * k, k, target=roof)  # hovering: tiny drift
+            frame(tr, float(k), [roof + rng.normal(size=3) * 0.5], v)
+        return tr
+
+    tr = run(TrackerConfig())
+    (track,) = [t for t in tr.tracks.values() if t.active]
+    assert track.status == "tentative"
+    assert track.witnesses() == 1 and len(track.looks["heliv/ir"]) == 1
+    # the paper's independence assumption (every frame a witness) would confirm it
+    paper = run(TrackerConfig(look_min_angle=0.0, min_witnesses=1))
+    assert any(t.status == "confirmed" for t in paper.tracks.values())
+
+
+def test_second_camera_is_an_independent_witness() -> None:
+    tr = AlarmTracker()
+    frame(tr, 0.0, [FIRE], orbit_view(0.0, 0.0))
+    ev, _ = frame(tr, 1.0, [FIRE + 0.3], None, pd=0.892, pf=0.031, uav="karma", cam="visual")
+    (track,) = [t for t in tr.tracks.values() if t.active]
+    assert track.status == "confirmed" and "confirmed" in [e.type for e in ev]
+
+
+def test_duplicates_from_the_3d_gate_are_merged() -> None:
+    """χ²₃(9) rejects ~2.9 % of correct associations: without merging one fire becomes many."""
+    rng = np.random.default_rng(2)
+    noise = rng.multivariate_normal(np.zeros(3), C_M, size=400)
+
+    def run(cfg: TrackerConfig) -> AlarmTracker:
+        tr = AlarmTracker(cfg)
+        for k, e in enumerate(noise):
+            frame(tr, float(k), [FIRE + e], orbit_view(float(k), 0.01 * k, k))
+        return tr
+
+    no_merge = run(TrackerConfig(merge_gate=0.0))
+    assert sum(t.n_measures == 1 for t in no_merge.tracks.values()) > 3  # duplicates were born
+    merged = run(TrackerConfig())
+    active = [t for t in merged.tracks.values() if t.active]
+    assert len(active) == 1 and active[0].n_measures == 400  # every measure in one alarm
+    assert merged.counts["merged"] > 0
+    np.testing.assert_allclose(active[0].cov, C_M / 400, rtol=1e-9)
+
+
+def test_merge_keeps_distinct_fires_apart() -> None:
+    tr = AlarmTracker()
+    other = FIRE + np.array([30.0, 0.0, 0.0])
+    for k in range(5):
+        frame(tr, float(k), [FIRE, other], orbit_view(float(k), 0.2 * k, k))
+    assert len([t for t in tr.tracks.values() if t.active]) == 2
+
+
+def test_nearest_per_uav_suppresses_fragments_of_one_fire() -> None:
+    tr = AlarmTracker()
+    frame(tr, 0.0, [FIRE], orbit_view(0.0, 0.0))
+    frame(tr, 1.0, [FIRE + 0.2, FIRE + np.array([2.5, 0.0, 0.0])], orbit_view(1.0, 0.0, 1))
+    (track,) = tr.tracks.values()
+    assert track.n_measures == 2 and tr.counts["suppressed"] == 1
+
+
+def test_grid_alarm_alone_cannot_confirm_and_grid_updates_replace() -> None:
+    tr = AlarmTracker()
+    ga = GridAlarm(7, 0.0, FIRE.copy(), np.diag([25.0, 25.0, 1.0]), 0.95, 40)
+    ev = tr.update_grid(0.0, [ga])
+    assert [e.type for e in ev] == ["detected"]
+    (track,) = tr.tracks.values()
+    for k in range(20):  # the same region re-extracted: replaced, not fused twenty times
+        tr.update_grid(float(k), [GridAlarm(7, float(k), FIRE.copy(), ga.cov, 0.95, 40)])
+    assert track.status == "tentative" and track.p == pytest.approx(0.95)
+    np.testing.assert_allclose(track.cov, ga.cov)
+    # an infrared look at it now confirms it (two independent witnesses)
+    ev, _ = frame(tr, 30.0, [FIRE + 1.0], orbit_view(30.0, 0.0))
+    assert track.status == "confirmed"
+    assert track.p == pytest.approx(
+        prob.combine_independent(0.95, prob.initial_probability(0.99, IR_PF)), abs=1e-12
+    )
+
+
+def test_grid_alarm_fading_lowers_the_track() -> None:
+    tr = AlarmTracker()
+    tr.update_grid(0.0, [GridAlarm(3, 0.0, FIRE.copy(), np.eye(3) * 9, 0.8, 10)])
+    ev = tr.update_grid(1.0, [], stale_p={3: 0.1})
+    (track,) = tr.tracks.values()
+    assert track.status == "discarded" and [e.type for e in ev] == ["discarded"]
+
+
+def test_occluded_alarm_gets_no_negative_information() -> None:
+    from comets_core.dem import DEM
+
+    h = np.zeros((41, 41))
+    h[:, 10:12] = 200.0  # a high wall at E = 50..55 m between camera and alarm
+    dem = DEM(h, (0.0, 0.0), 5.0)
+    tr = AlarmTracker(dem=dem)
+    tr.update_grid(0.0, [GridAlarm(1, 0.0, FIRE.copy(), np.eye(3) * 9, 0.8, 10)])
+    (track,) = tr.tracks.values()
+    v = look_at_view(1.0, "heliv", "ir", np.array([10.0, 100.0, 60.0]), FIRE)
+    frame(tr, 1.0, [], v)
+    assert track.p == pytest.approx(0.8)  # hidden: eq. 12 not applied
+    v2 = look_at_view(2.0, "heliv", "ir", np.array([180.0, 100.0, 60.0]), FIRE)
+    frame(tr, 2.0, [], v2)
+    assert track.p < 0.2 and track.status == "discarded"
+
+
+def test_late_view_applies_eq12_to_the_others_only() -> None:
+    tr = AlarmTracker()
+    tr.update_grid(0.0, [GridAlarm(1, 0.0, FIRE.copy(), np.eye(3) * 9, 0.8, 10)])
+    other = FIRE + np.array([0.0, 20.0, 0.0])
+    tr.update_grid(
+        0.0,
+        [
+            GridAlarm(1, 0.0, FIRE.copy(), np.eye(3) * 9, 0.8, 10),
+            GridAlarm(2, 0.0, other, np.eye(3) * 9, 0.8, 10),
+        ],
+    )
+    _, associated = frame(tr, 1.0, [FIRE], None)
+    v = orbit_view(1.0, 0.0)
+    tr.apply_view(v, associated)
+    p = {t.grid.grid_id: t.p for t in tr.tracks.values()}
+    assert p[1] > 0.9 and p[2] < 0.2
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError, match="discard"):
+        TrackerConfig(discard=0.95)
+    with pytest.raises(ValueError, match="eps"):
+        TrackerConfig(eps=0.0)
