@@ -131,7 +131,7 @@ class TerrainCaster:
         t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)).min(axis=-1)
         return np.maximum(t_in, 0.0), np.minimum(t_out, self.max_range)
 
-    def march(self, o: np.ndarray, d: np.ndarray, samples: int = 128) -> np.ndarray:
+    def march(self, o: np.ndarray, d: np.ndarray, samples: int = 64) -> np.ndarray:
         """Ray length ``t`` to the first terrain hit for rays ``o + t d`` (N, 3); NaN if none.
 
         All rays are sampled at once at ``samples`` points spread over their part inside the
@@ -349,7 +349,8 @@ class Renderer:
         ys, xs = np.nonzero(bad) if bad.any() else (np.zeros(0, np.intp),) * 2
         if ys.size:
             dd = np.stack([de[ys, xs], dn[ys, xs], du[ys, xs]], axis=1).astype(np.float64)
-            tf = cst.march(np.broadcast_to(C, dd.shape), dd)
+            # Few pixels: afford denser sampling than the coarse stage (long grazing rays).
+            tf = cst.march(np.broadcast_to(C, dd.shape), dd, samples=160)
             t[ys, xs] = tf
             ok = ~np.isnan(tf)
             if ok.any():
