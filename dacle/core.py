@@ -71,11 +71,12 @@ class Inbound:
     key: str
     value: Any
     writer: str = ""
-    seq: int = -1
+    seq: int = -1  # -1: no identity (never deduplicated)
+    incarnation: int = 0  # the writer's run: its sequence restarts with a new incarnation
 
     @property
-    def id(self) -> tuple[str, int]:
-        return (self.writer, self.seq)
+    def id(self) -> tuple[str, int, int]:
+        return (self.writer, self.incarnation, self.seq)
 
 
 @dataclass(frozen=True)
@@ -118,7 +119,7 @@ class DacleCore:
             threshold=cfg.grid_threshold,
         )
         self.tracker = AlarmTracker(cfg.tracker, dem)
-        self.seen: set[tuple[str, int]] = set()
+        self.seen: set[tuple[str, int, int]] = set()
         self.counts: dict[str, int] = {}
         self.errors: deque[str] = deque(maxlen=50)
         self.n_events = 0  # events emitted so far (the node's publication marker)

@@ -176,6 +176,7 @@ class AlarmTracker:
         self._grid_tracks: dict[int, int] = {}  # grid alarm id -> track id
         self._next_id = 1
         self.changed: set[int] = set()  # tracks changed since the caller last cleared it
+        self.hidden: set[int] = set()  # duplicates merged in the frame that created them
         self.counts = {"suppressed": 0, "merged": 0, "births": 0}
 
     # ------------------------------------------------------------------ helpers
@@ -298,7 +299,7 @@ class AlarmTracker:
         for tid in touched:
             self.tracks[tid].refresh()
         events, merged_ids = self._births_and_merges(t, touched, new_ids)
-        self.changed |= touched | merged_ids
+        self.changed |= (touched | merged_ids) - self.hidden
         return events, associated
 
     def _births_and_merges(
@@ -313,6 +314,8 @@ class AlarmTracker:
             if track.merged_into is None:
                 track.reported = track.position.copy()
                 events.append(Event(t, "detected", tid, track.position.copy(), self._p(track)))
+            else:
+                self.hidden.add(tid)  # born and merged at once: never announced
         events += [e for e in merge_events if e.alarm not in born]
         events += self._statuses((touched | merged_ids) & set(self.tracks), t)
         return events, merged_ids
@@ -412,7 +415,7 @@ class AlarmTracker:
         for tid in touched:
             self.tracks[tid].refresh()
         events, merged_ids = self._births_and_merges(t, touched, new_ids)
-        self.changed |= touched | merged_ids
+        self.changed |= (touched | merged_ids) - self.hidden
         return events
 
     # ------------------------------------------------------------------ merge and status
@@ -516,5 +519,6 @@ class AlarmTracker:
         return events
 
     def alarms(self) -> list[Alarm]:
-        """Every track as an :class:`~comets_core.messages.Alarm` (discarded ones included)."""
-        return [tr.to_alarm() for tr in self.tracks.values()]
+        """Every announced track as an :class:`~comets_core.messages.Alarm` (discarded ones
+        included; duplicates merged in the frame that created them were never announced)."""
+        return [tr.to_alarm() for tr in self.tracks.values() if tr.id not in self.hidden]

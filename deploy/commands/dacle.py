@@ -1,0 +1,120 @@
+"""``comets dacle``: run the DACLE node on the blackboard, or replay the §5 story offline.
+
+    comets dacle --mission lousa --connect tcp/127.0.0.1:7447 --state-dir /var/lib/dacle
+    comets dacle --story            # the paper's §5 story through DacleCore, no network
+
+Configuration (``--config FILE.toml``) maps onto :class:`dacle.core.DacleConfig`; angles in the
+file are in degrees where the key ends in ``_deg`` (``tracker.look_min_angle_deg``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("dacle", help="run the DACLE node (alarm detection and fusion)")
+    p.add_argument("--mission", default="lousa", help="mission name (key prefix comets/<m>/)")
+    p.add_argument("--node", default="dacle", help="blackboard node name")
+    p.add_argument("--mode", default="client", choices=("peer", "client", "router"))
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh json5 file")
+    p.add_argument("--config", default=None, metavar="FILE", help="DACLE TOML configuration")
+    p.add_argument("--dem", default=None, metavar="FILE", help="DEM (.npz or .asc)")
+    p.add_argument("--state-dir", default=None, metavar="DIR", help="journal + snapshots")
+    p.add_argument("--known-uav", action="append", default=None, metavar="NAME")
+    p.add_argument("--no-fsync", action="store_true", help="do not fsync the journal")
+    p.add_argument("--story", action="store_true", help="replay the §5 story offline and exit")
+    p.add_argument("--seed", type=int, default=0, help="seed of --story")
+    p.set_defaults(func=run)
+
+
+def _load_config(path: str | None, known: list[str] | None):
+    from dacle.core import DacleConfig
+
+    table: dict = {}
+    if path:
+        import tomllib
+
+        with open(path, "rb") as fh:
+            table = tomllib.load(fh)
+        table = table.get("dacle", table)
+    tracker = dict(table.pop("tracker", {}))
+    for k in list(tracker):
+        if k.endswith("_deg"):
+            tracker[k[:-4]] = math.radians(tracker.pop(k))
+    table["tracker"] = tracker
+    if known:
+        table["known_uavs"] = known
+    return DacleConfig.from_mapping(table)
+
+
+def _story(args: argparse.Namespace, config) -> int:
+    import numpy as np
+
+    from comets_core.messages import Event
+    from dacle.core import DacleCore
+    from dacle.scenario import section5_story, story_records
+
+    story = section5_story(args.seed)
+    core = DacleCore(config, story.dem)
+    outs = []
+    for rec in story_records(story):
+        outs += core.process(rec)
+    outs += core.flush()
+    for o in outs:
+        if o.key == "dacle/events":
+            e = Event.from_dict(o.value)
+            print(
+                f"t={e.t:7.1f}  {e.type:9s} alarm {e.alarm}  "
+                f"at {np.round(e.position, 1)}  p={e.p:.3f}"
+            )
+    print("final alarms:")
+    for a in core.tracker.alarms():
+        std = np.sqrt(np.diag(a.cov))
+        print(
+            f"  {a.id}: {a.status:9s} p={a.p:.3f} at {np.round(a.position, 1)} "
+            f"std {np.round(std, 2)} sources {', '.join(a.sources)}"
+        )
+    print(f"true fire at {story.fire}; hot spots at {[h.tolist() for h in story.hot_spots]}")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        config = _load_config(args.config, args.known_uav)
+    except (OSError, ValueError, TypeError) as exc:
+        print(f"comets dacle: bad configuration: {exc}", file=sys.stderr)
+        return 2
+    if args.story:
+        return _story(args, config)
+    from blackboard import Blackboard
+    from comets_core.dem import load_dem
+    from dacle.node import DacleNode
+
+    dem = load_dem(args.dem) if args.dem else None
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    with Blackboard.open(
+        args.mission,
+        args.node,
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen),
+        config_file=args.zenoh_config,
+    ) as bb:
+        node = DacleNode(
+            bb, config, dem=dem, state_dir=args.state_dir, fsync=not args.no_fsync
+        ).start()
+        print(f"dacle: running on mission {args.mission!r}", flush=True)
+        done.wait()
+        node.stop()
+        print(json.dumps(node.stats(), default=str), flush=True)
+    return 0
