@@ -1,0 +1,118 @@
+"""The AIIP node of one camera: the package's only contact with the blackboard (paper §2.2).
+
+It watches ``uav/<uav>/cam/<cam>/frame``, runs :class:`aiip.pipeline.FrameProcessor` on each
+frame and writes ``aiip/<uav>/<cam>/measures`` and ``aiip/<uav>/<cam>/view``. On board or on the
+ground is only a matter of where the process runs: the keys are the same.
+
+With a :class:`comets_core.lockstep.StepBarrier` (simulated missions) it acknowledges each
+simulation step once it has processed the frames of that step.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Any
+
+from aiip.pipeline import FrameError, FrameProcessor, FrameResult
+from comets_core import keys
+from comets_core.lockstep import StepBarrier
+from comets_core.messages import Frame, MessageError
+
+log = logging.getLogger(__name__)
+
+
+class AiipNode:
+    """Segment and geolocate the frames of ``uav``/``cam`` as they arrive.
+
+    Parameters
+    ----------
+    bb : the node's :class:`blackboard.Blackboard`.
+    uav, cam : which camera this AIIP serves.
+    processor : the pure per-frame processing.
+    barrier : optional lockstep with the simulator (``upstream`` = the vehicle node).
+    on_result : optional callback ``(FrameResult) -> None`` (the mission collects frames for its
+        report with it).
+    """
+
+    def __init__(
+        self,
+        bb: Any,
+        uav: str,
+        cam: str,
+        processor: FrameProcessor,
+        *,
+        barrier: StepBarrier | None = None,
+        on_result: Any = None,
+    ) -> None:
+        from blackboard import Channel
+
+        self._control = Channel.CONTROL
+        self.bb = bb
+        self.uav, self.cam = uav, cam
+        self.processor = processor
+        self.barrier = barrier
+        self.on_result = on_result
+        self.frame_key = keys.uav_frame(uav, cam)
+        self.measures_key = keys.aiip_measures(uav, cam)
+        self.view_key = keys.aiip_view(uav, cam)
+        self.frames_processed = 0
+        self.frames_failed = 0
+        self._lock = threading.Lock()
+        self._watch = None
+        self._acker: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._last_t = 0.0
+
+    def start(self) -> AiipNode:
+        self._watch = self.bb.watch(self.frame_key, self._on_frame)
+        if self.barrier is not None:
+            self._acker = threading.Thread(
+                target=self._ack_loop, name=f"aiip-{self.uav}-{self.cam}-ack", daemon=True
+            )
+            self._acker.start()
+        return self
+
+    def _on_frame(self, rec: Any) -> None:
+        try:
+            frame = Frame.from_dict(rec.value)
+            result = self.processor.process(frame, rec.seq)
+        except (MessageError, FrameError) as exc:
+            # A bad frame is counted and skipped; the node goes on with the next one.
+            self.frames_failed += 1
+            log.warning("aiip %s/%s: frame %d rejected: %s", self.uav, self.cam, rec.seq, exc)
+        else:
+            self._publish(result)
+        finally:
+            if self.barrier is not None:
+                self.barrier.processed(rec.key, rec.seq)
+
+    def _publish(self, result: FrameResult) -> None:
+        with self._lock:
+            seq_m = self.bb.write(self.measures_key, result.measures.to_dict(), self._control)
+            seq_v = self.bb.write(self.view_key, result.view.to_dict(), self._control)
+            self.frames_processed += 1
+            self._last_t = result.measures.t
+        if self.barrier is not None:
+            self.barrier.wrote(self.measures_key, seq_m)
+            self.barrier.wrote(self.view_key, seq_v)
+        if self.on_result is not None:
+            self.on_result(result)
+
+    def _ack_loop(self) -> None:
+        assert self.barrier is not None
+        k = 0
+        while not self._stop.is_set():
+            if not self.barrier.wait(k, timeout=0.2):
+                continue
+            self.barrier.ack(k, self.barrier.upstream_time() or self._last_t)
+            k += 1
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._watch is not None:
+            self._watch.close()
+        if self._acker is not None:
+            self._acker.join(timeout=2.0)
+        if self.barrier is not None:
+            self.barrier.close()

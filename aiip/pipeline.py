@@ -1,0 +1,111 @@
+"""One camera's per-frame processing: JPEG → fire blobs → geolocated measures + view (§3).
+
+:class:`FrameProcessor` is the pure part of an AIIP node (no I/O): it decodes the frame, runs the
+trained detector (segmentation, binary correction, blobs, §3.1), geolocates each blob's base on
+the DEM with the Unscented Transform (§3.2, eq. 1) and describes what the frame could see, so
+that DACLE can apply negative information (eq. 12) when it saw no fire.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from aiip.blobs import extract_blobs
+from aiip.detector import FireDetector
+from aiip.geolocation import DEFAULT_MAX_RANGE, blob_base_pixel, geolocate_blob
+from comets_core import frames
+from comets_core.dem import DEM
+from comets_core.messages import FireMeasure, Frame, Measures, View
+
+log = logging.getLogger(__name__)
+
+
+class FrameError(ValueError):
+    """A frame could not be processed (corrupt JPEG, size not matching its camera)."""
+
+
+def decode_frame(frame: Frame) -> np.ndarray:
+    """The frame's image: RGB ``uint8`` HxWx3 for visual cameras, ``uint8`` HxW for infrared."""
+    buf = np.frombuffer(frame.jpeg, dtype=np.uint8)
+    grey = frame.camera.kind == "ir"
+    img = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR)
+    if img is None:
+        raise FrameError(f"{frame.uav}/{frame.cam} t={frame.t}: corrupt JPEG ({len(buf)} bytes)")
+    if img.shape[:2] != (frame.camera.height, frame.camera.width):
+        raise FrameError(
+            f"{frame.uav}/{frame.cam} t={frame.t}: image is {img.shape[1]}×{img.shape[0]}, "
+            f"camera says {frame.camera.width}×{frame.camera.height}"
+        )
+    return img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    measures: Measures
+    view: View
+    image: np.ndarray  # decoded frame
+    mask: np.ndarray  # corrected fire mask
+    rejected: tuple[str, ...]  # why blobs gave no measure (grazing rays, off the map…)
+
+
+class FrameProcessor:
+    """Segment, geolocate and characterize the frames of one camera (AIIP, paper §3).
+
+    Parameters
+    ----------
+    detector : the trained detector of this camera's sensor, with its characterization table.
+    dem : the mission's map D (eq. 1).
+    max_range : metres; blobs farther along the ray are not geolocated, and the view's range.
+    max_blobs : at most this many (largest) blobs per frame become measures.
+    """
+
+    def __init__(
+        self,
+        detector: FireDetector,
+        dem: DEM,
+        *,
+        max_range: float = DEFAULT_MAX_RANGE,
+        max_blobs: int = 8,
+    ) -> None:
+        self.detector = detector
+        self.dem = dem
+        self.max_range = float(max_range)
+        self.max_blobs = int(max_blobs)
+
+    def process(self, frame: Frame, frame_seq: int) -> FrameResult:
+        image = decode_frame(frame)
+        mask = self.detector.mask(image)
+        pd, pf = self.detector.probabilities(frame.quality)
+        measures: list[FireMeasure] = []
+        rejected: list[str] = []
+        for blob in extract_blobs(mask)[: self.max_blobs]:
+            u0, v0, w, h = blob.bbox
+            vs, us = np.nonzero(mask[v0 : v0 + h, u0 : u0 + w])
+            pixels = np.column_stack([us + u0, vs + v0]).astype(np.float64)
+            base = blob_base_pixel(pixels, frame.pose, frame.camera)
+            base = np.clip(base, 0, [frame.camera.width - 1, frame.camera.height - 1])
+            geo = geolocate_blob(
+                base, blob.covariance, frame.pose, frame.camera, self.dem, max_range=self.max_range
+            )
+            if not geo.ok:
+                rejected.append(geo.reason)
+                continue
+            measures.append(FireMeasure(geo.position, geo.cov, base, float(blob.area)))
+        R_world_cam, C_world = frames.camera_pose(
+            frame.pose.position, frame.pose.attitude, frame.pose.pan, frame.pose.tilt, frame.camera
+        )
+        common = dict(t=frame.t, uav=frame.uav, cam=frame.cam, frame_seq=frame_seq, pd=pd, pf=pf)
+        view = View(
+            camera=frame.camera,
+            position=np.asarray(C_world, dtype=np.float64),
+            R_world_cam=np.asarray(R_world_cam, dtype=np.float64),
+            max_range=self.max_range,
+            **common,
+        )
+        return FrameResult(
+            Measures(measures=tuple(measures), **common), view, image, mask, tuple(rejected)
+        )

@@ -1,0 +1,140 @@
+"""Lockstep over the blackboard: deterministic "as fast as the consumers keep up" runs.
+
+A simulated mission is a pipeline of nodes (vehicles → AIIP → DACLE → control centre →
+vehicles) that talk only through the blackboard. Run freely, its outcome would depend on thread
+timing. Instead every node publishes a *progress* slot ``progress/<node>`` after each step::
+
+    {"step": k, "t": t_k, "outputs": {key: seq, ...}}
+
+``outputs`` names the sequence number of the last record the node wrote on each of its keys up
+to step ``k``. A downstream node acknowledges step ``k`` only when every upstream node has
+acknowledged ``k`` *and* it has processed each of those records (or a newer one on the same
+key). This is a watermark, as in stream processing: it does not rely on records of different
+keys or channel classes arriving in order, and a record a consumer never saw (a bulk frame
+replaced by a fresher one) is covered by the newer one it did process.
+
+The simulator is the source: it waits for the last node of the loop (the control centre) to
+acknowledge step ``k`` before it computes step ``k + 1``, so the tasks it obeys at ``k + 1``
+are exactly those decided from everything sensed up to ``k``.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterable
+from typing import Any
+
+PROGRESS_PREFIX = "progress"
+
+
+def progress_key(node: str) -> str:
+    return f"{PROGRESS_PREFIX}/{node}"
+
+
+class StepBarrier:
+    """One node's side of the lockstep.
+
+    Parameters
+    ----------
+    bb : the node's blackboard (anything with ``write``, ``read`` and ``watch`` as in
+        :class:`blackboard.Blackboard`).
+    node : this node's name (its progress slot is ``progress/<node>``).
+    upstream : nodes whose step ``k`` must be complete before this node's step ``k`` is.
+    consumes : key-expression test; only upstream outputs on keys this node consumes must be
+        processed before it acknowledges (a callable ``key -> bool``; default: all).
+    """
+
+    def __init__(
+        self,
+        bb: Any,
+        node: str,
+        upstream: Iterable[str],
+        consumes: Any = None,
+    ) -> None:
+        from blackboard import Channel  # the barrier's records are control: never dropped
+
+        self._channel = Channel.CONTROL
+        self.bb = bb
+        self.node = node
+        self.upstream = tuple(upstream)
+        self._consumes = consumes or (lambda key: True)
+        self._processed: dict[str, int] = {}
+        self._progress: dict[str, dict[str, Any]] = {}
+        self._outputs: dict[str, int] = {}
+        self._cond = threading.Condition()
+        self._watches = [
+            bb.watch(
+                progress_key(u),
+                self._on_progress,
+            )
+            for u in self.upstream
+        ]
+        self.step = -1
+
+    # -- inputs -------------------------------------------------------------------------
+    def _on_progress(self, rec: Any) -> None:
+        node = rec.key.rsplit("/", 1)[-1]
+        with self._cond:
+            self._progress[node] = rec.value
+            self._cond.notify_all()
+
+    def processed(self, key: str, seq: int) -> None:
+        """Call after a record of ``key`` with sequence ``seq`` has been fully handled."""
+        with self._cond:
+            if seq > self._processed.get(key, -1):
+                self._processed[key] = seq
+            self._cond.notify_all()
+
+    def wrote(self, key: str, seq: int) -> None:
+        """Call after this node wrote ``seq`` on ``key`` (declared at the next ack)."""
+        with self._cond:
+            self._outputs[key] = seq
+
+    # -- barrier ------------------------------------------------------------------------
+    def upstream_step(self) -> int:
+        """The highest step every upstream node has acknowledged (−1 before any)."""
+        with self._cond:
+            return self._upstream_step()
+
+    def _upstream_step(self) -> int:
+        if not self.upstream:
+            return 1 << 62
+        steps = [self._progress.get(u, {}).get("step", -1) for u in self.upstream]
+        return min(steps)
+
+    def _complete(self, k: int) -> bool:
+        if self._upstream_step() < k:
+            return False
+        for u in self.upstream:
+            for key, seq in self._progress[u].get("outputs", {}).items():
+                if self._consumes(key) and self._processed.get(key, -1) < seq:
+                    return False
+        return True
+
+    def upstream_time(self) -> float | None:
+        """Sensing time of the upstream step this node may now complete (the watermark)."""
+        with self._cond:
+            times = [self._progress.get(u, {}).get("t") for u in self.upstream]
+        return None if not times or None in times else min(times)
+
+    def wait(self, k: int, timeout: float | None = None) -> bool:
+        """Block until step ``k`` is complete upstream; False on timeout."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self._complete(k), timeout)
+
+    def ack(self, k: int, t: float) -> None:
+        """Declare step ``k`` (sensing time ``t``) done, with the outputs written so far."""
+        with self._cond:
+            outputs = dict(self._outputs)
+        self.bb.write(
+            progress_key(self.node),
+            {"step": int(k), "t": float(t), "outputs": outputs},
+            channel=self._channel,
+        )
+        self.step = k
+
+    def close(self) -> None:
+        for w in self._watches:
+            w.close()
+        with self._cond:
+            self._cond.notify_all()
