@@ -85,7 +85,7 @@ def fair_refine(
     sigma: float,
     *,
     c: float = FAIR_C,
-    iterations: int = 15,
+    iterations: int = 10,
 ) -> np.ndarray:
     """Fair M-estimator IRLS of H from ``H0`` on the given matches, in normalized coordinates.
 
@@ -99,33 +99,98 @@ def fair_refine(
     Hn = T2 @ H0 @ np.linalg.inv(T1)
     Hn = Hn / Hn[2, 2]
     h = Hn.ravel()[:8].copy()
-    x, y = a[:, 0], a[:, 1]
-    one, zero = np.ones_like(x), np.zeros_like(x)
+    n = a.shape[0]
+    X = np.column_stack([a, np.ones(n)])  # (N, 3) homogeneous normalized source points
+    J = np.zeros((2 * n, 8))
+    Ju, Jv = J[:n], J[n:]
     sig_n = max(sigma, 1e-6) * s2
-    prev = np.inf
+    prev, h_prev = np.inf, h.copy()
     for _ in range(iterations):
-        w_den = h[6] * x + h[7] * y + 1.0
-        u = (h[0] * x + h[1] * y + h[2]) / w_den
-        v = (h[3] * x + h[4] * y + h[5]) / w_den
-        ru, rv = u - b[:, 0], v - b[:, 1]
-        r = np.hypot(ru, rv)
-        wt = 1.0 / (1.0 + r / (c * sig_n))
-        # Jacobians of (u, v) with respect to h1..h8 (rows: matches)
-        Ju = np.column_stack([x, y, one, zero, zero, zero, -u * x, -u * y]) / w_den[:, None]
-        Jv = np.column_stack([zero, zero, zero, x, y, one, -v * x, -v * y]) / w_den[:, None]
-        A = (Ju * wt[:, None]).T @ Ju + (Jv * wt[:, None]).T @ Jv
-        g = (Ju * wt[:, None]).T @ ru + (Jv * wt[:, None]).T @ rv
+        den = X[:, :2] @ h[6:8] + 1.0
+        u = (X @ h[0:3]) / den
+        v = (X @ h[3:6]) / den
+        r_uv = np.concatenate([u - b[:, 0], v - b[:, 1]])  # (2N,)
+        r = np.sqrt(r_uv[:n] ** 2 + r_uv[n:] ** 2)
+        z = r / (c * sig_n)
+        wt = 1.0 / (1.0 + z)
+        cost = float(np.sum(z - np.log1p(z)))  # the Fair objective (up to (c σ)²)
+        if cost > prev:  # the last step did not help: keep the previous estimate
+            h = h_prev
+            break
+        if prev - cost <= 1e-10 * cost:
+            break
+        prev, h_prev = cost, h.copy()
+        # Jacobians of (u, v) with respect to h1..h8
+        Xw = X / den[:, None]
+        Ju[:, 0:3] = Xw
+        Jv[:, 3:6] = Xw
+        Ju[:, 6:8] = -u[:, None] * Xw[:, :2]
+        Jv[:, 6:8] = -v[:, None] * Xw[:, :2]
+        Jw = J.T * np.concatenate([wt, wt])  # (8, 2N)
+        A = Jw @ J
+        g = Jw @ r_uv
         try:
             step = np.linalg.solve(A + 1e-12 * np.trace(A) * np.eye(8), g)
         except np.linalg.LinAlgError:
             break
         h -= step
-        cost = float(np.sum(wt * r * r))
-        if np.max(np.abs(step)) < 1e-12 or abs(prev - cost) <= 1e-12 * max(cost, 1e-300):
+        if np.max(np.abs(step)) < 1e-12:
             break
-        prev = cost
     Hn = np.append(h, 1.0).reshape(3, 3)
     H = np.linalg.inv(T2) @ Hn @ T1
+    return H / H[2, 2]
+
+
+def lmeds_homography(
+    src: np.ndarray,
+    dst: np.ndarray,
+    n_samples: int = 100,
+    seed: int | np.random.Generator = 0,
+) -> np.ndarray | None:
+    """Least-Median-of-Squares homography (Rousseeuw), vectorized over random 4-point samples.
+
+    All ``n_samples`` minimal solutions are computed at once (batched 8×8 solves in normalized
+    coordinates) and scored by the median squared transfer error over every match; the best
+    one is returned unrefined (the Fair IRLS refines it). 100 samples leave a 0.5 % chance of
+    never drawing an all-inlier sample at 45 % outliers (Rousseeuw & Leroy's count).
+    """
+    n = src.shape[0]
+    if n < 4:
+        return None
+    rng = np.random.default_rng(seed)
+    T1, T2 = hartley_normalization(src), hartley_normalization(dst)
+    a = src @ T1[:2, :2].T + T1[:2, 2]
+    b = dst @ T2[:2, :2].T + T2[:2, 2]
+    # 4 distinct indices per sample: argsort of random keys, vectorized
+    idx = np.argpartition(rng.random((n_samples, n)), 4, axis=1)[:, :4] if n > 4 else None
+    if idx is None:
+        idx = np.tile(np.arange(4), (1, 1))
+    x, y = a[idx, 0], a[idx, 1]  # (S, 4)
+    u, v = b[idx, 0], b[idx, 1]
+    S = idx.shape[0]
+    M = np.zeros((S, 8, 8))
+    M[:, 0::2, 0], M[:, 0::2, 1], M[:, 0::2, 2] = x, y, 1.0
+    M[:, 1::2, 3], M[:, 1::2, 4], M[:, 1::2, 5] = x, y, 1.0
+    M[:, 0::2, 6], M[:, 0::2, 7] = -u * x, -u * y
+    M[:, 1::2, 6], M[:, 1::2, 7] = -v * x, -v * y
+    rhs = np.empty((S, 8))
+    rhs[:, 0::2], rhs[:, 1::2] = u, v
+    det = np.linalg.det(M)
+    good = np.abs(det) > 1e-10
+    if not good.any():
+        return None
+    h = np.linalg.solve(M[good], rhs[good][..., None])[..., 0]  # (G, 8)
+    Hn = np.concatenate([h, np.ones((h.shape[0], 1))], axis=1).reshape(-1, 3, 3)
+    q = Hn @ np.vstack([a.T, np.ones(n)])  # (G, 3, N)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = 1.0 / q[:, 2]
+        r2 = (q[:, 0] * w - b[:, 0]) ** 2 + (q[:, 1] * w - b[:, 1]) ** 2  # (G, N)
+    r2 = np.where(np.isfinite(r2), r2, np.inf)
+    med = np.partition(r2, n // 2, axis=1)[:, n // 2]
+    best = int(np.argmin(med))
+    if not np.isfinite(med[best]):
+        return None
+    H = np.linalg.inv(T2) @ Hn[best] @ T1
     return H / H[2, 2]
 
 
@@ -143,7 +208,8 @@ def find_homography(
 
     Parameters
     ----------
-    method : ``"lmeds+fair"`` (the paper's §3.3.2 estimator, module docstring), ``"lmeds"``
+    method : ``"lmeds+fair"`` (the paper's §3.3.2 estimator: :func:`lmeds_homography` then
+        :func:`fair_refine`, module docstring), ``"lmeds"``
         (``cv2.findHomography(..., cv2.LMEDS)`` alone), ``"ransac"`` or ``"magsac"``
         (``cv2.USAC_MAGSAC``) with reprojection ``threshold`` px, for comparison.
     inlier_sigmas : matches whose transfer error is below this many robust σ are inliers.
@@ -162,11 +228,12 @@ def find_homography(
     none = HomographyResult(None, np.zeros(n, dtype=bool), float("nan"))
     if n < 4:
         return none
-    cv2.setRNGSeed(seed)
-    flag = {"lmeds+fair": cv2.LMEDS, "lmeds": cv2.LMEDS, "ransac": cv2.RANSAC}.get(
-        method, cv2.USAC_MAGSAC
-    )
-    H, mask = cv2.findHomography(a, b, flag, threshold)
+    if method == "lmeds+fair":
+        H, mask = lmeds_homography(a, b, seed=seed), None
+    else:
+        cv2.setRNGSeed(seed)
+        flag = {"lmeds": cv2.LMEDS, "ransac": cv2.RANSAC}.get(method, cv2.USAC_MAGSAC)
+        H, mask = cv2.findHomography(a, b, flag, threshold)
     if H is None or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
         return none
     H = H / H[2, 2]
