@@ -1,0 +1,287 @@
+"""Vehicle and control-centre nodes: uav_sim's only contact with the blackboard (issue 6 §5-6).
+
+:class:`SimulationNode` runs a :class:`~uav_sim.world.World` and publishes what each vehicle
+senses *through that vehicle's own blackboard node* (one writer per slot, as the key space
+says): ``uav/<uav>/pose`` (telemetry), ``uav/<uav>/firesensor`` (control),
+``uav/<uav>/cam/<cam>/frame`` (bulk). Each vehicle obeys ``uav/<uav>/task``. The simulation time
+goes on the ``clock`` slot (``{"t": s, "speed": factor}``) from a separate ``sim`` node. The
+speed factor is a real-time multiple (1.0: real time, 10.0: ten times faster) or ``None``: as
+fast as the consumers keep up — after publishing frames the simulator waits (bounded) until the
+AIIP views of those cameras (``aiip/<uav>/<cam>/view``) have caught up with the frame times.
+A vehicle can be made to leave (:meth:`SimulationNode.drop_vehicle`): it stops and its node
+closes, so its liveliness token disappears.
+
+:class:`ControlCentreNode` wraps :class:`~uav_sim.control_centre.ControlCentre`: it watches
+``dacle/events`` and the poses, follows vehicle liveliness and writes the tasks.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from typing import Any
+
+from comets_core import keys
+from comets_core.messages import Event, MessageError, Pose, Task
+from uav_sim.control_centre import ControlCentre
+from uav_sim.world import Sensed, World
+
+log = logging.getLogger(__name__)
+
+
+class SimulationNode:
+    """Publish a running world on the blackboard (module docstring).
+
+    Parameters
+    ----------
+    world : the world to run.
+    boards : an open :class:`blackboard.Blackboard` per vehicle name (the vehicle's node).
+    clock_board : the simulator's own node, writer of ``clock``.
+    speed : real-time multiple, or ``None`` for as fast as the consumers keep up.
+    step : simulated seconds per loop iteration.
+    sync_timeout : wall seconds to wait for consumers in ``speed=None`` mode.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        boards: dict[str, Any],
+        clock_board: Any,
+        *,
+        speed: float | None = 1.0,
+        step: float = 0.2,
+        sync_timeout: float = 2.0,
+    ) -> None:
+        missing = set(world.vehicles) - set(boards)
+        if missing:
+            raise ValueError(f"no blackboard node for vehicle(s) {', '.join(sorted(missing))}")
+        if speed is not None and not speed > 0:
+            raise ValueError(f"speed must be positive or None, got {speed}")
+        if not step > 0:
+            raise ValueError(f"step must be positive, got {step}")
+        self.world = world
+        self.boards = dict(boards)
+        self.clock_board = clock_board
+        self.speed = speed
+        self.step_s = step
+        self.sync_timeout = sync_timeout
+        self._tasks: queue.Queue[Task] = queue.Queue()
+        self._watches: list[Any] = []
+        self._views: dict[tuple[str, str], Any] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self.published = {"pose": 0, "firesensor": 0, "frame": 0}
+        self.rejected_tasks = 0
+
+    # ------------------------------------------------------------------ life cycle
+
+    def start(self) -> SimulationNode:
+        for uav, bb in self.boards.items():
+            self._watches.append(bb.watch(keys.uav_task(uav), self._on_task))
+        if self.speed is None:
+            for uav, v in self.world.vehicles.items():
+                for cam in v.model.cameras:
+                    self._views[(uav, cam.name)] = self.clock_board.replicate(
+                        keys.aiip_view(uav, cam.name)
+                    )
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="uav-sim", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        for w in self._watches + list(self._views.values()):
+            try:
+                w.close()
+            except Exception as exc:  # noqa: BLE001 - closing must not raise
+                log.debug("watch close: %s", exc)
+        self._watches.clear()
+        self._views.clear()
+
+    def __enter__(self) -> SimulationNode:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def drop_vehicle(self, uav: str) -> None:
+        """Fault injection: the vehicle stops and its node leaves the mission."""
+        with self._lock:
+            self.world.set_active(uav, False)
+            bb = self.boards.pop(uav, None)
+        if bb is not None:
+            bb.close()
+
+    # ------------------------------------------------------------------ inputs
+
+    def _on_task(self, rec: Any) -> None:
+        try:
+            task = Task.from_dict(rec.value)
+        except MessageError as exc:
+            self.rejected_tasks += 1
+            log.warning("rejected task on %s from %s: %s", rec.key, rec.writer, exc)
+            return
+        self._tasks.put(task)
+
+    # ------------------------------------------------------------------ loop
+
+    def step_once(self) -> Sensed:
+        """Apply pending tasks, advance one step and publish (also usable without the thread)."""
+        with self._lock:
+            while True:
+                try:
+                    task = self._tasks.get_nowait()
+                except queue.Empty:
+                    break
+                if task.uav in self.world.vehicles and self.world.vehicles[task.uav].active:
+                    self.world.set_task(task)
+            sensed = self.world.step(self.step_s)
+            self._publish(sensed)
+        return sensed
+
+    def _loop(self) -> None:
+        from blackboard import Channel
+
+        start_wall = time.monotonic()
+        start_sim = self.world.t
+        while not self._stop.is_set():
+            try:
+                sensed = self.step_once()
+                self.clock_board.write(
+                    keys.CLOCK, {"t": self.world.t, "speed": self.speed or 0.0}, Channel.TELEMETRY
+                )
+            except Exception:  # a node must go on: log and keep the loop alive
+                log.exception("simulation step failed")
+                time.sleep(0.05)
+                continue
+            if self.speed is None:
+                self._wait_for_consumers(sensed)
+            else:
+                due = start_wall + (self.world.t - start_sim) / self.speed
+                delay = due - time.monotonic()
+                if delay > 0:
+                    self._stop.wait(delay)
+
+    def _wait_for_consumers(self, sensed: Sensed) -> None:
+        """Block (bounded) until the AIIP views of the cameras just published caught up."""
+        latest: dict[tuple[str, str], float] = {}
+        for f in sensed.frames:
+            latest[(f.uav, f.cam)] = f.t
+        deadline = time.monotonic() + self.sync_timeout
+        for key, t in latest.items():
+            if self.clock_board.read(keys.aiip_view(*key)) is None:
+                continue  # no consumer for this camera (yet): nobody to wait for
+            while time.monotonic() < deadline and not self._stop.is_set():
+                rec = self.clock_board.read(keys.aiip_view(*key))
+                vt = rec.value.get("t") if rec is not None and isinstance(rec.value, dict) else None
+                if isinstance(vt, (int, float)) and vt >= t - 1e-6:
+                    break
+                time.sleep(0.002)
+
+    def _publish(self, sensed: Sensed) -> None:
+        from blackboard import Channel
+
+        for p in sensed.poses:
+            bb = self.boards.get(p.uav)
+            if bb is not None:
+                bb.write(keys.uav_pose(p.uav), p.to_dict(), Channel.TELEMETRY)
+                self.published["pose"] += 1
+        for r in sensed.readings:
+            bb = self.boards.get(r.uav)
+            if bb is not None:
+                bb.write(keys.uav_firesensor(r.uav), r.to_dict(), Channel.CONTROL)
+                self.published["firesensor"] += 1
+        for f in sensed.frames:
+            bb = self.boards.get(f.uav)
+            if bb is not None:
+                bb.write(keys.uav_frame(f.uav, f.cam), f.to_dict(), Channel.BULK)
+                self.published["frame"] += 1
+
+
+class ControlCentreNode:
+    """The control centre on the blackboard: DACLE events and liveliness in, tasks out.
+
+    ``vehicle_types`` maps vehicle node names to their types; other nodes' liveliness is
+    ignored. ``start_after`` wall seconds (waiting for first poses) before the search starts.
+    """
+
+    def __init__(self, bb: Any, centre: ControlCentre, *, start_after: float = 0.5) -> None:
+        self.bb = bb
+        self.centre = centre
+        self.start_after = start_after
+        self._lock = threading.Lock()
+        self._watches: list[Any] = []
+        self.sent: list[Task] = []
+        self.errors = 0
+
+    def _now(self) -> float:
+        rec = self.bb.read(keys.CLOCK)
+        if rec is not None and isinstance(rec.value, dict):
+            t = rec.value.get("t")
+            if isinstance(t, (int, float)):
+                return float(t)
+        return 0.0
+
+    def start(self) -> ControlCentreNode:
+        self._watches.append(self.bb.replicate(keys.CLOCK))
+        self._watches.append(self.bb.watch("uav/*/pose", self._on_pose))
+        deadline = time.monotonic() + self.start_after
+        while time.monotonic() < deadline and len(self.centre.positions) < len(self.centre.present):
+            time.sleep(0.02)
+        with self._lock:
+            self._send(self.centre.start(self._now()))
+        self._watches.append(self.bb.watch(keys.DACLE_EVENTS, self._on_event))
+        self.bb.on_nodes(self._on_node)
+        return self
+
+    def stop(self) -> None:
+        for w in self._watches:
+            try:
+                w.close()
+            except Exception as exc:  # noqa: BLE001
+                log.debug("watch close: %s", exc)
+        self._watches.clear()
+
+    def __enter__(self) -> ControlCentreNode:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _send(self, tasks: list[Task]) -> None:
+        from blackboard import Channel
+
+        for task in tasks:
+            self.bb.write(keys.uav_task(task.uav), task.to_dict(), Channel.CONTROL)
+            self.sent.append(task)
+
+    def _on_pose(self, rec: Any) -> None:
+        try:
+            pose = Pose.from_dict(rec.value)
+        except MessageError:
+            self.errors += 1
+            return
+        with self._lock:
+            self.centre.on_pose(pose)
+
+    def _on_event(self, rec: Any) -> None:
+        try:
+            event = Event.from_dict(rec.value)
+        except MessageError as exc:
+            self.errors += 1
+            log.warning("rejected event from %s: %s", rec.writer, exc)
+            return
+        with self._lock:
+            self._send(self.centre.on_event(event))
+
+    def _on_node(self, event: str, node: str) -> None:
+        if node not in self.centre.types:
+            return
+        with self._lock:
+            self._send(self.centre.on_vehicle(event, node, self._now()))
