@@ -70,7 +70,7 @@ def binary_correction(mask: np.ndarray, params: Correction | None = None) -> np.
     counts = cv2.boxFilter(m, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
     keep = cv2.compare(counts, p.min_neighbors + 1, cv2.CMP_GE)
     fill = cv2.compare(counts, p.fill_neighbors, cv2.CMP_GE)
-    out = cv2.bitwise_or(cv2.bitwise_and(keep, m * np.uint8(255)), fill)
+    out = cv2.bitwise_or(cv2.bitwise_and(keep, keep, mask=m), fill)
     if p.closing > 1:
         kernel = np.ones((p.closing, p.closing), np.uint8)
         # default border: the closing neither grows nor erodes regions touching the frame edge
@@ -95,6 +95,14 @@ def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
     return keep[labels]
 
 
+def _labels_at(labels: np.ndarray, where: np.ndarray) -> np.ndarray:
+    pts = cv2.findNonZero(where)
+    if pts is None:
+        return np.zeros(0, np.intp)
+    pts = pts.reshape(-1, 2)  # (x, y) rows; OpenCV versions differ in the middle axis
+    return labels[pts[:, 1], pts[:, 0]].astype(np.intp)
+
+
 def confirm_regions(
     mask: np.ndarray, core: np.ndarray | None, *, min_area: int = 1, core_min: int = 1
 ) -> np.ndarray:
@@ -107,12 +115,23 @@ def confirm_regions(
     m = np.ascontiguousarray(check_mask(mask)).view(np.uint8)
     if min_area < 1 or core_min < 0:
         raise ValueError("min_area must be >= 1 and core_min >= 0")
-    n, labels = cv2.connectedComponents(m, connectivity=8)
+    if cv2.countNonZero(m) == 0:  # most mission frames: nothing to label
+        return np.zeros(m.shape, bool)
+    # 16-bit labels are much cheaper and cannot overflow below 4 * 65535 pixels (8-adjacency)
+    ltype = cv2.CV_16U if m.size <= 4 * 65535 else cv2.CV_32S
+    n, labels = cv2.connectedComponents(m, connectivity=8, ltype=ltype)
     if n <= 1:
         return np.zeros(m.shape, bool)
-    keep = np.bincount(labels.ravel(), minlength=n) >= min_area
+    # areas and core counts from the (few) fire pixels only: cost follows the fire, not the frame
+    keep = np.bincount(_labels_at(labels, m), minlength=n) >= min_area
     if core is not None and core_min > 0:
-        c = check_mask(core, m.shape, "core")
-        keep &= np.bincount(labels[c], minlength=n) >= core_min
+        c = np.ascontiguousarray(check_mask(core, m.shape, "core")).view(np.uint8)
+        keep &= np.bincount(_labels_at(labels, c), minlength=n) >= core_min
     keep[0] = False
+    if keep[1:].all():
+        return m.view(bool).copy()
+    if n <= 256:  # one cv2.LUT pass instead of numpy fancy indexing
+        table = np.zeros(256, np.uint8)
+        table[:n] = keep
+        return cv2.LUT(labels.astype(np.uint8), table).view(bool)
     return keep[labels]

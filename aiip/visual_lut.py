@@ -166,14 +166,16 @@ class VisualLUT:
         self._tables = _index_tables(self.levels)
         self._table = (s.ravel() > self.threshold).astype(np.uint8)
         if self.core_table is None:
-            self._core = np.zeros(s.size, np.uint8)
+            core = np.zeros(s.size, np.uint8)
         else:
             core = np.asarray(self.core_table, bool)
             if core.shape != s.shape:
                 raise ValueError(
                     f"VisualLUT.core_table: expected shape {s.shape}, got {core.shape}"
                 )
-            self._core = core.ravel().astype(np.uint8)
+            core = core.ravel().astype(np.uint8)
+        # one lookup serves both masks: bit 0 fire colour, bit 1 confirmation (core) colour
+        self._both = self._table | (core << 1)
 
     @property
     def sensor(self) -> str:
@@ -197,10 +199,12 @@ class VisualLUT:
         return np.take(self._table, _color_index(check_rgb(img), self._tables)).view(bool)
 
     def segment_core(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Raw fire mask and the confirmation (core) mask of one frame, from one index pass."""
+        """Raw fire mask and confirmation (core) mask, both bool, of one frame (one lookup)."""
         idx = _color_index(check_rgb(img), self._tables)
-        raw = np.take(self._table, idx).view(bool)
-        return raw, (np.take(self._core, idx).view(bool) if self.core_min > 0 else None)
+        if self.core_min <= 0:
+            return np.take(self._table, idx).view(bool), None
+        both = np.take(self._both, idx)
+        return cv2.bitwise_and(both, 1).view(bool), np.right_shift(both, 1).view(bool)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the model as ``.npz`` (score table, threshold, parameters, PR curve, P_D/P_F)."""
