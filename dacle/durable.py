@@ -59,11 +59,10 @@ class DurableCore:
             core = DacleCore(config, dem)
         events: list[Outbound] = []
         n_replayed = 0
+        # the markers follow the inputs whose events they cover: read them all first
+        published = max([published] + [e[1] for e in entries if e[0] == "pub"])
         for entry in entries:
             kind = entry[0]
-            if kind == "pub":
-                published = max(published, entry[1])
-                continue
             before = core.n_events
             if kind == "in":
                 outs = core.process(entry[1], entry[2])
@@ -71,7 +70,7 @@ class DurableCore:
                 outs = core.drain()
             elif kind == "flush":
                 outs = core.flush()
-            else:
+            else:  # "pub" markers
                 continue
             n_replayed += 1
             evs = [o for o in outs if o.key == keys.DACLE_EVENTS]
