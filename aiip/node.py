@@ -4,6 +4,10 @@ It watches ``uav/<uav>/cam/<cam>/frame``, runs :class:`aiip.pipeline.FrameProces
 frame and writes ``aiip/<uav>/<cam>/measures`` and ``aiip/<uav>/<cam>/view``. On board or on the
 ground is only a matter of where the process runs: the keys are the same.
 
+While the vehicle's task is ``observe`` (paper §5, Figure 18) it also stabilizes the
+sequence (:class:`aiip.stabilize.Stabilizer`) and writes each stabilized frame, as JPEG, on
+``aiip/<uav>/<cam>/stabilized`` (bulk).
+
 With a :class:`comets_core.lockstep.StepBarrier` (simulated missions) it acknowledges each
 simulation step once it has processed the frames of that step.
 """
@@ -12,12 +16,17 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from typing import Any
 
+import cv2
+import numpy as np
+
 from aiip.pipeline import FrameError, FrameProcessor, FrameResult
+from aiip.stabilize import Stabilizer, warp_to_reference
 from comets_core import keys
 from comets_core.lockstep import StepBarrier
-from comets_core.messages import Frame, MessageError
+from comets_core.messages import Frame, MessageError, Task
 
 log = logging.getLogger(__name__)
 
@@ -44,10 +53,18 @@ class AiipNode:
         *,
         barrier: StepBarrier | None = None,
         on_result: Any = None,
+        stabilize_quality: int = 80,
+        lost_frame_timeout: float = 5.0,
     ) -> None:
         from blackboard import Channel
 
         self._control = Channel.CONTROL
+        self._bulk = Channel.BULK
+        self.stabilize_quality = int(stabilize_quality)
+        self.lost_frame_timeout = float(lost_frame_timeout)
+        self._stabilizer: Stabilizer | None = None
+        self._observing = False
+        self.stabilized_frames = 0
         self.bb = bb
         self.uav, self.cam = uav, cam
         self.processor = processor
@@ -56,6 +73,8 @@ class AiipNode:
         self.frame_key = keys.uav_frame(uav, cam)
         self.measures_key = keys.aiip_measures(uav, cam)
         self.view_key = keys.aiip_view(uav, cam)
+        self.stabilized_key = keys.aiip_stabilized(uav, cam)
+        self.task_key = keys.uav_task(uav)
         self.frames_processed = 0
         self.frames_failed = 0
         self._lock = threading.Lock()
@@ -65,6 +84,7 @@ class AiipNode:
         self._last_t = 0.0
 
     def start(self) -> AiipNode:
+        self._task_watch = self.bb.watch(self.task_key, self._on_task)
         self._watch = self.bb.watch(self.frame_key, self._on_frame)
         if self.barrier is not None:
             self._acker = threading.Thread(
@@ -72,6 +92,38 @@ class AiipNode:
             )
             self._acker.start()
         return self
+
+    def _on_task(self, rec: Any) -> None:
+        try:
+            observing = Task.from_dict(rec.value).kind == "observe"
+        except MessageError as exc:
+            log.warning("aiip %s/%s: bad task ignored: %s", self.uav, self.cam, exc)
+            return
+        with self._lock:
+            if observing and not self._observing:
+                self._stabilizer = Stabilizer()  # a new observation: a new reference frame
+            self._observing = observing
+
+    def _stabilize(self, result: FrameResult) -> None:
+        """Register the frame to the observation's reference and publish it (§3.3)."""
+        assert self._stabilizer is not None
+        info = self._stabilizer.update(result.image)
+        warped = warp_to_reference(result.image, info.H)
+        bgr = warped if warped.ndim == 2 else cv2.cvtColor(warped, cv2.COLOR_RGB2BGR)
+        ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.stabilize_quality])
+        if not ok:
+            return
+        value = {
+            "t": result.measures.t,
+            "uav": self.uav,
+            "cam": self.cam,
+            "frame_seq": result.measures.frame_seq,
+            "jpeg": jpeg.tobytes(),
+            "H": np.asarray(info.H, dtype=np.float64),
+            "registered": bool(info.ok),
+        }
+        self.bb.write(self.stabilized_key, value, self._bulk)
+        self.stabilized_frames += 1
 
     def _on_frame(self, rec: Any) -> None:
         try:
@@ -93,6 +145,8 @@ class AiipNode:
             seq_v = self.bb.write(self.view_key, result.view.to_dict(), self._control)
             self.frames_processed += 1
             self._last_t = result.measures.t
+            if self._observing:
+                self._stabilize(result)
         if self.barrier is not None:
             self.barrier.wrote(self.measures_key, seq_m)
             self.barrier.wrote(self.view_key, seq_v)
@@ -100,18 +154,29 @@ class AiipNode:
             self.on_result(result)
 
     def _ack_loop(self) -> None:
+        """Acknowledge each step once its frames are processed; a frame lost on the (best
+        effort) bulk channel is given up after ``lost_frame_timeout`` wall seconds."""
         assert self.barrier is not None
         k = 0
+        waiting_since: float | None = None
         while not self._stop.is_set():
             if not self.barrier.wait(k, timeout=0.2):
-                continue
+                if self.barrier.upstream_step() >= k:
+                    waiting_since = waiting_since or time.monotonic()
+                    if time.monotonic() - waiting_since < self.lost_frame_timeout:
+                        continue
+                    log.warning("aiip %s/%s: step %d frame lost, going on", self.uav, self.cam, k)
+                else:
+                    continue
+            waiting_since = None
             self.barrier.ack(k, self.barrier.upstream_time() or self._last_t)
             k += 1
 
     def stop(self) -> None:
         self._stop.set()
-        if self._watch is not None:
-            self._watch.close()
+        for w in (self._watch, getattr(self, "_task_watch", None)):
+            if w is not None:
+                w.close()
         if self._acker is not None:
             self._acker.join(timeout=2.0)
         if self.barrier is not None:
