@@ -92,3 +92,21 @@ def test_bad_inputs_are_clear_errors(model: VisualLUT, tmp_path) -> None:
         VisualLUT.load(bad)
     with pytest.raises(ValueError, match="does not exist"):
         VisualLUT.load(tmp_path / "missing.npz")
+
+
+def test_training_on_channel_jpeg_helps_on_compressed_frames() -> None:
+    # paper §6: train on frames compressed as the channel compresses them
+    from aiip.characterize import characterize
+    from aiip.detector import FireDetector
+    from uav_sim.imagesets import random_scene, render_set
+
+    rng = np.random.default_rng(51)
+    scenes = [random_scene(rng) for _ in range(160)]
+    raw = render_set(scenes, "visual", seed=1, jpeg_quality=None)
+    comp = render_set(scenes, "visual", seed=1, jpeg_quality=[20, 30, 40])
+    test = render_set([random_scene(rng) for _ in range(80)], "visual", seed=2, jpeg_quality=20)
+    f1 = {}
+    for name, (images, masks) in (("raw", raw), ("jpeg", comp)):
+        model = train_visual_lut(images, masks, core_min=0)
+        f1[name] = characterize(*test, FireDetector(model).mask, sensor="visual").pixel_f1
+    assert f1["jpeg"] > f1["raw"] + 0.05

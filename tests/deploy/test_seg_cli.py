@@ -1,0 +1,110 @@
+"""``comets train`` and ``comets characterize`` on a generated folder of image/mask pairs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from deploy.cli import main
+from uav_sim.imagesets import make_set
+
+
+def _write_pairs(folder: Path, sensor: str, n: int, seed: int) -> None:
+    (folder / "images").mkdir(parents=True)
+    (folder / "masks").mkdir()
+    images, masks = make_set(n, sensor, seed=seed, jpeg_quality=None, fire_prob=0.8)
+    for k, (img, m) in enumerate(zip(images, masks, strict=True)):
+        out = cv2.cvtColor(img, cv2.COLOR_RGB2BGR) if img.ndim == 3 else img
+        cv2.imwrite(str(folder / "images" / f"f{k:03d}.png"), out)
+        cv2.imwrite(str(folder / "masks" / f"f{k:03d}.png"), m.astype(np.uint8) * 255)
+
+
+@pytest.mark.parametrize("sensor", ["visual", "ir"])
+def test_train_then_characterize_a_folder(tmp_path: Path, sensor: str, capsys) -> None:
+    _write_pairs(tmp_path / "pairs", sensor, 24, seed=61)
+    model = tmp_path / "m.npz"
+    assert (
+        main(
+            [
+                "train",
+                "--sensor",
+                sensor,
+                "--images",
+                str(tmp_path / "pairs"),
+                "--out",
+                str(model),
+                "--jpeg-quality",
+                "40",
+                "80",
+            ]
+        )
+        == 0
+    )
+    assert model.is_file()
+    out = tmp_path / "c.json"
+    assert (
+        main(
+            [
+                "characterize",
+                "--sensor",
+                sensor,
+                "--images",
+                str(tmp_path / "pairs"),
+                "--model",
+                str(model),
+                "--jpeg-quality",
+                "30",
+                "90",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "P_D" in text and "P_F" in text and "JPEG quality" in text
+    doc = json.loads(out.read_text())
+    for key in ("sensor", "images", "pd", "pf", "pixel_precision", "pixel_recall", "pixel_f1"):
+        assert key in doc
+    assert doc["sensor"] == sensor and doc["images"] == 24
+    assert [c["quality"] for c in doc["jpeg_curve"]] == [30, 90]
+    assert 0 <= doc["pd"] <= 1 and 0 <= doc["pf"] <= 1
+
+
+def test_characterize_simulated_default(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "c.json"
+    assert main(["characterize", "--sim", "12", "--jpeg-quality", "50", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert [d["sensor"] for d in doc] == ["visual", "ir"]
+    assert "CHARACTERIZATION" in capsys.readouterr().out
+
+
+def test_cli_errors_are_clear(tmp_path: Path, capsys) -> None:
+    (tmp_path / "p" / "images").mkdir(parents=True)
+    (tmp_path / "p" / "masks").mkdir()
+    cv2.imwrite(str(tmp_path / "p" / "images" / "a.png"), np.zeros((8, 8, 3), np.uint8))
+    assert (
+        main(
+            [
+                "train",
+                "--sensor",
+                "visual",
+                "--images",
+                str(tmp_path / "p"),
+                "--out",
+                str(tmp_path / "m.npz"),
+            ]
+        )
+        == 2
+    )
+    assert "a.png: no mask" in capsys.readouterr().err
+    cv2.imwrite(str(tmp_path / "p" / "masks" / "a.png"), np.zeros((9, 8), np.uint8))
+    assert main(["characterize", "--sensor", "visual", "--images", str(tmp_path / "p")]) == 2
+    assert "differs from image" in capsys.readouterr().err
+    (tmp_path / "bad.npz").write_bytes(b"x")
+    assert main(["characterize", "--sensor", "ir", "--model", str(tmp_path / "bad.npz")]) == 2
+    assert "not a readable .npz" in capsys.readouterr().err
