@@ -36,6 +36,7 @@ class McapRecorder:
         self._lock = threading.Lock()
         self._watch: Any = None
         self.count = 0
+        self.bytes_by_channel = [0, 0, 0]  # wire bytes per channel class (control, telemetry, bulk)
         self.closed = False
 
     def record(self, rec: Any) -> None:
@@ -63,6 +64,8 @@ class McapRecorder:
                 channel_id, log_time=stamp, data=data, publish_time=stamp, sequence=rec.seq
             )
             self.count += 1
+            if 0 <= int(rec.channel) < len(self.bytes_by_channel):
+                self.bytes_by_channel[int(rec.channel)] += len(data)
 
     def attach(self, bb: Any, keyexpr: str = "**") -> McapRecorder:
         """Record everything ``bb`` sees on ``keyexpr`` from now on."""

@@ -32,6 +32,7 @@ def test_round_trip(tmp_path: Path) -> None:
     rec.record(FakeRecord("dacle/alarms/1", {"p": 0.5, "cov": cov}, "dacle", 1, 100.0, 0, 7, 99.0))
     rec.record(FakeRecord("uav/marvin/pose", {"t": 1.0}, "marvin", 1, 99.5, 1, 8, 99.0))
     rec.close()
+    assert rec.count == 2 and rec.bytes_by_channel[0] > 0 and rec.bytes_by_channel[1] > 0
     out = list(read_recording(path))
     assert [k for k, _ in out] == ["uav/marvin/pose", "dacle/alarms/1"]  # log-time order
     env = out[1][1]
