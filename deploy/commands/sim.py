@@ -1,0 +1,174 @@
+"""``comets sim``: run the simulated fleet (and the control centre) on the blackboard, or offline.
+
+    comets sim --connect tcp/127.0.0.1:7447 --speed 1         # vehicles + control centre nodes
+    comets sim --connect tcp/127.0.0.1:7447 --lockstep        # as fast as AIIP keeps up
+    comets sim --sweep                                        # §5.2 fire-sensor sweep, offline
+    comets sim --list                                         # built-in scenarios
+
+Each vehicle publishes through its own node (named after the vehicle), the clock through
+``--node`` (default ``sim``) and the tasks through ``control`` (unless ``--no-control``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("sim", help="run the simulated UAVs and the control centre")
+    p.add_argument("--scenario", default="lousa", help="built-in name or TOML file")
+    p.add_argument("--mission", default=None, help="mission name (default: the scenario's)")
+    p.add_argument("--node", default="sim", help="node name of the simulator clock")
+    p.add_argument("--mode", default="client", choices=("peer", "client", "router"))
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh json5 file")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--speed", type=float, default=1.0, help="multiple of real time")
+    speed.add_argument("--lockstep", action="store_true", help="as fast as the consumers keep up")
+    p.add_argument("--duration", type=float, default=None, help="mission seconds, then stop")
+    p.add_argument(
+        "--cameras",
+        default="all",
+        help="'all', 'none' or a comma list like heliv/ir,heliv/visual",
+    )
+    p.add_argument("--no-control", action="store_true", help="do not run the control centre")
+    p.add_argument("--sweep", action="store_true", help="offline fire-sensor sweep and exit")
+    p.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
+    p.set_defaults(func=run)
+
+
+def _cameras(spec: str) -> bool | set[str]:
+    if spec == "all":
+        return True
+    if spec == "none":
+        return False
+    return {c.strip() for c in spec.split(",") if c.strip()}
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from uav_sim.control_centre import ControlCentre
+    from uav_sim.world import World
+
+    w = World(args.scenario, seed=args.seed, cameras=False)
+    s = w.scenario
+    cc = ControlCentre(
+        s.area,
+        w.ground_height,
+        {v.name: v.type for v in s.vehicles},
+        search_altitude=s.search_altitude,
+        search_spacing=s.search_spacing,
+    )
+    for v in w.vehicles.values():
+        cc.on_pose(v.pose(0.0))
+    for task in cc.start(0.0):
+        w.set_task(task)
+    searcher = cc.searcher
+    readings = []
+    while w.t < 7200 and not w.vehicles[searcher].task_done:
+        out = w.step(2.0)
+        for p in out.poses:
+            cc.on_pose(p)
+        readings += out.readings
+    det = [r for r in readings if r.detection]
+    print(f"{s.name}: {len(readings)} fire-sensor readings in {w.t:.0f} s, {len(det)} detections")
+    try:
+        from dacle.grid import FireGrid
+    except ImportError:
+        return 0
+    a = s.area
+    rows, cols = int(round(a.n_max - a.n_min)), int(round(a.e_max - a.e_min))
+    e, n = np.meshgrid(a.e_min + np.arange(cols) + 0.5, a.n_min + np.arange(rows) + 0.5)
+    grid = FireGrid(origin=(a.e_min, a.n_min), shape=(rows, cols), heights=w.dem.height(e, n))
+    for r in readings:
+        grid.update(r)
+    fires = w.fire_positions()
+    alarms = grid.alarms(w.t)
+    print(f"grid alarms: {len(alarms)}")
+    for al in alarms:
+        d = np.min(np.linalg.norm(fires[:, :2] - al.position[:2], axis=1)) if len(fires) else np.inf
+        std = np.sqrt(np.diag(al.cov))
+        print(
+            f"  alarm {al.id}: E {al.position[0]:7.1f} N {al.position[1]:7.1f} "
+            f"U {al.position[2]:6.1f}  std {np.round(std, 1)}  p={al.p:.2f}  "
+            f"{'FIRE' if d < 15 else 'false'} ({d:.0f} m from the nearest fire)"
+        )
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from uav_sim.scenario import ScenarioError, builtin_scenarios
+
+    if args.list:
+        print("\n".join(builtin_scenarios()))
+        return 0
+    try:
+        if args.sweep:
+            return _sweep(args)
+        return _run_nodes(args)
+    except ScenarioError as exc:
+        print(f"comets sim: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run_nodes(args: argparse.Namespace) -> int:
+    from blackboard import Blackboard
+    from uav_sim.control_centre import ControlCentre
+    from uav_sim.node import ControlCentreNode, SimulationNode
+    from uav_sim.world import World
+
+    world = World(args.scenario, seed=args.seed, cameras=_cameras(args.cameras))
+    s = world.scenario
+    mission = args.mission or s.name
+
+    def open_node(name: str) -> Blackboard:
+        return Blackboard.open(
+            mission,
+            name,
+            mode=args.mode,
+            connect=tuple(args.connect),
+            config_file=args.zenoh_config,
+        )
+
+    boards = {name: open_node(name) for name in world.vehicles}
+    clock = open_node(args.node)
+    sim = SimulationNode(world, boards, clock, speed=None if args.lockstep else args.speed)
+    control = None
+    if not args.no_control:
+        centre = ControlCentre(
+            s.area,
+            world.ground_height,
+            {v.name: v.type for v in s.vehicles},
+            search_altitude=s.search_altitude,
+            search_spacing=s.search_spacing,
+        )
+        for v in world.vehicles.values():
+            centre.on_pose(v.pose(0.0))
+        control = ControlCentreNode(open_node("control"), centre)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    sim.start()
+    if control is not None:
+        control.start()
+    try:
+        while not stop.is_set():
+            if args.duration is not None and world.t >= args.duration:
+                break
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if control is not None:
+            control.stop()
+            control.bb.close()
+        sim.stop()
+        for bb in list(sim.boards.values()) + [clock]:
+            bb.close()
+    print(f"simulated {world.t:.1f} s; published {sim.published}")
+    return 0
