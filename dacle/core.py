@@ -123,7 +123,7 @@ class DacleCore:
         self.counts: dict[str, int] = {}
         self.errors: deque[str] = deque(maxlen=50)
         self.n_events = 0  # events emitted so far (the node's publication marker)
-        self._heap: list[tuple[float, int, str, Any]] = []
+        self._heap: list[tuple[float, str, int, int, str, Any]] = []
         self._order = itertools.count()
         self._watermark = -math.inf  # latest sensing time accepted
         self._released = -math.inf  # latest sensing time processed
@@ -204,7 +204,9 @@ class DacleCore:
             while len(self._pending_views) > 1000:
                 self._pending_views.popitem(last=False)
                 self._count("view_without_measures")
-        heapq.heappush(self._heap, (msg.t, next(self._order), what, msg))
+        # ties in sensing time go by key and sequence, not arrival: the same records in any
+        # arrival order are fused in the same order (reproducible runs and replays)
+        heapq.heappush(self._heap, (msg.t, rec.key, rec.seq, next(self._order), what, msg))
         self._watermark = max(self._watermark, msg.t)
         return self._release(self._watermark - self.config.reorder_window)
 
@@ -221,7 +223,7 @@ class DacleCore:
     def _release(self, until: float) -> list[Outbound]:
         events: list[Event] = []
         while self._heap and self._heap[0][0] <= until:
-            t, _, what, msg = heapq.heappop(self._heap)
+            t, _key, _seq, _, what, msg = heapq.heappop(self._heap)
             self._released = max(self._released, t)
             if what == "reading":
                 events += self._on_reading(msg)

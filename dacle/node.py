@@ -8,6 +8,11 @@ It watches ``uav/*/firesensor``, ``aiip/*/*/measures`` and ``aiip/*/*/view``; ha
 input goes quiet for ``idle_drain`` seconds of wall time, the reorder window is drained so the
 last records are not held back forever.
 
+With a :class:`comets_core.lockstep.StepBarrier` (simulated missions) the wall-clock drain is
+off: when every upstream node has completed step ``k`` and DACLE has processed their records,
+everything up to that step's sensing time has arrived, so the reorder window is released then,
+the outputs are written and step ``k`` is acknowledged. The run is then reproducible.
+
 In-process use (the mission runs several nodes in one process)::
 
     node = DacleNode(bb, DacleConfig(), state_dir=path).start()
@@ -62,8 +67,10 @@ class DacleNode:
         idle_drain: float = 1.0,
         snapshot_every: int = 500,
         fsync: bool = True,
+        barrier: Any = None,
     ) -> None:
         self.bb = bb
+        self.barrier = barrier
         self.config = config
         self.dem = dem
         self.state_dir = state_dir
@@ -99,7 +106,8 @@ class DacleNode:
         for pattern in WATCHED:
             self._watches.append(self.bb.watch(pattern, self._on_record))
         self._stop.clear()
-        self._thread = threading.Thread(target=self._drain_loop, name="dacle-drain", daemon=True)
+        loop = self._drain_loop if self.barrier is None else self._ack_loop
+        self._thread = threading.Thread(target=loop, name="dacle-drain", daemon=True)
         self._thread.start()
         return self
 
@@ -114,6 +122,8 @@ class DacleNode:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        if self.barrier is not None:
+            self.barrier.close()
         with self._lock:
             if self.durable is not None:
                 self.durable.snapshot()
@@ -147,6 +157,9 @@ class DacleNode:
         except Exception:  # a bug here must not kill the watch thread: count, log, go on
             self.errors += 1
             log.exception("dacle: failed on %s", rec.key)
+        finally:
+            if self.barrier is not None:
+                self.barrier.processed(rec.key, rec.seq)
 
     def _drain_loop(self) -> None:
         while not self._stop.wait(min(self.idle_drain, 0.25)):
@@ -162,9 +175,29 @@ class DacleNode:
                 self.errors += 1
                 log.exception("dacle: drain failed")
 
+    def _ack_loop(self) -> None:
+        """Lockstep: release each completed step, publish, acknowledge (module docstring)."""
+        k = 0
+        while not self._stop.is_set():
+            if not self.barrier.wait(k, timeout=0.2):
+                continue
+            try:
+                with self._lock:
+                    outs = self.durable.drain()
+                    if outs:
+                        self._publish(outs)
+                        self.durable.published()
+            except Exception:
+                self.errors += 1
+                log.exception("dacle: drain failed")
+            self.barrier.ack(k, self.barrier.upstream_time() or 0.0)
+            k += 1
+
     def _publish(self, outs: list[Outbound]) -> None:
         for o in outs:
-            self.bb.write(o.key, o.value, channel=self._channels[o.channel])
+            seq = self.bb.write(o.key, o.value, channel=self._channels[o.channel])
+            if self.barrier is not None:
+                self.barrier.wrote(o.key, seq)
 
     def stats(self) -> dict[str, Any]:
         with self._lock:
