@@ -11,6 +11,12 @@ AIIP views of those cameras (``aiip/<uav>/<cam>/view``) have caught up with the 
 A vehicle can be made to leave (:meth:`SimulationNode.drop_vehicle`): it stops and its node
 closes, so its liveliness token disappears.
 
+With a :class:`comets_core.lockstep.StepBarrier` on both nodes (simulated missions) the loop
+runs in lockstep instead: the simulator computes step ``k`` only once the control centre has
+acknowledged step ``k - 1`` (so the tasks it obeys were decided from everything sensed until
+then), and the control centre handles the events of a step only once all of that step's poses
+and events have arrived. The outcome then depends on the seed alone.
+
 :class:`ControlCentreNode` wraps :class:`~uav_sim.control_centre.ControlCentre`: it watches
 ``dacle/events`` and the poses, follows vehicle liveliness and writes the tasks.
 """
@@ -53,6 +59,7 @@ class SimulationNode:
         speed: float | None = 1.0,
         step: float = 0.2,
         sync_timeout: float = 2.0,
+        barrier: Any = None,
     ) -> None:
         missing = set(world.vehicles) - set(boards)
         if missing:
@@ -67,6 +74,7 @@ class SimulationNode:
         self.speed = speed
         self.step_s = step
         self.sync_timeout = sync_timeout
+        self.barrier = barrier
         self._tasks: queue.Queue[Task] = queue.Queue()
         self._watches: list[Any] = []
         self._views: dict[tuple[str, str], Any] = {}
@@ -81,7 +89,7 @@ class SimulationNode:
     def start(self) -> SimulationNode:
         for uav, bb in self.boards.items():
             self._watches.append(bb.watch(keys.uav_task(uav), self._on_task))
-        if self.speed is None:
+        if self.speed is None and self.barrier is None:
             for uav, v in self.world.vehicles.items():
                 for cam in v.model.cameras:
                     self._views[(uav, cam.name)] = self.clock_board.replicate(
@@ -122,12 +130,13 @@ class SimulationNode:
 
     def _on_task(self, rec: Any) -> None:
         try:
-            task = Task.from_dict(rec.value)
+            self._tasks.put(Task.from_dict(rec.value))
         except MessageError as exc:
             self.rejected_tasks += 1
             log.warning("rejected task on %s from %s: %s", rec.key, rec.writer, exc)
-            return
-        self._tasks.put(task)
+        finally:  # queued (or rejected) before the step that must obey it may start
+            if self.barrier is not None:
+                self.barrier.processed(rec.key, rec.seq)
 
     # ------------------------------------------------------------------ loop
 
@@ -150,7 +159,14 @@ class SimulationNode:
 
         start_wall = time.monotonic()
         start_sim = self.world.t
+        step = 0
+        if self.barrier is not None:
+            self.barrier.ack(step, self.world.t)
         while not self._stop.is_set():
+            if self.barrier is not None:
+                if not self.barrier.wait(step, timeout=0.2):
+                    continue
+                step += 1
             try:
                 sensed = self.step_once()
                 self.clock_board.write(
@@ -158,10 +174,15 @@ class SimulationNode:
                 )
             except Exception:  # a node must go on: log and keep the loop alive
                 log.exception("simulation step failed")
+                if self.barrier is not None:  # the step still ends, or the loop would stall
+                    self.barrier.ack(step, self.world.t)
                 time.sleep(0.05)
                 continue
+            if self.barrier is not None:
+                self.barrier.ack(step, self.world.t)
             if self.speed is None:
-                self._wait_for_consumers(sensed)
+                if self.barrier is None:
+                    self._wait_for_consumers(sensed)
             else:
                 due = start_wall + (self.world.t - start_sim) / self.speed
                 delay = due - time.monotonic()
@@ -184,23 +205,36 @@ class SimulationNode:
                     break
                 time.sleep(0.002)
 
+    def _wrote(self, key: str, seq: int) -> None:
+        if self.barrier is not None:
+            self.barrier.wrote(key, seq)
+
     def _publish(self, sensed: Sensed) -> None:
         from blackboard import Channel
 
         for p in sensed.poses:
             bb = self.boards.get(p.uav)
             if bb is not None:
-                bb.write(keys.uav_pose(p.uav), p.to_dict(), Channel.TELEMETRY)
+                self._wrote(
+                    keys.uav_pose(p.uav),
+                    bb.write(keys.uav_pose(p.uav), p.to_dict(), Channel.TELEMETRY),
+                )
                 self.published["pose"] += 1
         for r in sensed.readings:
             bb = self.boards.get(r.uav)
             if bb is not None:
-                bb.write(keys.uav_firesensor(r.uav), r.to_dict(), Channel.CONTROL)
+                self._wrote(
+                    keys.uav_firesensor(r.uav),
+                    bb.write(keys.uav_firesensor(r.uav), r.to_dict(), Channel.CONTROL),
+                )
                 self.published["firesensor"] += 1
         for f in sensed.frames:
             bb = self.boards.get(f.uav)
             if bb is not None:
-                bb.write(keys.uav_frame(f.uav, f.cam), f.to_dict(), Channel.BULK)
+                self._wrote(
+                    keys.uav_frame(f.uav, f.cam),
+                    bb.write(keys.uav_frame(f.uav, f.cam), f.to_dict(), Channel.BULK),
+                )
                 self.published["frame"] += 1
 
 
@@ -211,16 +245,24 @@ class ControlCentreNode:
     ignored. ``start_after`` wall seconds (waiting for first poses) before the search starts.
     """
 
-    def __init__(self, bb: Any, centre: ControlCentre, *, start_after: float = 0.5) -> None:
+    def __init__(
+        self, bb: Any, centre: ControlCentre, *, start_after: float = 0.5, barrier: Any = None
+    ) -> None:
         self.bb = bb
         self.centre = centre
         self.start_after = start_after
+        self.barrier = barrier
         self._lock = threading.Lock()
         self._watches: list[Any] = []
+        self._pending: list[tuple[float, int, Event]] = []  # lockstep: events of the step
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
         self.sent: list[Task] = []
         self.errors = 0
 
     def _now(self) -> float:
+        if self.barrier is not None:
+            return self.barrier.upstream_time() or 0.0
         rec = self.bb.read(keys.CLOCK)
         if rec is not None and isinstance(rec.value, dict):
             t = rec.value.get("t")
@@ -231,22 +273,49 @@ class ControlCentreNode:
     def start(self) -> ControlCentreNode:
         self._watches.append(self.bb.replicate(keys.CLOCK))
         self._watches.append(self.bb.watch("uav/*/pose", self._on_pose))
-        deadline = time.monotonic() + self.start_after
+        deadline = time.monotonic() + (self.start_after if self.barrier is None else 0.0)
         while time.monotonic() < deadline and len(self.centre.positions) < len(self.centre.present):
             time.sleep(0.02)
         with self._lock:
             self._send(self.centre.start(self._now()))
         self._watches.append(self.bb.watch(keys.DACLE_EVENTS, self._on_event))
         self.bb.on_nodes(self._on_node)
+        if self.barrier is not None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._ack_loop, name="cc-ack", daemon=True)
+            self._thread.start()
         return self
 
     def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
         for w in self._watches:
             try:
                 w.close()
             except Exception as exc:  # noqa: BLE001
                 log.debug("watch close: %s", exc)
         self._watches.clear()
+        if self.barrier is not None:
+            self.barrier.close()
+
+    def _ack_loop(self) -> None:
+        """Lockstep: once step ``k``'s poses and events are all in, act on its events (in
+        sensing-time order) and acknowledge, declaring the tasks written."""
+        k = 0
+        while not self._stop.is_set():
+            if not self.barrier.wait(k, timeout=0.2):
+                continue
+            with self._lock:
+                pending, self._pending = sorted(self._pending, key=lambda x: x[:2]), []
+                for _, _, event in pending:
+                    try:
+                        self._send(self.centre.on_event(event))
+                    except Exception:  # noqa: BLE001 - the loop must go on
+                        self.errors += 1
+                        log.exception("control centre failed on %s", event)
+            self.barrier.ack(k, self._now())
+            k += 1
 
     def __enter__(self) -> ControlCentreNode:
         return self.start()
@@ -258,17 +327,22 @@ class ControlCentreNode:
         from blackboard import Channel
 
         for task in tasks:
-            self.bb.write(keys.uav_task(task.uav), task.to_dict(), Channel.CONTROL)
+            key = keys.uav_task(task.uav)
+            seq = self.bb.write(key, task.to_dict(), Channel.CONTROL)
+            if self.barrier is not None:
+                self.barrier.wrote(key, seq)
             self.sent.append(task)
 
     def _on_pose(self, rec: Any) -> None:
         try:
             pose = Pose.from_dict(rec.value)
+            with self._lock:
+                self.centre.on_pose(pose)
         except MessageError:
             self.errors += 1
-            return
-        with self._lock:
-            self.centre.on_pose(pose)
+        finally:
+            if self.barrier is not None:
+                self.barrier.processed(rec.key, rec.seq)
 
     def _on_event(self, rec: Any) -> None:
         try:
@@ -276,9 +350,16 @@ class ControlCentreNode:
         except MessageError as exc:
             self.errors += 1
             log.warning("rejected event from %s: %s", rec.writer, exc)
+            if self.barrier is not None:
+                self.barrier.processed(rec.key, rec.seq)
             return
         with self._lock:
-            self._send(self.centre.on_event(event))
+            if self.barrier is None:
+                self._send(self.centre.on_event(event))
+            else:  # acted on at the end of the step (_ack_loop)
+                self._pending.append((event.t, rec.seq, event))
+        if self.barrier is not None:
+            self.barrier.processed(rec.key, rec.seq)
 
     def _on_node(self, event: str, node: str) -> None:
         if node not in self.centre.types:
