@@ -45,6 +45,8 @@ class World:
     seed : overrides the scenario's seed (every random stream derives from it).
     cameras : ``True`` renders every camera, ``False`` none, or a set of ``"uav/cam"`` names.
     pose_period, physics_dt : seconds.
+    idle_cameras : ``False``: a vehicle whose task is ``idle`` sends no frames (its camera
+        stream costs link bandwidth and ground processing for nothing).
     models : optional vehicle models by vehicle name (default: the presets of their types).
     """
 
@@ -58,6 +60,7 @@ class World:
         physics_dt: float = 0.1,
         models: dict[str, VehicleModel] | None = None,
         terrain: TerrainRasters | None = None,
+        idle_cameras: bool = True,
     ) -> None:
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if pose_period <= 0 or physics_dt <= 0:
@@ -69,6 +72,7 @@ class World:
         self.fires = place_fires(self.scenario.fires, self.ground_height)
         self.sources = uv_sources(self.scenario, self.ground_height)
         self.pose_period = pose_period
+        self.idle_cameras = idle_cameras
         self.physics_dt = physics_dt
         self.t = 0.0
         root = np.random.SeedSequence(self.seed)
@@ -156,10 +160,12 @@ class World:
             if fs is not None and t >= self._next[(name, "firesensor")] - 1e-9:
                 out.readings.append(self.fire_sensor_reading(name))
                 self._next[(name, "firesensor")] += fs.period
+            streaming = self.idle_cameras or v.task is None or v.task.kind != "idle"
             for cam in v.model.cameras:
                 k = (name, cam.name)
                 if k in self._next and t >= self._next[k] - 1e-9:
-                    out.frames.append(self.frame(name, cam.name))
+                    if streaming:
+                        out.frames.append(self.frame(name, cam.name))
                     self._next[k] += cam.period
 
     # ------------------------------------------------------------------ sensors
