@@ -1,0 +1,58 @@
+"""``comets mission [--scenario lousa|FILE] [--seed N] [--out DIR] [--speed X]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "mission",
+        help="run the paper's §5 mission end to end (search, confirmation, observation)",
+        description="Runs the fire search → confirmation → observation mission on an embedded "
+        "blackboard and writes summary.json, figures, report.html, alarms.geojson and "
+        "recording.mcap to --out (default runs/<scenario>-<seed>-<time>/).",
+    )
+    p.add_argument("--scenario", default="lousa", help="built-in name or a scenario TOML file")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
+    p.add_argument("--out", type=Path, default=None, help="output folder")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=None,
+        help="real-time multiple (default: as fast as the consumers keep up)",
+    )
+    p.add_argument("--max-time", type=float, default=1800.0, help="mission time limit (s)")
+    p.add_argument("--observe", type=float, default=60.0, help="observation stage length (s)")
+    p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from deploy.mission import MissionOptions, format_table, run_mission
+    from uav_sim.scenario import ScenarioError
+
+    if args.speed is not None and not args.speed > 0:
+        print("comets mission: --speed must be positive", file=sys.stderr)
+        return 2
+    opts = MissionOptions(
+        scenario=args.scenario,
+        seed=args.seed,
+        out=args.out,
+        speed=args.speed,
+        max_sim_time=args.max_time,
+        observe_time=args.observe,
+        report=not args.no_report,
+        progress=None if args.quiet else print,
+    )
+    try:
+        summary = run_mission(opts)
+    except (ScenarioError, FileNotFoundError) as exc:
+        print(f"comets mission: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(summary))
+    print(f"outputs in {opts.out or summary.get('out', '')}")
+    return 0
