@@ -78,3 +78,37 @@ def test_event_replans_and_vehicle_leaving_is_replanned(mission):
     sim.drop_vehicle("heliv")  # Heliv leaves: Marvin confirms with its camera
     assert _wait(lambda: world.vehicles["marvin"].task.kind == "goto_view")
     assert "heliv" not in centre.present
+
+
+def test_lockstep_waits_for_the_aiip_consumer(small_scenario, small_terrain):
+    from uav_sim.node import SimulationNode
+    from uav_sim.world import World
+
+    world = World(small_scenario, terrain=small_terrain, cameras={"heliv/ir"})
+    with blackboard.Mesh("lockstep") as mesh:
+        boards = {name: mesh.node(name) for name in world.vehicles}
+        sim = SimulationNode(
+            world, boards, mesh.node("sim"), speed=None, step=0.5, sync_timeout=0.3
+        )
+        aiip = mesh.node("aiip-heliv-ir")
+        # A consumer that has announced itself but then stops answering: each step waits for
+        # it (bounded by sync_timeout), so the world advances ~0.5 s per 0.3 s of wall time.
+        aiip.write(keys.aiip_view("heliv", "ir"), {"t": 0.0}, blackboard.Channel.CONTROL)
+        assert _wait(lambda: mesh.node("sim").read(keys.aiip_view("heliv", "ir")) is not None)
+        sim.start()
+        time.sleep(1.5)
+        slow_t = world.t
+        # Now the consumer keeps up: it answers every frame at once.
+        watch = aiip.watch(
+            keys.uav_frame("heliv", "ir"),
+            lambda rec: aiip.write(
+                keys.aiip_view("heliv", "ir"), {"t": rec.value["t"]}, blackboard.Channel.CONTROL
+            ),
+        )
+        t_start = world.t
+        time.sleep(1.5)
+        fast_dt = world.t - t_start
+        watch.close()
+        sim.stop()
+    assert slow_t < 5.0  # about 0.5 s of mission per 0.3 s wait, at most
+    assert fast_dt > 2 * slow_t
