@@ -68,9 +68,9 @@ def binary_correction(mask: np.ndarray, params: Correction | None = None) -> np.
     m = np.ascontiguousarray(check_mask(mask)).view(np.uint8)
     # 3x3 sum including the centre pixel; border pixels see a zero outside.
     counts = cv2.boxFilter(m, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    keep = cv2.compare(counts, p.min_neighbors + 1, cv2.CMP_GE)
-    fill = cv2.compare(counts, p.fill_neighbors, cv2.CMP_GE)
-    out = cv2.bitwise_or(cv2.bitwise_and(keep, keep, mask=m), fill)
+    # numpy compares: OpenCV would read a 1x1 or 4x1 array as a scalar
+    out = ((counts >= p.min_neighbors + 1) & (m > 0)) | (counts >= p.fill_neighbors)
+    out = out.view(np.uint8)
     if p.closing > 1:
         kernel = np.ones((p.closing, p.closing), np.uint8)
         # default border: the closing neither grows nor erodes regions touching the frame edge

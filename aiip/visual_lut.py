@@ -204,7 +204,7 @@ class VisualLUT:
         if self.core_min <= 0:
             return np.take(self._table, idx).view(bool), None
         both = np.take(self._both, idx)
-        return cv2.bitwise_and(both, 1).view(bool), np.right_shift(both, 1).view(bool)
+        return (both & 1).view(bool), np.right_shift(both, 1).view(bool)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the model as ``.npz`` (score table, threshold, parameters, PR curve, P_D/P_F)."""

@@ -118,3 +118,23 @@ def test_detector_errors_are_clear(tmp_path) -> None:
     model = replace(load_model("visual"), characterization=None)
     with pytest.raises(ValueError, match="no characterization table"):
         FireDetector(model).probabilities(50)
+
+
+def test_tiny_strided_and_uniform_frames() -> None:
+    # OpenCV reads 1x1 / 4x1 arrays as scalars: the pipeline must not
+    det = FireDetector.load("visual")
+    flame = (255, 220, 110)
+    for shape in ((1, 1), (4, 1), (1, 4), (6, 6)):
+        m = det.mask(np.full((*shape, 3), flame, np.uint8))
+        assert m.shape == shape
+    assert (
+        det.mask(np.full((4, 1, 3), flame, np.uint8)).sum()
+        == det.mask(np.full((1, 4, 3), flame, np.uint8)).sum()
+    )
+    assert det.mask(np.full((6, 6, 3), flame, np.uint8)).all()
+    images, _ = make_set(2, "visual", seed=3, fire_prob=1.0)
+    strided = images[0][::2, ::2]
+    np.testing.assert_array_equal(det.mask(strided), det.mask(np.ascontiguousarray(strided)))
+    ir = FireDetector.load("ir")
+    assert ir.mask(np.full((1, 1), 255, np.uint8)).shape == (1, 1)
+    assert not ir.mask(np.zeros((30, 40), np.uint8)).any()
