@@ -25,6 +25,16 @@ def _frames(sensor: str, size: tuple[int, int]) -> np.ndarray:
     return images[int(np.argmax([m.sum() for m in masks]))]
 
 
+def _paired(fn, ref, min_time: float, rounds: int = 3) -> tuple[float, float]:
+    """Best of ``rounds`` interleaved timings of ``fn`` and its reference: the machine is shared,
+    and interleaving keeps a load burst from landing on one side only."""
+    a, b = [], []
+    for _ in range(rounds):
+        a.append(time_per_call(fn, min_time=min_time))
+        b.append(time_per_call(ref, min_time=min_time))
+    return min(a), min(b)
+
+
 def run(quick: bool) -> list[Row]:
     from aiip.detector import FireDetector
     from aiip.visual_lut import train_visual_lut
@@ -36,22 +46,25 @@ def run(quick: bool) -> list[Row]:
     for h, w in ((240, 320), (480, 640)):
         colour = _frames("visual", (h, w))
         grey = _frames("ir", (h, w))
-        ref = time_per_call(lambda c=colour: cv2.cvtColor(c, cv2.COLOR_BGR2HSV), min_time=min_time)
+
+        def ref(c=colour):
+            return cv2.cvtColor(c, cv2.COLOR_BGR2HSV)
+
         base = f"cvtColor BGR2HSV {w}x{h}"
         for sensor, frame in (("visual", colour), ("ir", grey)):
             det = detectors[sensor]
-            t = time_per_call(lambda d=det, f=frame: d.mask(f), min_time=min_time)
+            t, r = _paired(lambda d=det, f=frame: d.mask(f), ref, min_time)
             rows.append(
                 Row.compare(
-                    f"{sensor} segmentation {w}x{h} ms vs cvtColor", 1e3 * t, "ms", base, 1e3 * ref
+                    f"{sensor} segmentation {w}x{h} ms vs cvtColor", 1e3 * t, "ms", base, 1e3 * r
                 )
             )
-        t = time_per_call(
-            lambda d=detectors["visual"], f=colour: d.model.segment(f), min_time=min_time
+        t, ref_t = _paired(
+            lambda d=detectors["visual"], f=colour: d.model.segment(f), ref, min_time
         )
         rows.append(
             Row.compare(
-                f"visual LUT lookup only {w}x{h} ms vs cvtColor", 1e3 * t, "ms", base, 1e3 * ref
+                f"visual LUT lookup only {w}x{h} ms vs cvtColor", 1e3 * t, "ms", base, 1e3 * ref_t
             )
         )
     # training: the paper's Gaussian add/subtract histogram over a few million pixels
