@@ -181,6 +181,16 @@ def run(args: argparse.Namespace) -> int:
         return 2
     model.save(args.out)
     print(f"wrote {args.out}: {args.sensor} model; {_summary(model)}")
+    pr = getattr(model, "pr", None)
+    if pr is not None:  # the validation curve the visual threshold was chosen from
+        f1 = pr.f_beta(1.0)
+        best = int(np.argmax(f1))
+        picks = sorted({*np.linspace(0, pr.thresholds.size - 1, 8).astype(int).tolist(), best})
+        print("validation pixel precision/recall (score threshold, P, R, F1):")
+        for i in picks:
+            mark = "  <- chosen" if i == best else ""
+            p, r = pr.precision[i], pr.recall[i]
+            print(f"  {pr.thresholds[i]:10.3g}  {p:.3f}  {r:.3f}  {f1[i]:.3f}{mark}")
     return 0
 
 
