@@ -347,19 +347,69 @@ class Renderer:
             bad &= ~full_sky
             t[full_sky] = np.nan
         ys, xs = np.nonzero(bad) if bad.any() else (np.zeros(0, np.intp),) * 2
+        self.last_march = 0
         if ys.size:
             dd = np.stack([de[ys, xs], dn[ys, xs], du[ys, xs]], axis=1).astype(np.float64)
-            # Few pixels: afford denser sampling than the coarse stage (long grazing rays).
-            tf = cst.march(np.broadcast_to(C, dd.shape), dd, samples=160)
+            tf = self._refine_subset(C, dd, t[ys, xs].astype(np.float64))
+            todo = np.isnan(tf)
+            if todo.any():
+                # Few pixels: afford denser sampling than the coarse stage (long grazing rays).
+                tf[todo] = cst.march(np.broadcast_to(C, dd[todo].shape), dd[todo], samples=96)
+                self.last_march = int(todo.sum())
             t[ys, xs] = tf
             ok = ~np.isnan(tf)
             if ok.any():
                 p = C + tf[ok, None] * dd[ok]
-                px = ((p[:, 0] - cst.e0) * inv).astype(np.float32)[None]
-                py = ((p[:, 1] - cst.n0) * inv).astype(np.float32)[None]
-                look[ys[ok], xs[ok]] = cv2.remap(self._dem4, px, py, cv2.INTER_LINEAR)[0]
+                look[ys[ok], xs[ok]] = remap_points(
+                    self._dem4,
+                    (p[:, 0] - cst.e0) * inv,
+                    (p[:, 1] - cst.n0) * inv,
+                    cv2.INTER_LINEAR,
+                    cv2.BORDER_REPLICATE,
+                )
         self.last_fallback = int(ys.size)
         return t, (de, dn, du), look
+
+    def _refine_subset(self, C: np.ndarray, d: np.ndarray, t0: np.ndarray) -> np.ndarray:
+        """More Newton steps for the pixels the fine stage left unverified (float64).
+
+        Accepted only if the residual falls under ``tol`` *and* a 24-sample check of the ray
+        before the hit finds no terrain in front (Newton may converge behind a silhouette);
+        the rest (NaN) are marched.
+        """
+        cst = self.caster
+        inv = 1.0 / cst.res
+        t = np.where(np.isfinite(t0) & (t0 > 0), t0, np.nan)
+        g = np.full(t.shape, np.nan)
+        for _ in range(5):
+            p = C + t[:, None] * d
+            lk = remap_points(
+                self._dem4,
+                (p[:, 0] - cst.e0) * inv,
+                (p[:, 1] - cst.n0) * inv,
+                cv2.INTER_LINEAR,
+                cv2.BORDER_CONSTANT,
+                np.nan,
+            )
+            g = p[:, 2] - lk[:, 0]
+            gp = d[:, 2] - (lk[:, 1] * d[:, 0] + lk[:, 2] * d[:, 1]) * inv
+            with np.errstate(invalid="ignore"):
+                t = t - g / np.minimum(gp, -1e-3)
+        p = C + t[:, None] * d
+        with np.errstate(invalid="ignore"):
+            good = (np.abs(p[:, 2] - cst.height(p[:, 0], p[:, 1])) < self.tol) & (t > 0)
+        if good.any():
+            idx = np.nonzero(good)[0]
+            s = np.linspace(0.02, 0.97, 24)
+            tt = t[idx, None] * s[None, :]
+            pe = C[0] + tt * d[idx, 0:1]
+            pn = C[1] + tt * d[idx, 1:2]
+            pz = C[2] + tt * d[idx, 2:3]
+            hz = cst.height(pe, pn)
+            with np.errstate(invalid="ignore"):
+                hidden = np.any(pz < hz, axis=1)
+            good[idx[hidden]] = False
+        return np.where(good, t, np.nan)
 
     def ground_points(self, R_world_cam: np.ndarray, C_world: np.ndarray) -> np.ndarray:
         """(H, W, 3) ENU ground point of every pixel (NaN for sky)."""
