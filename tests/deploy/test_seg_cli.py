@@ -108,3 +108,12 @@ def test_cli_errors_are_clear(tmp_path: Path, capsys) -> None:
     (tmp_path / "bad.npz").write_bytes(b"x")
     assert main(["characterize", "--sensor", "ir", "--model", str(tmp_path / "bad.npz")]) == 2
     assert "not a readable .npz" in capsys.readouterr().err
+
+
+def test_corrupt_image_file_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    (tmp_path / "p" / "images").mkdir(parents=True)
+    (tmp_path / "p" / "masks").mkdir()
+    (tmp_path / "p" / "images" / "a.jpg").write_bytes(b"\xff\xd8 not really a jpeg")
+    cv2.imwrite(str(tmp_path / "p" / "masks" / "a.png"), np.zeros((8, 8), np.uint8))
+    assert main(["characterize", "--sensor", "visual", "--images", str(tmp_path / "p")]) == 2
+    assert "a.jpg: not a readable image" in capsys.readouterr().err
