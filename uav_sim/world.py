@@ -48,6 +48,8 @@ class World:
     idle_cameras : ``False``: a vehicle whose task is ``idle`` sends no frames (its camera
         stream costs link bandwidth and ground processing for nothing).
     models : optional vehicle models by vehicle name (default: the presets of their types).
+    terrain : prebuilt rasters of this scenario (saves rebuilding them).
+    exposure : camera exposure time (s) for motion blur; 0 disables it.
     """
 
     def __init__(
@@ -61,6 +63,7 @@ class World:
         models: dict[str, VehicleModel] | None = None,
         terrain: TerrainRasters | None = None,
         idle_cameras: bool = True,
+        exposure: float = 0.0,
     ) -> None:
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if pose_period <= 0 or physics_dt <= 0:
@@ -105,6 +108,10 @@ class World:
                 if self._camera_on(name, cam.name):
                     self._next[(name, cam.name)] = cam.period
         self.frame_count = 0
+        if exposure < 0:
+            raise ValueError(f"exposure must be >= 0 s, got {exposure}")
+        self.exposure = float(exposure)
+        self._last_cam: dict[tuple[str, str], tuple[float, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ control
 
@@ -210,12 +217,20 @@ class World:
         setup = v.model.camera(cam)
         R, C = self.true_camera_pose(uav, cam)
         rendered = self.renderer(uav, cam).render(R, C, self.t, self._render_rng)
+        image = rendered.image
+        if self.exposure > 0:
+            prev = self._last_cam.get((uav, cam))
+            if prev is not None and self.t > prev[0]:
+                image = motion_blur(
+                    image, setup.info, prev[1], R, self.exposure / (self.t - prev[0])
+                )
+            self._last_cam[(uav, cam)] = (self.t, R)
         self.frame_count += 1
         return Frame(
             t=self.t,
             uav=uav,
             cam=cam,
-            jpeg=encode_jpeg(rendered.image, setup.quality),
+            jpeg=encode_jpeg(image, setup.quality),
             quality=setup.quality,
             camera=setup.info,
             pose=v.pose(self.t),
@@ -225,3 +240,36 @@ class World:
     def fire_positions(self) -> np.ndarray:
         """Ground truth: (F, 3) fire base positions (evaluation only)."""
         return np.array([f.centre for f in self.fires]).reshape(-1, 3)
+
+
+def motion_blur(
+    image: np.ndarray, camera: object, R_prev: np.ndarray, R_now: np.ndarray, fraction: float
+) -> np.ndarray:
+    """Blur along the image motion of the optical axis during the exposure (rotation only).
+
+    ``fraction`` is the exposure over the time between the two poses; the axis of the previous
+    pose is projected into the current camera, and a line kernel of that length (times
+    ``fraction``) is applied. Rotation dominates image motion for a UAV camera at tens of
+    metres (a 60°/s gimbal slew moves the image 400 px/s, translation at 5 m/s from 50 m only
+    ~40 px/s), so translation is neglected.
+    """
+    import cv2
+
+    K = np.asarray(camera.K, np.float64)
+    axis_prev = np.asarray(R_prev, np.float64)[:, 2]
+    x = np.asarray(R_now, np.float64).T @ axis_prev  # previous axis in the current camera
+    if x[2] <= 1e-3:
+        return image
+    du = K[0, 0] * x[0] / x[2]
+    dv = K[1, 1] * x[1] / x[2]
+    length = float(np.hypot(du, dv)) * fraction
+    if length < 1.0:
+        return image
+    n = int(min(np.ceil(length), 31)) | 1
+    kernel = np.zeros((n, n), np.float32)
+    c = n // 2
+    ang = np.arctan2(dv, du)
+    for s in np.linspace(-c, c, 2 * n):  # loop over kernel samples (≤ 62), not pixels
+        kernel[int(round(c + s * np.sin(ang))), int(round(c + s * np.cos(ang)))] = 1.0
+    kernel /= kernel.sum()
+    return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)

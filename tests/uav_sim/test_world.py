@@ -74,3 +74,25 @@ def test_bad_arguments(world_factory):
         w.step(-1.0)
     with pytest.raises(KeyError, match="zeppelin"):
         w.set_task(Task(t=0, uav="zeppelin", kind="idle"))
+
+
+def test_motion_blur_during_a_gimbal_slew(small_scenario, small_terrain):
+    import math
+
+    from uav_sim.world import motion_blur
+
+    w = World(small_scenario, terrain=small_terrain, cameras=False)
+    info = w.vehicles["heliv"].model.camera("visual").info
+    R0, _ = w.true_camera_pose("heliv", "visual")
+    img = w.frame("heliv", "visual")
+    sharp = cv2.imdecode(np.frombuffer(img.jpeg, np.uint8), cv2.IMREAD_COLOR)
+    from comets_core.frames import rot_z
+
+    R1 = rot_z(math.radians(3.0)) @ R0  # 3° of pan between frames
+    blurred = motion_blur(sharp, info, R0, R1, 0.5)
+    still = motion_blur(sharp, info, R0, R0, 0.5)
+    assert still is sharp
+    grad = lambda im: np.abs(np.diff(im.astype(float), axis=1)).mean()  # noqa: E731
+    assert grad(blurred) < 0.8 * grad(sharp)
+    with pytest.raises(ValueError, match="exposure"):
+        World(small_scenario, terrain=small_terrain, exposure=-1.0)
