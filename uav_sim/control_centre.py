@@ -78,7 +78,7 @@ def lawnmower(
 class AlarmInfo:
     id: int
     position: np.ndarray
-    status: str  # tentative | confirmed | discarded
+    status: str  # tentative | confirmed | discarded | ignored
 
 
 class ControlCentre:
@@ -94,6 +94,10 @@ class ControlCentre:
     view_distance, view_altitude : confirmer viewpoint, horizontal distance and height AGL (m).
     observe_radius, observe_altitude : observation hover circle (m).
     overview_altitude : airship overview height AGL (m).
+    rediscover_radius, rediscover_window : a new alarm within this distance (m) of one
+        discarded less than this long ago (s) is noted but does not interrupt the search: the
+        fire-sensor grid tends to raise the same false alarm again right after the images
+        discarded it, and re-sending the confirmer there would waste the mission's time.
     """
 
     def __init__(
@@ -110,6 +114,8 @@ class ControlCentre:
         observe_radius: float = 50.0,
         observe_altitude: float = 35.0,
         overview_altitude: float = 100.0,
+        rediscover_radius: float = 20.0,
+        rediscover_window: float = 300.0,
     ) -> None:
         for name, vtype in vehicles.items():
             if vtype not in CAPABILITIES:
@@ -126,6 +132,9 @@ class ControlCentre:
         self.observe_radius = observe_radius
         self.observe_altitude = observe_altitude
         self.overview_altitude = overview_altitude
+        self.rediscover_radius = rediscover_radius
+        self.rediscover_window = rediscover_window
+        self.discarded_at: dict[int, float] = {}
         self.stage = "idle"
         self.alarms: dict[int, AlarmInfo] = {}
         self.positions: dict[str, np.ndarray] = {}
@@ -167,6 +176,13 @@ class ControlCentre:
         xy = target[:2] + dist * d
         return np.array([xy[0], xy[1], self._z(xy[0], xy[1], agl)])
 
+    def _recently_discarded_near(self, pos: np.ndarray, t: float) -> bool:
+        for aid, t_d in self.discarded_at.items():
+            near = np.hypot(*(self.alarms[aid].position[:2] - pos[:2])) < self.rediscover_radius
+            if near and t - t_d < self.rediscover_window:
+                return True
+        return False
+
     def _pending(self) -> list[AlarmInfo]:
         return [a for a in self.alarms.values() if a.status == "tentative"]
 
@@ -196,6 +212,10 @@ class ControlCentre:
         if event.type == "detected":
             if aid in self.alarms and self.alarms[aid].status != "tentative":
                 return []
+            if self._recently_discarded_near(pos, t):
+                self.alarms[aid] = AlarmInfo(aid, pos, "ignored")
+                self.log.append((t, f"alarm {aid} ignored: near a recently discarded one"))
+                return []
             self.alarms[aid] = AlarmInfo(aid, pos, "tentative")
             if self.stage == "search":
                 self.stage = "confirmation"
@@ -212,6 +232,7 @@ class ControlCentre:
             return []
         if event.type == "discarded":
             alarm.status = "discarded"
+            self.discarded_at[aid] = t
             if self.stage == "confirmation":
                 if aid == self.confirming:
                     self.confirming = None

@@ -118,3 +118,22 @@ def test_unknown_inputs_raise():
     cc = _cc()
     with pytest.raises(ValueError, match="liveliness"):
         cc.on_vehicle("vanish", "marvin", 0.0)
+
+
+def test_alarm_raised_again_where_one_was_just_discarded_is_ignored():
+    cc = _cc()
+    cc.start(0.0)
+    cc.on_event(_event("detected", 1, [20.0, 10.0, 100.0], t=10.0))
+    cc.on_event(_event("discarded", 1, [20.0, 10.0, 100.0], t=20.0))
+    assert cc.stage == "search"
+    assert cc.on_event(_event("detected", 2, [25.0, 12.0, 100.0], t=25.0)) == []
+    assert cc.stage == "search" and cc.alarms[2].status == "ignored"
+    # Elsewhere, or much later, a new alarm is confirmed as usual.
+    tasks = _by_uav(cc.on_event(_event("detected", 3, [-60.0, 90.0, 100.0], t=30.0)))
+    assert cc.stage == "confirmation" and tasks["heliv"].alarm == 3
+    cc.on_event(_event("discarded", 3, [-60.0, 90.0, 100.0], t=40.0))
+    tasks = _by_uav(cc.on_event(_event("detected", 4, [22.0, 10.0, 100.0], t=400.0)))
+    assert tasks["heliv"].alarm == 4
+    # A later "confirmed" of an ignored alarm still starts the observation.
+    tasks = _by_uav(cc.on_event(_event("confirmed", 2, [25.0, 12.0, 100.0], t=401.0)))
+    assert cc.stage == "observation"
