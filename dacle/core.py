@@ -75,8 +75,9 @@ class Inbound:
     incarnation: int = 0  # the writer's run: its sequence restarts with a new incarnation
 
     @property
-    def id(self) -> tuple[str, int, int]:
-        return (self.writer, self.incarnation, self.seq)
+    def id(self) -> tuple[str, str, int, int]:
+        # the blackboard numbers records per slot, so the key is part of the identity
+        return (self.key, self.writer, self.incarnation, self.seq)
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,7 @@ class DacleCore:
             threshold=cfg.grid_threshold,
         )
         self.tracker = AlarmTracker(cfg.tracker, dem)
-        self.seen: set[tuple[str, int, int]] = set()
+        self.seen: set[tuple[str, str, int, int]] = set()
         self.counts: dict[str, int] = {}
         self.errors: deque[str] = deque(maxlen=50)
         self.n_events = 0  # events emitted so far (the node's publication marker)

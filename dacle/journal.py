@@ -4,7 +4,7 @@ Every input record is journaled (and fsync'ed) *before* it is processed, and a `
 marker after its outputs went out. A restart loads the latest snapshot (a pickle of the whole
 :class:`~dacle.core.DacleCore`), replays the journal written since, and so resumes exactly where
 the killed process was: a measure journaled before the kill is fused once (its id
-``(writer, incarnation, seq)`` is in the restored ``seen`` set, so the blackboard delivering it
+``(key, writer, incarnation, seq)`` is in the restored ``seen`` set, so the blackboard delivering it
 again is a duplicate), and one that never reached the journal was never acknowledged.
 
 Layout of the state directory::

@@ -150,3 +150,14 @@ def test_view_arriving_after_its_measures() -> None:
     core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), "aiip-heliv", 1))
     core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), "aiip-heliv", 1))  # duplicate
     assert grid_track.p < p_before and grid_track.status == "discarded"
+
+
+def test_record_identity_includes_the_key() -> None:
+    """The blackboard numbers records per slot: measures #5 and view #5 of one writer differ."""
+    core = DacleCore(DacleConfig(reorder_window=0.0))
+    fire = np.array([100.0, 100.0, 0.0])
+    m = _measures(1.0, 5, fire)
+    v = look_at_view(1.0, "heliv", "ir", fire + [80, 0, 50], fire, frame_seq=5)
+    core.process(m)
+    core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), m.writer, m.seq))
+    assert core.counts.get("duplicate", 0) == 0 and core.counts["accepted:view"] == 1
