@@ -142,6 +142,13 @@ class _Monitor:
                 self.sample_frames.append((rec.key, rec.value))
 
 
+def dacle_config(scenario: Scenario) -> DacleConfig:
+    """DACLE's configuration for a scenario: the grid covers the search area at 1 m²."""
+    area = scenario.area
+    shape = (int(round(area.size[1])), int(round(area.size[0])))
+    return DacleConfig(grid_origin=(area.e_min, area.n_min), grid_shape=shape)
+
+
 def default_out_dir(scenario: str, seed: int) -> Path:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     return Path("runs") / f"{Path(scenario).stem}-{seed}-{stamp}"
@@ -179,7 +186,13 @@ class Mission:
             if self.opts.record:
                 recorder = McapRecorder(
                     self.out / "recording.mcap",
-                    metadata={"scenario": self.scenario.name, "seed": str(self.seed)},
+                    metadata={
+                        "scenario": self.scenario.name,
+                        "scenario_path": str(Path(self.opts.scenario).resolve())
+                        if Path(self.opts.scenario).is_file()
+                        else self.opts.scenario,
+                        "seed": str(self.seed),
+                    },
                 ).attach(mon_bb, "**")
             m = self.monitor
             mon_bb.watch("dacle/alarms/*", m.on_alarm)
@@ -193,10 +206,9 @@ class Mission:
             # DACLE: everything the vehicles and the AIIPs sense, up to each step
             aiip_names = [f"aiip-{u}-{c}" for u, c in FIRE_CAMERAS if u in world.vehicles]
             dacle_bb = mesh.node("dacle")
-            grid_shape = (int(round(area.size[1])), int(round(area.size[0])))
             dacle = DacleNode(
                 dacle_bb,
-                DacleConfig(grid_origin=(area.e_min, area.n_min), grid_shape=grid_shape),
+                dacle_config(self.scenario),
                 dem=world.dem,
                 state_dir=self.out / "dacle_state",
                 fsync=False,
