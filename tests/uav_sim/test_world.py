@@ -96,3 +96,12 @@ def test_motion_blur_during_a_gimbal_slew(small_scenario, small_terrain):
     assert grad(blurred) < 0.8 * grad(sharp)
     with pytest.raises(ValueError, match="exposure"):
         World(small_scenario, terrain=small_terrain, exposure=-1.0)
+
+
+def test_frames_are_reproducible_from_the_seed(small_scenario, small_terrain):
+    def frames(seed):
+        w = World(small_scenario, terrain=small_terrain, seed=seed, cameras={"heliv/ir"})
+        return [f.jpeg for f in w.step(1.5).frames]
+
+    a, b, c = frames(5), frames(5), frames(6)
+    assert len(a) == 3 and a == b and a != c
