@@ -307,7 +307,7 @@ class Renderer:
         oz = np.float32(C[2])
         dx = de if inv == 1.0 else de * np.float32(inv)
         dy = dn if inv == 1.0 else dn * np.float32(inv)
-        mx, my, g, gp = (np.empty_like(t) for _ in range(4))
+        mx, my, g, gp, tmp = (np.empty_like(t) for _ in range(5))
         nan4 = (np.nan,) * 4
         for it in range(self.newton + 1):
             np.multiply(t, dx, out=mx)
@@ -330,7 +330,8 @@ class Renderer:
                 break
             # g' = dU - dh/dx·dx - dh/dy·dy; clamped so a grazing ray cannot jump backwards.
             np.multiply(look[..., 1], dx, out=gp)
-            gp += look[..., 2] * dy
+            np.multiply(look[..., 2], dy, out=tmp)
+            gp += tmp
             np.subtract(du, gp, out=gp)
             np.minimum(gp, np.float32(-1e-3), out=gp)
             g /= gp
@@ -447,8 +448,7 @@ class Renderer:
             cx = cv2.addWeighted(ge, 1.0 / tr.res, self._zero, 0.0, -tr.e0 / tr.res)
             cy = cv2.addWeighted(gn, 1.0 / tr.res, self._zero, 0.0, -tr.n0 / tr.res)
         tex8 = cv2.remap(tr.data, cx, cy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        texture = tex8.astype(np.float32)
-        texture *= np.float32(1.0 / 255.0)
+        texture = np.multiply(tex8, np.float32(1.0 / 255.0), dtype=np.float32)
         shade = np.ascontiguousarray(look[..., 3])
         if any_sky:
             cover[sky] = COVER_SKY
