@@ -103,6 +103,7 @@ class TerrainCaster:
         self.max_slope = float(max(sx, sy)) / self.res * math.sqrt(2.0) + 1e-3
         self.tol = tol
         self.max_range = max_range
+        self.refine_iter = 3  # the coarse hit only seeds Newton: a few cm is plenty
 
     def height(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Bilinear height (NaN outside the raster)."""
@@ -189,7 +190,7 @@ class TerrainCaster:
         flo = np.where(np.isnan(flo), 1.0, flo)
         fhi = np.where(np.isnan(fhi), -1.0, fhi)
         t = hi.copy()
-        for _ in range(6):
+        for _ in range(self.refine_iter):
             denom = flo - fhi
             tn = np.where(
                 denom > 1e-12, hi - fhi * (hi - lo) / np.where(denom > 1e-12, denom, 1.0), hi
