@@ -22,7 +22,7 @@ from aiip.visual_lut import VisualLUT
 
 __all__ = ["DEFAULT_MODELS", "FireDetector", "default_model_path", "load_model"]
 
-#: Shipped models (trained on simulated frames by ``scripts`` documented in docs/segmentation.md).
+#: Shipped models, made by the ``comets train`` commands given in docs/segmentation.md.
 DEFAULT_MODELS = {"visual": "visual_lut.npz", "ir": "ir_anfis.npz"}
 
 Model = VisualLUT | IRThresholdModel
