@@ -80,8 +80,18 @@ class World:
         self.t = 0.0
         root = np.random.SeedSequence(self.seed)
         streams = root.spawn(2 + len(self.scenario.vehicles))
-        self._sensor_rng = np.random.default_rng(streams[0])
-        self._render_rng = np.random.default_rng(streams[1])
+        # Sensor and render noise are drawn per vehicle, from streams spawned off the shared
+        # ones: a vehicle simulated alone (its own process in `comets launch`) then senses
+        # exactly what it senses in the embedded mission.
+        names = [spec.name for spec in self.scenario.vehicles]
+        self._sensor_rng = {
+            n: np.random.default_rng(ss)
+            for n, ss in zip(names, streams[0].spawn(len(names)), strict=True)
+        }
+        self._render_rng = {
+            n: np.random.default_rng(ss)
+            for n, ss in zip(names, streams[1].spawn(len(names)), strict=True)
+        }
         self.vehicles: dict[str, Vehicle] = {}
         models = models or {}
         for spec, ss in zip(self.scenario.vehicles, streams[2:], strict=True):
@@ -186,7 +196,7 @@ class World:
         s = v.state
         _, _, R_true = fs.axis_world(s.attitude)
         value, detection, _ = read_sensor(
-            fs, s.position, R_true, self.sources, self.t, self._sensor_rng
+            fs, s.position, R_true, self.sources, self.t, self._sensor_rng[uav]
         )
         est = v.pose(self.t)
         yaw, pitch, _ = fs.axis_world(est.attitude)
@@ -216,7 +226,7 @@ class World:
         v = self.vehicles[uav]
         setup = v.model.camera(cam)
         R, C = self.true_camera_pose(uav, cam)
-        rendered = self.renderer(uav, cam).render(R, C, self.t, self._render_rng)
+        rendered = self.renderer(uav, cam).render(R, C, self.t, self._render_rng[uav])
         image = rendered.image
         if self.exposure > 0:
             prev = self._last_cam.get((uav, cam))
