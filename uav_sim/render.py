@@ -103,7 +103,7 @@ class TerrainCaster:
         self.max_slope = float(max(sx, sy)) / self.res * math.sqrt(2.0) + 1e-3
         self.tol = tol
         self.max_range = max_range
-        self.refine_iter = 3  # the coarse hit only seeds Newton: a few cm is plenty
+        self.refine_iter = 6  # marched fallback pixels get no Newton step after it
 
     def height(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Bilinear height (NaN outside the raster)."""
