@@ -1,17 +1,24 @@
 """Sequence stabilization to a common frame by homographies (paper §3.3, Video 4).
 
-Each frame is registered to a **keyframe**, not to the previous frame: the keyframe's windows
-are tracked directly into the current frame (:func:`aiip.matching.track_windows`, with the
-last homography as LK's initial guess), filtered by the cluster constraint, and
-``H_key←t`` is estimated by LMedS + Fair (:mod:`aiip.homography`). The frame's transform to the
-reference (first frame) is ``H_ref←t = H_ref←key · H_key←t``.
+Every frame gets ``H_ref←t``, its homography to the reference (first) frame, and is warped
+with it. Three ways of obtaining it are implemented and measured against each other
+(docs/geometry.md):
 
-Accumulating frame-to-frame homographies multiplies every frame's error into all later ones
-(a random walk). With keyframes, the chain grows by one factor only when the keyframe is
-**re-anchored**: when the tracked share of its windows falls below ``min_tracked`` or the overlap
-of the current frame with it below ``min_overlap``, the current frame becomes the keyframe.
-The drift of both strategies is measured on synthetic sequences with known motion
-(tests/aiip/test_geo_stabilize.py, docs/geometry.md).
+* ``"previous"``: windows detected in frame t-1 are tracked into t, ``H_{t-1←t}`` is estimated
+  by LMedS + Fair and the homographies are chained. Consecutive frames are consistent (high
+  interframe PSNR) but every step's error stays in all later frames: the chain drifts.
+* ``"keyframe"``: the keyframe's windows are tracked straight into each frame (with the last
+  estimate as LK's initial guess) and ``H_ref←t = H_ref←key · H_key←t⁻¹``. The chain grows only
+  when the keyframe is **re-anchored** (tracked share below ``min_tracked`` or overlap below
+  ``min_overlap``), so drift nearly vanishes; but each frame's estimate is independent, and
+  on non-planar scenes the interframe jitter of the registration is larger.
+* ``"hybrid"`` (default): the ``"previous"`` chain, corrected every ``key_every`` frames by a
+  keyframe registration measured as in ``"keyframe"``; the correction ``D = H_key H_chain⁻¹``
+  is fed in gradually (a share ``pull`` per frame), so it bounds the drift without jolting the
+  sequence. Keyframes are re-anchored on small overlap or tracked share.
+
+The windows are corners (:func:`aiip.matching.detect_corners`) tracked by pyramidal LK and
+validated by the cluster constraint (:func:`aiip.matching.track_windows`, §3.3.1).
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from aiip.homography import apply_h, find_homography
+from aiip.homography import HomographyResult, apply_h, find_homography
 from aiip.matching import (
     MatchParams,
     cluster_neighbours,
@@ -31,6 +38,8 @@ from aiip.matching import (
     to_gray,
     track_windows,
 )
+
+ANCHORS = ("hybrid", "keyframe", "previous")
 
 
 @dataclass(frozen=True)
@@ -41,9 +50,12 @@ class StabilizeParams:
         default_factory=lambda: MatchParams(max_corners=120, min_distance=12.0, lk_window=15)
     )
     method: str = "lmeds+fair"
+    inlier_sigmas: float = 4.0  # LMedS inliers handed to Fair (clusters removed gross ones)
+    anchor: str = "hybrid"
     min_tracked: float = 0.5  # re-anchor when fewer of the keyframe's windows are inliers
     min_overlap: float = 0.7  # re-anchor when the frame overlaps the keyframe less
-    anchor: str = "keyframe"  # "keyframe" or "previous" (frame-to-frame chain, for comparison)
+    key_every: int = 10  # "hybrid": frames between keyframe measurements
+    pull: float = 0.1  # "hybrid": share of the pending keyframe correction applied per frame
     use_clusters: bool = True
 
 
@@ -69,67 +81,136 @@ def overlap_fraction(H: np.ndarray, width: int, height: int) -> float:
     return float(area) / float(width * height)
 
 
+class _Windows(NamedTuple):
+    gray: np.ndarray
+    pts: np.ndarray
+    nbr: np.ndarray
+
+
 class Stabilizer:
     """Incremental stabilizer: feed frames in order, get each frame's ``H`` to the reference."""
 
     def __init__(self, params: StabilizeParams | None = None) -> None:
         self.params = params or StabilizeParams()
-        if self.params.anchor not in ("keyframe", "previous"):
-            raise ValueError(f"anchor: {self.params.anchor!r} not 'keyframe' or 'previous'")
-        self._key: np.ndarray | None = None
-        self._key_pts = np.zeros((0, 2))
-        self._H_ref_key = np.eye(3)
-        self._H_key_t = np.eye(3)  # last estimate, LK's initial guess for the next frame
+        if self.params.anchor not in ANCHORS:
+            raise ValueError(f"anchor: {self.params.anchor!r} not one of {', '.join(ANCHORS)}")
         self._shape: tuple[int, int] | None = None
+        self._key: _Windows | None = None
+        self._prev: _Windows | None = None
+        self._H_ref_key = np.eye(3)
+        self._H_key_t = np.eye(3)  # keyframe → last frame (estimate; LK's initial guess)
+        self._H_ref_prev = np.eye(3)
+        self._pending = np.eye(3)  # keyframe correction not yet applied ("hybrid")
+        self._age = 0
         self.reanchors = 0
 
-    def _anchor(self, gray: np.ndarray, H_ref_t: np.ndarray) -> None:
-        self._key = gray
-        self._key_pts = detect_corners(gray, self.params.match)
-        self._key_nbr = cluster_neighbours(self._key_pts, self.params.match)
+    # ------------------------------------------------------------------ helpers
+    def _windows(self, gray: np.ndarray) -> _Windows:
+        pts = detect_corners(gray, self.params.match)
+        return _Windows(gray, pts, cluster_neighbours(pts, self.params.match))
+
+    def _track(self, w: _Windows, gray: np.ndarray, guess: np.ndarray | None):
+        p = self.params
+        dst, ok = track_windows(w.gray, gray, w.pts, guess, p.match, w.nbr)
+        if not p.use_clusters:  # plain LK (what the cluster constraint is compared with)
+            ok = np.all(np.isfinite(dst), axis=1)
+        res = find_homography(w.pts[ok], dst[ok], p.method, inlier_sigmas=p.inlier_sigmas)
+        return res, int(ok.sum())
+
+    def _usable(self, res: HomographyResult) -> bool:
+        if res.H is None or int(res.inliers.sum()) < 8:
+            return False
+        h, w = self._shape
+        return overlap_fraction(np.linalg.inv(res.H), w, h) > 0.2
+
+    def _set_key(self, windows: _Windows, H_ref_t: np.ndarray) -> None:
+        self._key = windows
         self._H_ref_key = H_ref_t
         self._H_key_t = np.eye(3)
+        self._pending = np.eye(3)
+        self._age = 0
 
+    # ------------------------------------------------------------------ main step
     def update(self, frame: np.ndarray) -> StepInfo:
         """Register one frame (RGB or grey ``uint8``); returns its transform to the reference."""
         gray = to_gray(frame)
         if self._key is None:
             self._shape = gray.shape
-            self._anchor(gray, np.eye(3))
-            return StepInfo(np.eye(3), len(self._key_pts), len(self._key_pts), True, True)
+            win = self._windows(gray)
+            self._set_key(win, np.eye(3))
+            self._prev = win
+            return StepInfo(np.eye(3), len(win.pts), len(win.pts), True, True)
         if gray.shape != self._shape:
             raise ValueError(f"frame: shape {gray.shape} differs from the first {self._shape}")
-        p = self.params
-        pts = self._key_pts
-        guess = apply_h(self._H_key_t, pts) if len(pts) else None
-        dst, ok = track_windows(self._key, gray, pts, guess, p.match, self._key_nbr)
-        if not p.use_clusters:  # plain LK (what the cluster constraint is compared with)
-            ok = np.all(np.isfinite(dst), axis=1)
-        res = find_homography(pts[ok], dst[ok], p.method)
+        if self.params.anchor == "keyframe":
+            return self._step_keyframe(gray)
+        return self._step_chain(gray)
+
+    def _fail(self, gray: np.ndarray, H_ref_t: np.ndarray, tracked: int) -> StepInfo:
+        # keep the last transform and start over from this frame
+        win = self._windows(gray)
+        self._set_key(win, H_ref_t)
+        self._prev, self._H_ref_prev = win, H_ref_t
+        self.reanchors += 1
+        return StepInfo(H_ref_t, 0, tracked, True, False)
+
+    def _step_keyframe(self, gray: np.ndarray) -> StepInfo:
+        p, key = self.params, self._key
         h, w = gray.shape
-        good = res.H is not None
-        if good:
-            H_key_t = res.H
-            n_in = int(res.inliers.sum())
-            good = n_in >= 8 and overlap_fraction(np.linalg.inv(H_key_t), w, h) > 0.2
-        if not good:
-            # keep the last transform and start over from this frame
-            H_ref_t = self._H_ref_key @ np.linalg.inv(self._H_key_t)
-            self._anchor(gray, H_ref_t)
-            self.reanchors += 1
-            return StepInfo(H_ref_t, 0, int(ok.sum()), True, False)
-        H_ref_t = self._H_ref_key @ np.linalg.inv(H_key_t)
+        res, tracked = self._track(key, gray, apply_h(self._H_key_t, key.pts))
+        if not self._usable(res):
+            return self._fail(gray, self._H_ref_key @ np.linalg.inv(self._H_key_t), tracked)
+        H_ref_t = self._H_ref_key @ np.linalg.inv(res.H)
         H_ref_t /= H_ref_t[2, 2]
-        self._H_key_t = H_key_t
+        self._H_key_t = res.H
+        n_in = int(res.inliers.sum())
         reanchor = (
-            p.anchor == "previous"
-            or n_in < p.min_tracked * max(len(pts), 1)
-            or overlap_fraction(np.linalg.inv(H_key_t), w, h) < p.min_overlap
+            n_in < p.min_tracked * max(len(key.pts), 1)
+            or overlap_fraction(np.linalg.inv(res.H), w, h) < p.min_overlap
         )
         if reanchor:
-            self._anchor(gray, H_ref_t)
+            self._set_key(self._windows(gray), H_ref_t)
+            self.reanchors += 1
+        return StepInfo(H_ref_t, n_in, tracked, reanchor, True)
+
+    def _step_chain(self, gray: np.ndarray) -> StepInfo:
+        p = self.params
+        h, w = gray.shape
+        res, tracked = self._track(self._prev, gray, None)  # (t-1) → t
+        if not self._usable(res):
+            return self._fail(gray, self._H_ref_prev, tracked)
+        H_chain = self._H_ref_prev @ np.linalg.inv(res.H)
+        self._H_key_t = res.H @ self._H_key_t
+        self._age += 1
+        n_in = int(res.inliers.sum())
+        reanchor = p.anchor == "previous"
+        if p.anchor == "hybrid" and self._age % p.key_every == 0:
+            key = self._key
+            kres, _ = self._track(key, gray, apply_h(self._H_key_t, key.pts))
+            if self._usable(kres):
+                self._H_key_t = kres.H
+                H_key = self._H_ref_key @ np.linalg.inv(kres.H)
+                D = H_key @ np.linalg.inv(H_chain)
+                self._pending = D / D[2, 2]
+                reanchor = int(kres.inliers.sum()) < p.min_tracked * max(len(key.pts), 1)
+            else:
+                reanchor = True
+        if p.anchor == "hybrid":
+            step = np.eye(3) + p.pull * (self._pending - np.eye(3))
+            H_ref_t = step @ H_chain
+            self._pending = self._pending @ np.linalg.inv(step)
+        else:
+            H_ref_t = H_chain
+        H_ref_t /= H_ref_t[2, 2]
+        reanchor |= overlap_fraction(np.linalg.inv(self._H_key_t), w, h) < p.min_overlap
+        win = self._windows(gray)  # the next step's windows (and the keyframe's, if anchored)
+        if reanchor:
+            pending = self._pending
+            self._set_key(win, H_ref_t)
+            self._pending = pending  # a correction under way continues on the new keyframe
             self.reanchors += p.anchor != "previous"
-        return StepInfo(H_ref_t, n_in, int(ok.sum()), reanchor, True)
+        self._prev, self._H_ref_prev = win, H_ref_t
+        return StepInfo(H_ref_t, n_in, tracked, bool(reanchor), True)
 
 
 def warp_to_reference(frame: np.ndarray, H_ref_t: np.ndarray) -> np.ndarray:

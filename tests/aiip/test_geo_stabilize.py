@@ -40,9 +40,12 @@ def test_keyframes_drift_less_than_chained_frame_to_frame_homographies() -> None
     seq = camera_sequence(150, seed=2, drift_px=1.0, velocity=(1.5, 0.8), jitter_px=4.0)
     st_key, _, err_key = _run(seq, StabilizeParams(anchor="keyframe"))
     _, _, err_prev = _run(seq, StabilizeParams(anchor="previous"))
+    _, _, err_hyb = _run(seq, StabilizeParams(anchor="hybrid"))
     assert st_key.reanchors >= 2
     assert err_key[-1] < err_prev[-1]
     assert np.mean(err_key[-30:]) < 0.7 * np.mean(err_prev[-30:])
+    # the hybrid chain is corrected by its keyframes: less drift than the pure chain
+    assert np.mean(err_hyb[-30:]) < np.mean(err_prev[-30:])
 
 
 def test_rgb_frames_and_failures_are_handled() -> None:
