@@ -91,9 +91,12 @@ def _index_tables(levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _color_index(img: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
-    r, g, b = cv2.split(img)
-    # Three cv2.LUT calls and two adds beat numpy shifts: uint16 throughout, no temporaries.
-    return cv2.add(cv2.add(cv2.LUT(r, tables[0]), cv2.LUT(g, tables[1])), cv2.LUT(b, tables[2]))
+    # Three cv2.LUT calls and two adds beat numpy shifts (uint16 throughout), and extracting the
+    # channels one by one is cheaper than cv2.split.
+    parts = [cv2.LUT(cv2.extractChannel(img, c), tables[c]) for c in range(3)]
+    if img.shape[0] * img.shape[1] <= 4:  # OpenCV would read such tiny arrays as scalars
+        return parts[0] + parts[1] + parts[2]
+    return cv2.add(cv2.add(parts[0], parts[1]), parts[2])
 
 
 def rgb_histograms(
