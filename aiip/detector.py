@@ -74,6 +74,9 @@ class FireDetector:
         """Final fire mask: segmentation, binary correction, region confirmation (area, core)."""
         raw, core = self.model.segment_core(img)
         m = self.model
+        if core is not None and np.count_nonzero(core) < m.core_min:
+            # no region can be confirmed (most frames of a mission): skip correction and labels
+            return np.zeros(raw.shape, bool)
         return confirm_regions(
             binary_correction(raw, m.correction), core, min_area=m.min_area, core_min=m.core_min
         )
