@@ -44,7 +44,8 @@ class SimulationNode:
     ----------
     world : the world to run.
     boards : an open :class:`blackboard.Blackboard` per vehicle name (the vehicle's node).
-    clock_board : the simulator's own node, writer of ``clock``.
+    clock_board : the simulator's own node, writer of ``clock`` (unless ``write_clock`` is
+        false: when each vehicle runs in its own process only one of them writes it).
     speed : real-time multiple, or ``None`` for as fast as the consumers keep up.
     step : simulated seconds per loop iteration.
     sync_timeout : wall seconds to wait for consumers in ``speed=None`` mode.
@@ -60,6 +61,7 @@ class SimulationNode:
         step: float = 0.2,
         sync_timeout: float = 2.0,
         barrier: Any = None,
+        write_clock: bool = True,
     ) -> None:
         missing = set(world.vehicles) - set(boards)
         if missing:
@@ -75,6 +77,7 @@ class SimulationNode:
         self.step_s = step
         self.sync_timeout = sync_timeout
         self.barrier = barrier
+        self.write_clock = write_clock  # one writer per slot: one simulator process writes it
         self._tasks: queue.Queue[Task] = queue.Queue()
         self._watches: list[Any] = []
         self._views: dict[tuple[str, str], Any] = {}
@@ -169,9 +172,12 @@ class SimulationNode:
                 step += 1
             try:
                 sensed = self.step_once()
-                self.clock_board.write(
-                    keys.CLOCK, {"t": self.world.t, "speed": self.speed or 0.0}, Channel.TELEMETRY
-                )
+                if self.write_clock:
+                    self.clock_board.write(
+                        keys.CLOCK,
+                        {"t": self.world.t, "speed": self.speed or 0.0},
+                        Channel.TELEMETRY,
+                    )
             except Exception:  # a node must go on: log and keep the loop alive
                 log.exception("simulation step failed")
                 if self.barrier is not None:  # the step still ends, or the loop would stall
