@@ -22,9 +22,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument(
         "--anchor",
-        default="keyframe",
-        choices=("keyframe", "previous"),
-        help="register to keyframes (default) or chain frame-to-frame",
+        default="hybrid",
+        choices=("hybrid", "keyframe", "previous"),
+        help="hybrid: frame-to-frame chain corrected by keyframes (default); keyframe: "
+        "register each frame to its keyframe; previous: plain frame-to-frame chain",
     )
     p.set_defaults(func=run)
 
