@@ -4,6 +4,12 @@
     comets sim --connect tcp/127.0.0.1:7447 --lockstep        # as fast as AIIP keeps up
     comets sim --sweep                                        # §5.2 fire-sensor sweep, offline
     comets sim --list                                         # built-in scenarios
+    comets sim --connect ... --replay flight.mp4 --poses poses.csv --camera ir.toml --uav heliv
+
+``--replay`` publishes a recorded flight (video or image folder + pose-log CSV, see
+:mod:`uav_sim.recorded`) as the vehicle node would: the same ``uav/<uav>/cam/<cam>/frame`` and
+``uav/<uav>/pose`` records, at the recorded pace times ``--speed``, so AIIP processes it exactly
+like a simulated one.
 
 Each vehicle publishes through its own node (named after the vehicle), the clock through
 ``--node`` (default ``sim``) and the tasks through ``control`` (unless ``--no-control``).
@@ -37,6 +43,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="'all', 'none' or a comma list like heliv/ir,heliv/visual",
     )
     p.add_argument("--no-control", action="store_true", help="do not run the control centre")
+    p.add_argument("--exposure", type=float, default=0.0, help="s; > 0 adds motion blur")
+    p.add_argument("--replay", default=None, metavar="VIDEO|DIR", help="publish a recording")
+    p.add_argument("--poses", default=None, metavar="CSV", help="pose log of --replay")
+    p.add_argument("--camera", default=None, metavar="TOML", help="intrinsics of --replay")
+    p.add_argument("--uav", default="heliv", help="vehicle name of --replay")
+    p.add_argument("--cam", default=None, help="camera name of --replay (default: its kind)")
+    p.add_argument("--quality", type=int, default=75, help="JPEG quality of --replay")
+    p.add_argument("--fps", type=float, default=None, help="frame rate of a --replay folder")
     p.add_argument("--sweep", action="store_true", help="offline fire-sensor sweep and exit")
     p.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
     p.set_defaults(func=run)
@@ -108,13 +122,71 @@ def run(args: argparse.Namespace) -> int:
     if args.list:
         print("\n".join(builtin_scenarios()))
         return 0
+    from uav_sim.recorded import RecordingError
+
     try:
         if args.sweep:
             return _sweep(args)
+        if args.replay:
+            return _replay(args)
         return _run_nodes(args)
-    except ScenarioError as exc:
+    except (ScenarioError, RecordingError) as exc:
         print(f"comets sim: {exc}", file=sys.stderr)
         return 2
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from blackboard import Blackboard, Channel
+    from comets_core import keys
+    from uav_sim.recorded import RecordedFrames, RecordingError, load_camera_info
+
+    if not (args.poses and args.camera):
+        raise RecordingError("--replay needs --poses CSV and --camera TOML")
+    camera = load_camera_info(args.camera)
+    frames = RecordedFrames(
+        args.replay,
+        args.poses,
+        camera,
+        uav=args.uav,
+        cam=args.cam,
+        quality=args.quality,
+        fps=args.fps,
+    )
+    mission = args.mission or "lousa"
+    speed = None if args.lockstep else args.speed
+    n = 0
+    with (
+        Blackboard.open(
+            mission,
+            args.uav,
+            mode=args.mode,
+            connect=tuple(args.connect),
+            config_file=args.zenoh_config,
+        ) as bb,
+        Blackboard.open(
+            mission,
+            args.node,
+            mode=args.mode,
+            connect=tuple(args.connect),
+            config_file=args.zenoh_config,
+        ) as clock,
+    ):
+        start_wall, start_t = time.monotonic(), None
+        for frame in frames:
+            if start_t is None:
+                start_t = frame.t
+            if speed is not None:
+                delay = start_wall + (frame.t - start_t) / speed - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            bb.write(keys.uav_pose(frame.uav), frame.pose.to_dict(), Channel.TELEMETRY)
+            bb.write(keys.uav_frame(frame.uav, frame.cam), frame.to_dict(), Channel.BULK)
+            clock.write(keys.CLOCK, {"t": frame.t, "speed": speed or 0.0}, Channel.TELEMETRY)
+            n += 1
+            if args.duration is not None and frame.t - start_t >= args.duration:
+                break
+    print(f"replayed {n} frames of {args.replay} as {args.uav}/{frames.cam}")
+    return 0
 
 
 def _run_nodes(args: argparse.Namespace) -> int:
@@ -123,7 +195,9 @@ def _run_nodes(args: argparse.Namespace) -> int:
     from uav_sim.node import ControlCentreNode, SimulationNode
     from uav_sim.world import World
 
-    world = World(args.scenario, seed=args.seed, cameras=_cameras(args.cameras))
+    world = World(
+        args.scenario, seed=args.seed, cameras=_cameras(args.cameras), exposure=args.exposure
+    )
     s = world.scenario
     mission = args.mission or s.name
 
