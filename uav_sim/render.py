@@ -29,6 +29,7 @@ the appearance model (:mod:`uav_sim.appearance`) and the channel's JPEG.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import cv2
@@ -207,6 +208,41 @@ class TerrainCaster:
         return t
 
 
+@dataclass(frozen=True)
+class _TerrainImages:
+    caster: TerrainCaster
+    dem4: np.ndarray
+    cd4: np.ndarray
+
+
+_SHARED: dict[int, _TerrainImages] = {}
+
+
+def _terrain_images(terrain: TerrainRasters) -> _TerrainImages:
+    """The per-terrain lookup images, built once and shared by every camera's renderer.
+
+    4-channel images: cv2.remap is as fast on 4 channels as on 1 (SIMD), and much faster than
+    on 2 or 3, so height, its gradient and the shading travel together, and so do cover and
+    distractor codes (nearest) on the cover grid. ~35 MB for lousa: shared, not per camera.
+    """
+    key = id(terrain)
+    got = _SHARED.get(key)
+    if got is not None:
+        return got
+    hr, sh = terrain.heights, terrain.shade
+    if (hr.shape, hr.e0, hr.n0, hr.res) != (sh.shape, sh.e0, sh.n0, sh.res):
+        raise ValueError("terrain: shade raster must share the height grid")
+    caster = TerrainCaster(terrain)
+    dem4 = np.ascontiguousarray(np.dstack([caster.hg_img, sh.data]).astype(np.float32))
+    cov = terrain.cover
+    zero = np.zeros_like(cov.data)
+    cd4 = np.ascontiguousarray(np.dstack([cov.data, terrain.distractor.data, zero, zero]))
+    got = _TerrainImages(caster, dem4, cd4)
+    _SHARED[key] = got
+    weakref.finalize(terrain, _SHARED.pop, key, None)  # dropped with the terrain
+    return got
+
+
 class Renderer:
     """Renders one camera of a vehicle over a scenario's terrain and fires.
 
@@ -237,7 +273,8 @@ class Renderer:
         self.terrain = terrain
         self.fires = tuple(fires)
         self.camera = camera
-        self.caster = TerrainCaster(terrain)
+        shared = _terrain_images(terrain)
+        self.caster = shared.caster
         self.newton = newton
         self.tol = tol
         self.last_fallback = 0
@@ -256,18 +293,7 @@ class Renderer:
         my = np.interp(np.arange(h), cv, np.arange(cv.size)).astype(np.float32)
         up_x, up_y = np.meshgrid(mx, my)
         self._up_x, self._up_y = up_x.astype(np.float32), up_y.astype(np.float32)
-        # 4-channel images: cv2.remap is as fast on 4 channels as on 1 (SIMD), and much faster
-        # than on 2 or 3, so height, its gradient and the shading travel together, and so do
-        # cover and distractor codes (nearest) on the cover grid.
-        hr, sh = terrain.heights, terrain.shade
-        if (hr.shape, hr.e0, hr.n0, hr.res) != (sh.shape, sh.e0, sh.n0, sh.res):
-            raise ValueError("terrain: shade raster must share the height grid")
-        self._dem4 = np.ascontiguousarray(
-            np.dstack([self.caster.hg_img, sh.data]).astype(np.float32)
-        )
-        cov = terrain.cover
-        zero = np.zeros_like(cov.data)
-        self._cd4 = np.ascontiguousarray(np.dstack([cov.data, terrain.distractor.data, zero, zero]))
+        self._dem4, self._cd4 = shared.dem4, shared.cd4
         self._zero = np.zeros((h, w), np.float32)
 
     def _directions(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
