@@ -63,7 +63,7 @@ class SimulationNode:
         barrier: Any = None,
         write_clock: bool = True,
     ) -> None:
-        missing = set(world.vehicles) - set(boards)
+        missing = {n for n, v in world.vehicles.items() if v.active} - set(boards)
         if missing:
             raise ValueError(f"no blackboard node for vehicle(s) {', '.join(sorted(missing))}")
         if speed is not None and not speed > 0:

@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deploy.mission import MissionOptions, format_table, run_mission
+    from deploy.mission import Mission, MissionOptions, format_table
     from uav_sim.scenario import ScenarioError
 
     if args.speed is not None and not args.speed > 0:
@@ -49,10 +49,11 @@ def run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else print,
     )
     try:
-        summary = run_mission(opts)
+        mission = Mission(opts)
+        summary = mission.run()
     except (ScenarioError, FileNotFoundError) as exc:
         print(f"comets mission: {exc}", file=sys.stderr)
         return 2
     print(format_table(summary))
-    print(f"outputs in {opts.out or summary.get('out', '')}")
+    print(f"outputs in {mission.out}/ (report.html, summary.json, recording.mcap)")
     return 0

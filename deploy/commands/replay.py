@@ -21,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from mcap.reader import make_reader
 
-    from deploy.mission import dacle_config
+    from deploy.nodes import dacle_config
     from deploy.replay import replay
     from uav_sim.scenario import load_scenario
     from uav_sim.world import World

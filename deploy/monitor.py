@@ -1,0 +1,328 @@
+"""The mission monitor: a passive blackboard node that follows a run and writes its results.
+
+It only reads the blackboard (so it works the same for the embedded mission and for
+``comets launch``, where every other node is another process): alarms, events, the grid, poses,
+tasks, progress of the lockstep, stabilized frames and Karma's overview images. From them it
+tells the stage and mission time, decides when the mission is over, and writes
+``summary.json``, ``alarms.geojson``, the figures, videos and ``report.html``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from comets_core import keys
+from comets_core.lockstep import PROGRESS_PREFIX
+from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
+from deploy.geojson import alarms_feature_collection
+from deploy.report import AlarmSample, GridSnapshot, MissionHistory, write_report
+from uav_sim.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+CHANNELS = ("control", "telemetry", "bulk")
+
+
+@dataclass
+class MissionMonitor:
+    """Follows one mission through its blackboard node ``bb`` (module docstring)."""
+
+    scenario: Scenario
+    sim_nodes: list[str]
+    history: MissionHistory = field(default_factory=MissionHistory)
+    alarms: dict[int, Alarm] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+    tasks: dict[str, Task] = field(default_factory=dict)
+    progress: dict[str, float] = field(default_factory=dict)
+    stabilized: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    overview: list[np.ndarray] = field(default_factory=list)
+    sample_frames: list[dict[str, Any]] = field(default_factory=list)
+    observing_since: float | None = None
+    rejected: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def attach(self, bb: Any) -> MissionMonitor:
+        bb.watch("dacle/alarms/*", self._on_alarm)
+        bb.watch(keys.DACLE_EVENTS, self._on_event)
+        bb.watch(keys.DACLE_GRID, self._on_grid)
+        bb.watch("uav/*/pose", self._on_pose)
+        bb.watch("uav/*/task", self._on_task)
+        bb.watch(f"{PROGRESS_PREFIX}/*", self._on_progress)
+        bb.watch("aiip/*/*/stabilized", self._on_stabilized)
+        bb.watch(keys.uav_frame("karma", "left"), self._on_overview)
+        bb.watch(keys.uav_frame("heliv", "ir"), self._on_sample_frame)
+        return self
+
+    # ------------------------------------------------------------------ watchers
+
+    def _decode(self, cls: Any, rec: Any) -> Any:
+        try:
+            return cls.from_dict(rec.value)
+        except MessageError:
+            self.rejected += 1
+            return None
+
+    def _on_alarm(self, rec: Any) -> None:
+        a = self._decode(Alarm, rec)
+        if a is not None:
+            with self.lock:
+                self.alarms[a.id] = a
+                self.history.add_alarm(a.id, AlarmSample(a.t, a.position, a.cov, a.p, a.status))
+
+    def _on_event(self, rec: Any) -> None:
+        e = self._decode(Event, rec)
+        if e is not None:
+            with self.lock:
+                self.events.append(e)
+
+    def _on_grid(self, rec: Any) -> None:
+        g = self._decode(Grid, rec)
+        if g is not None:
+            snap = GridSnapshot(g.t, g.probabilities, tuple(g.origin), g.resolution)
+            with self.lock:
+                self.history.grids.append(snap)
+
+    def _on_pose(self, rec: Any) -> None:
+        p = self._decode(Pose, rec)
+        if p is not None:
+            with self.lock:
+                self.history.add_pose(p.uav, p.position)
+
+    def _on_task(self, rec: Any) -> None:
+        task = self._decode(Task, rec)
+        if task is not None:
+            with self.lock:
+                self.tasks[task.uav] = task
+
+    def _on_progress(self, rec: Any) -> None:
+        node = rec.key.rsplit("/", 1)[-1]
+        t = rec.value.get("t") if isinstance(rec.value, dict) else None
+        if isinstance(t, (int, float)):
+            with self.lock:
+                self.progress[node] = float(t)
+
+    def _on_stabilized(self, rec: Any) -> None:
+        v = rec.value
+        img = cv2.imdecode(np.frombuffer(v.get("jpeg", b""), np.uint8), cv2.IMREAD_COLOR)
+        if img is not None:
+            with self.lock:
+                self.stabilized.setdefault(f"{v['uav']}_{v['cam']}", []).append(img)
+
+    def _on_overview(self, rec: Any) -> None:
+        if self.observing_since is None:
+            return
+        img = cv2.imdecode(np.frombuffer(rec.value.get("jpeg", b""), np.uint8), cv2.IMREAD_COLOR)
+        if img is not None:
+            with self.lock:
+                self.overview.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+
+    def _on_sample_frame(self, rec: Any) -> None:
+        with self.lock:
+            if len(self.sample_frames) < 400:
+                self.sample_frames.append(rec.value)
+
+    # ------------------------------------------------------------------ state
+
+    def sim_time(self) -> float:
+        """Mission time every simulator node has reached (0 before the first step)."""
+        with self.lock:
+            times = [self.progress.get(n) for n in self.sim_nodes]
+        return 0.0 if None in times or not times else float(min(times))
+
+    def stage(self) -> str:
+        with self.lock:
+            kinds = {t.kind for t in self.tasks.values()}
+        if "observe" in kinds:
+            return "observation"
+        if "goto_view" in kinds:
+            return "confirmation"
+        return "search" if kinds else "idle"
+
+    def supervise(
+        self,
+        *,
+        observe_time: float,
+        max_sim_time: float,
+        say: Callable[[str], None] | None = print,
+        alive: Callable[[], bool] = lambda: True,
+        print_every: float = 30.0,
+    ) -> str:
+        """Wait until the mission is over; returns why (a progress line every ``print_every``)."""
+        last_print = -math.inf
+        while True:
+            time.sleep(0.05)
+            t = self.sim_time()
+            stage = self.stage()
+            if stage == "observation" and self.observing_since is None:
+                self.observing_since = t
+            if say is not None and t - last_print >= print_every:
+                last_print = t
+                with self.lock:
+                    alarms = " ".join(
+                        f"#{a.id}:{a.status[:4]} p={a.p:.2f}" for a in self.alarms.values()
+                    )
+                say(f"t={t:6.0f} s  stage={stage:<12} alarms: {alarms or '-'}")
+            if self.observing_since is not None and t - self.observing_since >= observe_time:
+                with self.lock:
+                    tentative = any(a.status == "tentative" for a in self.alarms.values())
+                if not tentative:
+                    return "observation done"
+            if t >= max_sim_time:
+                return "time limit"
+            if not alive():
+                return "a node stopped"
+
+    # ------------------------------------------------------------------ results
+
+    def summary(
+        self,
+        true_fires: np.ndarray,
+        seed: int,
+        wall_time: float,
+        stats: dict[str, dict[str, Any]],
+        bytes_by_channel: list[int] | None,
+    ) -> dict[str, Any]:
+        """``summary.json`` (the layout the issue and docs/mission.md give)."""
+        fires = np.asarray(true_fires, dtype=float).reshape(-1, 3)
+        alarms = []
+        for a in sorted(self.alarms.values(), key=lambda a: a.id):
+            err = None
+            if len(fires):
+                err = float(np.min(np.hypot(*(fires[:, :2] - a.position[:2]).T)))
+            alarms.append(
+                {
+                    "id": a.id,
+                    "status": a.status,
+                    "p": float(a.p),
+                    "position": [float(x) for x in a.position],
+                    "std": [float(s) for s in np.sqrt(np.diag(a.cov))],
+                    "error_m": err,
+                    "sources": list(a.sources),
+                }
+            )
+        messages = {
+            ch: {
+                "sent": sum(s["sent"][ch] for s in stats.values()),
+                "received": sum(s["received"][ch] for n, s in stats.items() if n != "monitor"),
+                "bytes": 0 if bytes_by_channel is None else int(bytes_by_channel[i]),
+            }
+            for i, ch in enumerate(CHANNELS)
+        }
+        return {
+            "scenario": self.scenario.name,
+            "seed": int(seed),
+            "true_fires": [[float(x) for x in f] for f in fires],
+            "alarms": alarms,
+            "events": [{"t": float(e.t), "type": e.type, "alarm": e.alarm} for e in self.events],
+            "sim_time_s": self.sim_time(),
+            "wall_time_s": float(wall_time),
+            "messages": messages,
+            "rejected": {n: s.get("rejected_total", 0) for n, s in stats.items()},
+        }
+
+    def write_outputs(
+        self, out: Path, summary: dict[str, Any], *, report: bool = True, dem: Any = None
+    ) -> None:
+        out = Path(out)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        area = self.scenario.area
+        fc = alarms_feature_collection(
+            summary["alarms"], (area.origin_e, area.origin_n), area.utm_zone, north=area.utm_north
+        )
+        (out / "alarms.geojson").write_text(json.dumps(fc, indent=2) + "\n")
+        if not report:
+            return
+        videos = self._write_videos(out)
+        self.history.true_fires = [np.asarray(f) for f in summary["true_fires"]]
+        self.history.frames = self._figure_frames()
+        self.history.mosaic = self._mosaic()
+        write_report(out, summary, self.history, videos)
+
+    def _write_videos(self, out: Path) -> list[str]:
+        names = []
+        for name, frames in sorted(self.stabilized.items()):
+            if not frames:
+                continue
+            h, w = frames[0].shape[:2]
+            path = out / f"stabilized_{name}.mp4"
+            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 2.0, (w, h))
+            for f in frames:
+                writer.write(f)
+            writer.release()
+            names.append(path.name)
+        return names
+
+    def _mosaic(self) -> np.ndarray | None:
+        from aiip.mosaic import build_mosaic
+
+        images = self.overview[::2][:12]
+        if len(images) < 2:
+            return None
+        try:
+            return build_mosaic(images).image
+        except ValueError as exc:  # overview images that do not overlap: say so, go on
+            log.warning("overview mosaic failed: %s", exc)
+            return None
+
+    def _figure_frames(self) -> list[tuple[str, np.ndarray]]:
+        """Figure 16: Heliv IR frames, segmented (red), with the final alarms projected."""
+        from aiip.detector import FireDetector
+        from comets_core import frames as fr
+
+        if not self.sample_frames:
+            return []
+        detector = FireDetector.load("ir")
+        picked: list[tuple[str, np.ndarray]] = []
+        final = list(self.alarms.values())
+        step = max(1, len(self.sample_frames) // 6)
+        for value in self.sample_frames[::step][:6]:
+            f = Frame.from_dict(value)
+            grey = cv2.imdecode(np.frombuffer(f.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+            if grey is None:
+                continue
+            mask = detector.mask(grey)
+            rgb = np.stack([grey] * 3, axis=-1)
+            rgb[mask] = (255, 40, 40)
+            R, C = fr.camera_pose(
+                f.pose.position, f.pose.attitude, f.pose.pan, f.pose.tilt, f.camera
+            )
+            for a in final:
+                uv, front = fr.project(a.position[None], R, C, f.camera.K, f.camera.dist)
+                if front[0] and np.all(np.isfinite(uv[0])):
+                    u, v = (int(round(x)) for x in uv[0])
+                    cv2.drawMarker(rgb, (u, v), (0, 255, 0), cv2.MARKER_CROSS, 12, 1)
+            picked.append((f"heliv/ir t={f.t:.0f} s", rgb))
+        return picked
+
+
+def format_table(summary: dict[str, Any]) -> str:
+    """The final table in the layout of the paper's Table II."""
+    fires = summary["true_fires"]
+    lines = [
+        "true fire (E, N, H):  " + "; ".join(", ".join(f"{x:.2f}" for x in f) for f in fires),
+        f"{'alarm':>5}  {'status':<10} {'p':>5}  {'estimate E, N, H (m)':<28} "
+        f"{'σ E, N, H (m)':<20} {'error (m)':>9}",
+    ]
+    for a in summary["alarms"]:
+        err = "-" if a["error_m"] is None else f"{a['error_m']:.2f}"
+        lines.append(
+            f"{a['id']:>5}  {a['status']:<10} {a['p']:>5.2f}  "
+            f"{', '.join(f'{x:.2f}' for x in a['position']):<28} "
+            f"{', '.join(f'{x:.2f}' for x in a['std']):<20} {err:>9}"
+        )
+    lines.append(
+        f"simulated {summary['sim_time_s']:.0f} s in {summary['wall_time_s']:.1f} s "
+        f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}× real time)"
+    )
+    return "\n".join(lines)

@@ -1,0 +1,147 @@
+"""How a mission's nodes are built and wired in lockstep: shared by the embedded mission
+(``comets mission``, every node in one process) and the launcher (``comets launch``, every node
+its own process). The same factories, the same node names, the same keys: only the process
+boundaries move.
+
+Lockstep topology (:mod:`comets_core.lockstep`)::
+
+    sim node(s) ──▶ AIIP per camera ──▶ DACLE ──▶ control centre ──▶ sim node(s)
+         └──────────────────────────────▶ DACLE, control centre (readings, poses)
+
+Embedded, one simulator node ``sim`` steps every vehicle; launched, each vehicle is its own
+simulator node ``sim-<uav>``. Each consumer waits for all of its upstream nodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from aiip.detector import FireDetector
+from aiip.node import AiipNode
+from aiip.pipeline import FrameProcessor
+from comets_core import keys
+from comets_core.lockstep import StepBarrier
+from dacle.core import DacleConfig
+from dacle.node import DacleNode
+from uav_sim.control_centre import ControlCentre
+from uav_sim.node import ControlCentreNode, SimulationNode
+from uav_sim.scenario import Scenario
+from uav_sim.world import World
+
+#: The cameras whose AIIP looks for fire (Karma's stereo bench only takes overview images).
+FIRE_CAMERAS = (("heliv", "ir"), ("heliv", "visual"), ("marvin", "photo"))
+DACLE = "dacle"
+CONTROL = "control"
+
+
+def aiip_name(uav: str, cam: str) -> str:
+    return f"aiip-{uav}-{cam}"
+
+
+@dataclass(frozen=True)
+class Topology:
+    """Which lockstep nodes exist: the simulator node of each vehicle and the fire cameras."""
+
+    sim_of: dict[str, str]  # vehicle → its simulator node name
+    cameras: tuple[tuple[str, str], ...]
+
+    @classmethod
+    def embedded(cls, world: World) -> Topology:
+        return cls({uav: "sim" for uav in world.vehicles}, _cameras(world))
+
+    @classmethod
+    def per_vehicle(cls, world: World) -> Topology:
+        return cls({uav: f"sim-{uav}" for uav in world.vehicles}, _cameras(world))
+
+    @property
+    def sims(self) -> list[str]:
+        return sorted(set(self.sim_of.values()))
+
+    @property
+    def aiips(self) -> list[str]:
+        return [aiip_name(u, c) for u, c in self.cameras]
+
+
+def _cameras(world: World) -> tuple[tuple[str, str], ...]:
+    return tuple((u, c) for u, c in FIRE_CAMERAS if u in world.vehicles)
+
+
+def dacle_config(scenario: Scenario) -> DacleConfig:
+    """DACLE's configuration for a scenario: the grid covers the search area at 1 m²."""
+    area = scenario.area
+    shape = (int(round(area.size[1])), int(round(area.size[0])))
+    return DacleConfig(grid_origin=(area.e_min, area.n_min), grid_shape=shape)
+
+
+def make_world(scenario: Scenario, seed: int, vehicles: set[str] | None = None) -> World:
+    """The simulated world (only ``vehicles`` active when given: one vehicle per process)."""
+    world = World(scenario, seed=seed, idle_cameras=False)
+    if vehicles is not None:
+        for name in world.vehicles:
+            world.set_active(name, name in vehicles)
+    return world
+
+
+def build_dacle(bb: Any, world: World, topo: Topology, state_dir: Path | None) -> DacleNode:
+    barrier = StepBarrier(
+        bb,
+        DACLE,
+        [*topo.sims, *topo.aiips],
+        consumes=lambda k: k.endswith("/firesensor") or k.startswith("aiip/"),
+    )
+    return DacleNode(
+        bb,
+        dacle_config(world.scenario),
+        dem=world.dem,
+        state_dir=state_dir,
+        fsync=False,
+        barrier=barrier,
+    )
+
+
+def build_aiip(bb: Any, world: World, topo: Topology, uav: str, cam: str) -> AiipNode:
+    kind = world.vehicles[uav].model.camera(cam).info.kind
+    detector = FireDetector.load("ir" if kind == "ir" else "visual")
+    frame_key = keys.uav_frame(uav, cam)
+    barrier = StepBarrier(
+        bb, aiip_name(uav, cam), [topo.sim_of[uav]], consumes=lambda k: k == frame_key
+    )
+    return AiipNode(bb, uav, cam, FrameProcessor(detector, world.dem), barrier=barrier)
+
+
+def build_control(bb: Any, world: World, topo: Topology) -> ControlCentreNode:
+    scenario = world.scenario
+    centre = ControlCentre(
+        scenario.area,
+        world.ground_height,
+        {name: v.model.type for name, v in world.vehicles.items()},
+        search_altitude=scenario.search_altitude,
+        search_spacing=scenario.search_spacing,
+    )
+    barrier = StepBarrier(
+        bb,
+        CONTROL,
+        [DACLE, *topo.sims],
+        consumes=lambda k: k == keys.DACLE_EVENTS or k.endswith("/pose"),
+    )
+    return ControlCentreNode(bb, centre, barrier=barrier)
+
+
+def build_simulation(
+    world: World,
+    boards: dict[str, Any],
+    sim_bb: Any,
+    name: str,
+    *,
+    speed: float | None,
+    step: float,
+    write_clock: bool = True,
+) -> SimulationNode:
+    """The simulator node ``name`` publishing the vehicles in ``boards`` (each on its own
+    blackboard node, the writer of that vehicle's slots)."""
+    barrier = StepBarrier(sim_bb, name, [CONTROL], consumes=lambda k: k.endswith("/task"))
+    return SimulationNode(
+        world, boards, sim_bb, speed=speed, step=step, barrier=barrier, write_clock=write_clock
+    )
