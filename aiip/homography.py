@@ -203,6 +203,7 @@ def find_homography(
     inlier_sigmas: float = 2.0,
     fair_c: float = FAIR_C,
     seed: int = 0,
+    lmeds_samples: int = 100,
 ) -> HomographyResult:
     """Robust homography from matches ``src`` → ``dst`` (N, 2 each, pixels).
 
@@ -213,7 +214,9 @@ def find_homography(
         (``cv2.findHomography(..., cv2.LMEDS)`` alone), ``"ransac"`` or ``"magsac"``
         (``cv2.USAC_MAGSAC``) with reprojection ``threshold`` px, for comparison.
     inlier_sigmas : matches whose transfer error is below this many robust σ are inliers.
-    seed : OpenCV's RNG seed (LMedS and RANSAC sample at random).
+    seed : RNG seed (LMedS and RANSAC sample at random).
+    lmeds_samples : random 4-point samples of :func:`lmeds_homography` (fewer suffice when the
+        cluster constraint has already removed most outliers).
 
     Returns
     -------
@@ -229,7 +232,7 @@ def find_homography(
     if n < 4:
         return none
     if method == "lmeds+fair":
-        H, mask = lmeds_homography(a, b, seed=seed), None
+        H, mask = lmeds_homography(a, b, lmeds_samples, seed), None
     else:
         cv2.setRNGSeed(seed)
         flag = {"lmeds": cv2.LMEDS, "ransac": cv2.RANSAC}.get(method, cv2.USAC_MAGSAC)

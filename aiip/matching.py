@@ -50,6 +50,7 @@ class MatchParams:
     lk_window: int = 21
     lk_levels: int = 3
     lk_max_error: float = 30.0
+    detect_levels: int = 0  # detect corners this many pyramid levels down (2^-L resolution)
 
 
 class Matches(NamedTuple):
@@ -74,11 +75,23 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 
 def detect_corners(gray: np.ndarray, params: MatchParams = MatchParams()) -> np.ndarray:
-    """Shi-Tomasi corners (the windows' centres), ``(N, 2)`` float64 ``[u, v]``."""
+    """Shi-Tomasi corners (the windows' centres), ``(N, 2)`` float64 ``[u, v]``.
+
+    With ``params.detect_levels = L`` the corners are found on the image reduced ``L`` times by
+    ``cv2.pyrDown`` (4^L times fewer pixels) and scaled back: LK tracks the window's texture,
+    which does not need the corner's exact full-resolution position.
+    """
+    img, scale = gray, 1.0
+    for _ in range(params.detect_levels):
+        img, scale = cv2.pyrDown(img), scale * 2.0
     pts = cv2.goodFeaturesToTrack(
-        gray, params.max_corners, params.quality, params.min_distance, blockSize=5
+        img,
+        params.max_corners,
+        params.quality,
+        params.min_distance / scale,
+        blockSize=5 if scale == 1.0 else 3,
     )
-    return np.zeros((0, 2)) if pts is None else pts.reshape(-1, 2).astype(np.float64)
+    return np.zeros((0, 2)) if pts is None else scale * pts.reshape(-1, 2).astype(np.float64)
 
 
 def cluster_neighbours(src: np.ndarray, params: MatchParams = MatchParams()) -> np.ndarray:

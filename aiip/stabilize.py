@@ -47,10 +47,13 @@ class StabilizeParams:
     """Keyframe policy and the matcher/estimator used per frame."""
 
     match: MatchParams = field(
-        default_factory=lambda: MatchParams(max_corners=120, min_distance=12.0, lk_window=15)
+        default_factory=lambda: MatchParams(
+            max_corners=120, min_distance=12.0, lk_window=15, detect_levels=1
+        )
     )
     method: str = "lmeds+fair"
     inlier_sigmas: float = 4.0  # LMedS inliers handed to Fair (clusters removed gross ones)
+    lmeds_samples: int = 40  # after the cluster filter, outliers are few: 40 samples suffice
     anchor: str = "hybrid"
     min_tracked: float = 0.5  # re-anchor when fewer of the keyframe's windows are inliers
     min_overlap: float = 0.7  # re-anchor when the frame overlaps the keyframe less
@@ -114,7 +117,13 @@ class Stabilizer:
         dst, ok = track_windows(w.gray, gray, w.pts, guess, p.match, w.nbr)
         if not p.use_clusters:  # plain LK (what the cluster constraint is compared with)
             ok = np.all(np.isfinite(dst), axis=1)
-        res = find_homography(w.pts[ok], dst[ok], p.method, inlier_sigmas=p.inlier_sigmas)
+        res = find_homography(
+            w.pts[ok],
+            dst[ok],
+            p.method,
+            inlier_sigmas=p.inlier_sigmas,
+            lmeds_samples=p.lmeds_samples,
+        )
         return res, int(ok.sum())
 
     def _usable(self, res: HomographyResult) -> bool:
