@@ -117,6 +117,9 @@ class Mission:
                 max_sim_time=self.opts.max_sim_time,
                 say=self.opts.progress,
             )
+            sim.stop()  # no new step; let the last one run through DACLE and the control centre
+            if not monitor.settle([nodes.DACLE, nodes.CONTROL]):
+                log.warning("the last step did not complete within 10 s")
         finally:
             for stop in stoppers:
                 try:
