@@ -16,6 +16,7 @@ time). A passive monitor node (:mod:`deploy.monitor`) records every record to
 from __future__ import annotations
 
 import logging
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,7 +39,7 @@ __all__ = ["MissionOptions", "Mission", "format_table", "run_mission", "recordin
 class MissionOptions:
     """What ``comets mission`` takes (times in simulated seconds)."""
 
-    scenario: str = "lousa"
+    scenario: str | Scenario = "lousa"  # built-in name, TOML file, or a Scenario
     seed: int | None = None
     out: Path | None = None
     speed: float | None = None  # None: as fast as the consumers keep up
@@ -75,15 +76,17 @@ class Mission:
 
     def __init__(self, options: MissionOptions) -> None:
         self.opts = options
-        self.scenario: Scenario = load_scenario(options.scenario)
+        given = options.scenario
+        self.scenario: Scenario = given if isinstance(given, Scenario) else load_scenario(given)
+        self.label = given if isinstance(given, str) else self.scenario.name
         self.seed = self.scenario.seed if options.seed is None else int(options.seed)
-        self.out = (
-            Path(options.out) if options.out else default_out_dir(options.scenario, self.seed)
-        )
+        self.out = Path(options.out) if options.out else default_out_dir(self.label, self.seed)
         self.monitor: MissionMonitor | None = None
 
     def run(self) -> dict[str, Any]:
         self.out.mkdir(parents=True, exist_ok=True)
+        # a new mission: DACLE must not resume a previous run's state from the same folder
+        shutil.rmtree(self.out / "dacle_state", ignore_errors=True)
         wall0 = time.monotonic()
         world = nodes.make_world(self.scenario, self.seed)
         topo = nodes.Topology.embedded(world)
@@ -94,7 +97,7 @@ class Mission:
         try:
             mon_bb = mesh.node("monitor")
             if self.opts.record:
-                meta = recording_metadata(self.opts.scenario, self.scenario, self.seed)
+                meta = recording_metadata(self.label, self.scenario, self.seed)
                 recorder = McapRecorder(self.out / "recording.mcap", metadata=meta)
                 recorder.attach(mon_bb, "**")
             monitor.attach(mon_bb)

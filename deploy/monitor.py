@@ -219,6 +219,7 @@ class MissionMonitor:
                     "p": float(a.p),
                     "position": [float(x) for x in a.position],
                     "std": [float(s) for s in np.sqrt(np.diag(a.cov))],
+                    "cov": [[float(x) for x in row] for row in a.cov],
                     "error_m": err,
                     "sources": list(a.sources),
                 }
