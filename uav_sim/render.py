@@ -570,6 +570,12 @@ class Renderer:
                 dd = d[ok]
                 s = np.linspace(0.0, 1.0, 7)
                 tt = ta[:, None] + (tb - ta)[:, None] * s[None, :]
+                # Plus the ray's closest approach to the flame axis: where a thin tip is hit.
+                a_ok = a[ok]
+                t_axis = np.where(
+                    a_ok > 1e-12, -(dd[:, 0] * ex + dd[:, 1] * ey) / np.maximum(a_ok, 1e-12), ta
+                )
+                tt = np.concatenate([tt, np.clip(t_axis, ta, tb)[:, None]], axis=1)
                 px = C[0] + tt * dd[:, 0:1] - cx
                 py = C[1] + tt * dd[:, 1:2] - cy
                 zz = (C[2] + tt * dd[:, 2:3] - cz) / height

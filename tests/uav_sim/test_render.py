@@ -153,3 +153,24 @@ def test_ir_camera_sees_fire_saturated(small_scenario, small_terrain):
 def test_bad_arguments():
     with pytest.raises(ValueError, match="quality"):
         encode_jpeg(np.zeros((4, 4), np.uint8), 0)
+
+
+def test_flame_tip_projects_where_cv2_puts_the_apex(small_scenario, small_terrain):
+    base = place_fires(small_scenario.fires, small_terrain.heights.sample)[0]
+    tall = FireGeom(base.centre, 1.5, 4.0, 0.0, 0.0)
+    r = Renderer(small_terrain, (tall,), CAM)
+    rng = np.random.default_rng(0)
+    apex = base.centre + [0.0, 0.0, 4.0]
+    for az in np.linspace(0, 2 * np.pi, 5, endpoint=False):
+        for d, el in ((30.0, 0.3), (50.0, 0.5), (40.0, 0.15)):
+            pos = base.centre + d * np.array(
+                [math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el)]
+            )
+            att = np.array([0.0, 0.0, az + math.pi])
+            pan, tilt = pan_tilt_towards(pos, att, base.centre + [0.0, 0.0, 2.0])
+            R, C = camera_pose(pos, att, float(pan), float(tilt), CAM)
+            ys, _ = np.nonzero(r.layers(R, C, 0.0, rng).fire_mask)
+            rvec, tvec = rvec_tvec(R, C)
+            uv, _ = cv2.projectPoints(apex[None], rvec, tvec, CAM.K, CAM.dist)
+            # The topmost pixel whose centre ray meets the cone lies just below the apex.
+            assert 0.0 <= ys.min() - uv.ravel()[1] < 1.5
