@@ -33,6 +33,7 @@ import csv
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -71,6 +72,14 @@ class PoseLog:
     std: np.ndarray
     frame: tuple[str, ...] | None = None
 
+    @cached_property
+    def _attitude_unwrapped(self) -> np.ndarray:  # once per log, not once per frame
+        return np.unwrap(self.attitude, axis=0)
+
+    @cached_property
+    def _pan_unwrapped(self) -> np.ndarray:
+        return np.unwrap(self.pan)
+
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray]:
         """Pose interpolated at time ``t`` (clamped to the log's span)."""
         if not self.t[0] - 1e-9 <= t <= self.t[-1] + 1e-9:
@@ -81,9 +90,9 @@ class PoseLog:
                 return np.interp(t, self.t, v)
             return np.array([np.interp(t, self.t, v[:, k]) for k in range(v.shape[1])])
 
-        att = lin(np.unwrap(self.attitude, axis=0))
+        att = lin(self._attitude_unwrapped)
         att = (att + np.pi) % (2 * np.pi) - np.pi
-        pan = float((lin(np.unwrap(self.pan)) + np.pi) % (2 * np.pi) - np.pi)
+        pan = float((lin(self._pan_unwrapped) + np.pi) % (2 * np.pi) - np.pi)
         return lin(self.position), att, pan, float(lin(self.tilt)), lin(self.std)
 
 
