@@ -105,7 +105,7 @@ class World:
                 spec.yaw,
                 np.random.default_rng(ss),
                 self.ground_height,
-                wind=self.scenario.wind if model.airship else self.scenario.wind,
+                wind=self.scenario.wind,  # helicopters hold against it, the airship drifts
             )
         self._cam_filter = cameras
         self._renderers: dict[tuple[str, str], Renderer] = {}
