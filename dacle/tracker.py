@@ -23,9 +23,9 @@ What the equations hide, and the choices made here (docs/dacle.md has the reason
 * **Grid alarms.** A fire-sensor alarm is a *re-estimate* of the same region each time the grid
   changes, not a new independent measure: the track holds the latest grid ``[x, C, p]`` as a
   component that is replaced, never re-fused; camera information is kept apart and added to it.
-* Positions are fused from every associated frame (eqs. 9-10, as the paper does). This keeps the
-  paper's behaviour but is over-confident when the geolocation errors of consecutive frames are
-  correlated (same navigation bias): a documented limitation.
+* Positions follow the same looks: a look adds its measures' information-weighted mean with
+  one measure's information (eqs. 9-10 per look), since frames of one viewpoint share their
+  geolocation error; with ``look_min_angle=0`` this is eqs. 9-10 over every frame.
 """
 
 from __future__ import annotations
@@ -79,12 +79,34 @@ class Look:
 
     direction: np.ndarray | None  # unit vector alarm → camera at the first frame
     t0: float
-    n: int = 0
+    n: int = 0  # frames (votes)
     llr_sum: float = 0.0
+    m: int = 0  # measures fused
+    Y: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # Σ C_m⁻¹
+    y: np.ndarray = field(default_factory=lambda: np.zeros(3))  # Σ C_m⁻¹ x_m
 
     @property
     def llr(self) -> float:
+        """The look's vote: the mean log-likelihood ratio of its frames (eqs. 11-12)."""
         return self.llr_sum / self.n if self.n else 0.0
+
+    def information(self) -> tuple[np.ndarray, np.ndarray]:
+        """The look's position information: its measures' mean, worth one measure (eqs. 9-10).
+
+        The information-weighted mean position of the look's measures, with the *mean* of their
+        information: frames of one viewpoint share their geolocation error, so a look adds one
+        measure's worth, however many frames it holds.
+        """
+        if self.m == 0:
+            return np.zeros((3, 3)), np.zeros(3)
+        return self.Y / self.m, self.y / self.m
+
+    def absorb(self, other: Look) -> None:
+        self.n += other.n
+        self.llr_sum += other.llr_sum
+        self.m += other.m
+        self.Y = self.Y + other.Y
+        self.y = self.y + other.y
 
 
 @dataclass
@@ -104,8 +126,6 @@ class Track:
 
     id: int
     t: float
-    Y: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # Σ C_m⁻¹ of cameras
-    y: np.ndarray = field(default_factory=lambda: np.zeros(3))  # Σ C_m⁻¹ x_m
     grid: GridComponent | None = None
     looks: dict[str, list[Look]] = field(default_factory=dict)
     status: str = "tentative"
@@ -118,8 +138,13 @@ class Track:
     p: float = 0.5
 
     def refresh(self) -> None:
-        """Recompute ``x_a, C_a`` (eqs. 9-10 over grid + cameras) and ``p`` (eqs. 11-12)."""
-        Y, y = self.Y.copy(), self.y.copy()
+        """Recompute ``x_a, C_a`` (eqs. 9-10 over grid + looks) and ``p`` (eqs. 11-12)."""
+        Y, y = np.zeros((3, 3)), np.zeros(3)
+        for looks in self.looks.values():
+            for look in looks:
+                Yl, yl = look.information()
+                Y += Yl
+                y += yl
         lo = 0.0
         if self.grid is not None:
             Yg = inv3(self.grid.cov)
@@ -196,7 +221,7 @@ class AlarmTracker:
 
     def _vote(
         self, track: Track, source: str, direction: np.ndarray | None, t: float, llr: float
-    ) -> None:
+    ) -> Look:
         """Add one frame's vote to the look it belongs to (see the module docstring)."""
         cfg = self.config
         looks = track.looks.setdefault(source, [])
@@ -217,6 +242,15 @@ class AlarmTracker:
             looks.append(target)
         target.n += 1
         target.llr_sum += llr
+        return target
+
+    @staticmethod
+    def _fuse_into(look: Look, x: np.ndarray, C: np.ndarray) -> None:
+        """Add one measure's information to its look (eqs. 9-10 in information form)."""
+        Ym = inv3(C)
+        look.Y = look.Y + Ym
+        look.y = look.y + Ym @ x
+        look.m += 1
 
     # ------------------------------------------------------------------ camera frames
 
@@ -273,24 +307,19 @@ class AlarmTracker:
         self.counts["suppressed"] += int(asc.suppressed.sum())
         for j in np.flatnonzero(asc.alarm >= 0):
             track = active[int(asc.alarm[j])]
-            Ym = inv3(C_m[j])
-            track.Y += Ym
-            track.y += Ym @ x_m[j]
             track.n_measures += 1
             track.sources.add(source)
             d = None if cam_pos is None else _unit(cam_pos - track.position)
-            self._vote(track, source, d, t, pos_llr)
+            self._fuse_into(self._vote(track, source, d, t, pos_llr), x_m[j], C_m[j])
             track.t = max(track.t, t)
             touched.add(track.id)
             associated.add(track.id)
         for j in np.flatnonzero(asc.unassociated):
             track = self._new_track(t)
-            Ym = inv3(C_m[j])
-            track.Y, track.y = Ym, Ym @ x_m[j]
             track.n_measures = 1
             track.sources.add(source)
             d = None if cam_pos is None else _unit(cam_pos - x_m[j])
-            self._vote(track, source, d, t, pos_llr)
+            self._fuse_into(self._vote(track, source, d, t, pos_llr), x_m[j], C_m[j])
             touched.add(track.id)
             new_ids.append(track.id)
             associated.add(track.id)
@@ -366,46 +395,42 @@ class AlarmTracker:
     ) -> list[Event]:
         """Enter the grid's current alarms (§4.1.2) into the tracker.
 
-        A known grid alarm replaces its track's grid component; a new one joins the nearest
-        gated track that has no live grid component, or starts a track. Grid alarms that left
-        the extraction keep their last position with probability ``stale_p[id]`` (the grid's
-        current belief there), so negative fire-sensor readings still lower the track.
+        A grid alarm id is bound to one track for good. A new id binds to the nearest gated
+        track (eq. 8) — active, or discarded while its own region is still present (so a region
+        that splits or is relabelled raises no second alarm) — or starts a track. A track's grid
+        component is its largest present region, *replaced* at every extraction. When none of
+        a track's regions is present any more, the component keeps its place with the grid's
+        current belief there (``stale_p[id]``), so negative fire-sensor readings still lower
+        the track. Discarded tracks are updated silently (no event, no publication).
         """
-        cfg = self.config
         touched: set[int] = set()
         new_ids: list[int] = []
-        present = set()
+        by_track: dict[int, list[GridAlarm]] = {}
         for ga in alarms:
-            present.add(ga.id)
-            comp = GridComponent(ga.id, ga.position.copy(), ga.cov.copy(), self._clamp(ga.p))
             tid = self._grid_tracks.get(ga.id)
-            if tid is not None and self.tracks[tid].active:
-                track = self.tracks[tid]
-            else:
-                cands = [tr for tr in self.active_tracks() if tr.grid is None or not tr.grid.live]
-                track = None
-                if cands:
-                    xa = np.array([tr.position for tr in cands])
-                    Ca = np.array([tr.cov for tr in cands])
-                    d2 = mahalanobis2(xa - ga.position, Ca + ga.cov)
-                    k = int(np.argmin(d2))
-                    if d2[k] <= cfg.gate:
-                        track = cands[k]
-                if track is None:
-                    track = self._new_track(t)
-                    new_ids.append(track.id)
-                if track.grid is not None:
-                    self._grid_tracks.pop(track.grid.grid_id, None)
-                self._grid_tracks[ga.id] = track.id
-            track.grid = comp
-            track.sources.add(source)
-            track.t = max(track.t, t)
-            touched.add(track.id)
-        for gid, tid in list(self._grid_tracks.items()):
+            if tid is None:
+                tid = self._bind_grid_alarm(t, ga, new_ids)
+            by_track.setdefault(tid, []).append(ga)
+        for tid, regions in by_track.items():
             track = self.tracks[tid]
-            if gid in present or track.grid is None or not track.active:
+            main = max(regions, key=lambda g: (g.n_cells, -g.id))
+            track.grid = GridComponent(
+                main.id, main.position.copy(), main.cov.copy(), self._clamp(main.p)
+            )
+            track.sources.add(source)
+            if track.active:
+                track.t = max(track.t, t)
+                touched.add(tid)
+            else:
+                track.refresh()
+        for tid in set(self._grid_tracks.values()) - set(by_track):
+            track = self.tracks[tid]
+            if track.grid is None:
                 continue
-            p = (stale_p or {}).get(gid)
+            if not track.active:
+                track.grid.live = False  # its regions are gone: a new one there is news
+                continue
+            p = (stale_p or {}).get(track.grid.grid_id)
             if track.grid.live or (p is not None and p != track.grid.p):
                 track.grid.live = False
                 if p is not None:
@@ -417,6 +442,31 @@ class AlarmTracker:
         events, merged_ids = self._births_and_merges(t, touched, new_ids)
         self.changed |= (touched | merged_ids) - self.hidden
         return events
+
+    def _bind_grid_alarm(self, t: float, ga: GridAlarm, new_ids: list[int]) -> int:
+        """Track id a new grid alarm id belongs to (see :meth:`update_grid`)."""
+        # a discarded track takes the region only while its own region is still there (a split
+        # or a relabelling of the same hot cells); once the grid had cleared it, a region that
+        # forms again is new fire-sensor evidence and a new alarm
+        cands = [
+            tr
+            for tr in self.tracks.values()
+            if tr.merged_into is None
+            and tr.id not in self.hidden
+            and (tr.active or (tr.grid is not None and tr.grid.live))
+        ]
+        if cands:
+            xa = np.array([tr.position for tr in cands])
+            Ca = np.array([tr.cov for tr in cands])
+            d2 = mahalanobis2(xa - ga.position, Ca + ga.cov)
+            k = int(np.argmin(d2))
+            if d2[k] <= self.config.gate:
+                self._grid_tracks[ga.id] = cands[k].id
+                return cands[k].id
+        track = self._new_track(t)
+        new_ids.append(track.id)
+        self._grid_tracks[ga.id] = track.id
+        return track.id
 
     # ------------------------------------------------------------------ merge and status
 
@@ -463,15 +513,13 @@ class AlarmTracker:
         return changed, events
 
     def _absorb(self, keep: Track, gone: Track) -> None:
-        keep.Y = keep.Y + gone.Y
-        keep.y = keep.y + gone.y
         keep.n_measures += gone.n_measures
         keep.sources |= gone.sources
         if gone.grid is not None and (keep.grid is None or not keep.grid.live):
-            if keep.grid is not None:
-                self._grid_tracks.pop(keep.grid.grid_id, None)
             keep.grid = gone.grid
-            self._grid_tracks[gone.grid.grid_id] = keep.id
+        for gid, tid in self._grid_tracks.items():
+            if tid == gone.id:
+                self._grid_tracks[gid] = keep.id
         for source, looks in gone.looks.items():
             mine = keep.looks.setdefault(source, [])
             for look in looks:
@@ -489,8 +537,7 @@ class AlarmTracker:
                 if twin is None:
                     mine.append(look)
                 else:
-                    twin.n += look.n
-                    twin.llr_sum += look.llr_sum
+                    twin.absorb(look)
 
     def _statuses(self, ids: set[int], t: float) -> list[Event]:
         """Confirm / discard (§4.2.3 thresholds + the witness rule) and relocation events."""

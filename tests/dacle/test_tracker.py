@@ -122,7 +122,15 @@ def test_duplicates_from_the_3d_gate_are_merged() -> None:
     active = [t for t in merged.tracks.values() if t.active]
     assert len(active) == 1 and active[0].n_measures == 400  # every measure in one alarm
     assert merged.counts["merged"] > 0
-    np.testing.assert_allclose(active[0].cov, C_M / 400, rtol=1e-9)
+    # one look per 10° of viewpoint, each worth one measure (correlated frames, see docs)
+    n_looks = len(active[0].looks["heliv/ir"])
+    assert 15 < n_looks < 30
+    np.testing.assert_allclose(active[0].cov, C_M / n_looks, rtol=1e-9)
+    # the paper's eqs. 9-10 (every frame independent): all 400 measures' information
+    paper = run(TrackerConfig(look_min_angle=0.0))
+    (one,) = [t for t in paper.tracks.values() if t.active]
+    assert one.n_measures == 400
+    np.testing.assert_allclose(one.cov, C_M / 400, rtol=1e-9)
 
 
 def test_merge_keeps_distinct_fires_apart() -> None:
@@ -207,3 +215,41 @@ def test_config_validation() -> None:
         TrackerConfig(discard=0.95)
     with pytest.raises(ValueError, match="eps"):
         TrackerConfig(eps=0.0)
+
+
+def test_grid_region_split_next_to_a_discarded_alarm_raises_nothing() -> None:
+    tr = AlarmTracker()
+    big = np.diag([100.0, 100.0, 1.0])
+    tr.update_grid(0.0, [GridAlarm(1, 0.0, FIRE.copy(), big, 0.85, 60)])
+    (track,) = tr.tracks.values()
+    frame(tr, 1.0, [], orbit_view(1.0, 0.0))  # a camera sees nothing there: discarded
+    assert track.status == "discarded"
+    # the hot region splits: id 1 keeps the larger part, id 2 is new, both near the alarm
+    ev = tr.update_grid(
+        2.0,
+        [
+            GridAlarm(1, 2.0, FIRE + [3.0, 0, 0], big, 0.85, 40),
+            GridAlarm(2, 2.0, FIRE - [8.0, 0, 0], big, 0.8, 20),
+        ],
+    )
+    assert ev == [] and len(tr.tracks) == 1
+    # once the grid has cleared the region, a region forming there again is a new alarm
+    tr.update_grid(3.0, [])
+    ev = tr.update_grid(4.0, [GridAlarm(3, 4.0, FIRE.copy(), big, 0.9, 50)])
+    assert [e.type for e in ev] == ["detected"] and len(tr.tracks) == 2
+
+
+def test_split_region_of_an_active_alarm_stays_one_alarm() -> None:
+    tr = AlarmTracker()
+    big = np.diag([100.0, 100.0, 1.0])
+    tr.update_grid(0.0, [GridAlarm(1, 0.0, FIRE.copy(), big, 0.85, 60)])
+    ev = tr.update_grid(
+        1.0,
+        [
+            GridAlarm(1, 1.0, FIRE + [2.0, 0, 0], big, 0.85, 20),
+            GridAlarm(2, 1.0, FIRE - [6.0, 0, 0], big, 0.8, 35),
+        ],
+    )
+    (track,) = tr.tracks.values()
+    assert ev == [] or all(e.type == "relocated" for e in ev)
+    assert track.grid.grid_id == 2  # the larger region now represents the alarm
