@@ -117,7 +117,7 @@ def fair_refine(
         if cost > prev:  # the last step did not help: keep the previous estimate
             h = h_prev
             break
-        if prev - cost <= 1e-10 * cost:
+        if prev - cost <= 1e-7 * cost:  # converged to 0.1 ppm of the objective
             break
         prev, h_prev = cost, h.copy()
         # Jacobians of (u, v) with respect to h1..h8
