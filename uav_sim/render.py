@@ -133,7 +133,9 @@ class TerrainCaster:
         t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)).min(axis=-1)
         return np.maximum(t_in, 0.0), np.minimum(t_out, self.max_range)
 
-    def march(self, o: np.ndarray, d: np.ndarray, samples: int = 64) -> np.ndarray:
+    def march(
+        self, o: np.ndarray, d: np.ndarray, samples: int = 64, refine: int | None = None
+    ) -> np.ndarray:
         """Ray length ``t`` to the first terrain hit for rays ``o + t d`` (N, 3); NaN if none.
 
         All rays are sampled at once at ``samples`` points spread over their part inside the
@@ -144,7 +146,10 @@ class TerrainCaster:
         n = o.shape[0]
         if n > 4096:  # bound the (rays × samples) temporaries
             return np.concatenate(
-                [self.march(o[i : i + 4096], d[i : i + 4096], samples) for i in range(0, n, 4096)]
+                [
+                    self.march(o[i : i + 4096], d[i : i + 4096], samples, refine)
+                    for i in range(0, n, 4096)
+                ]
             )
         t_out = np.full(n, np.nan)
         if n == 0:
@@ -179,10 +184,12 @@ class TerrainCaster:
         k = first[rows]
         hi = tt[rows, k]
         lo = np.where(k > 0, tt[rows, np.maximum(k - 1, 0)], tt[rows, 0])
-        t_out[idx[rows]] = self._refine(o_[rows], d_[rows], lo, hi)
+        t_out[idx[rows]] = self._refine(o_[rows], d_[rows], lo, hi, refine or self.refine_iter)
         return t_out
 
-    def _refine(self, o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    def _refine(
+        self, o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray, iterations: int
+    ) -> np.ndarray:
         def f(t: np.ndarray) -> np.ndarray:
             p = o + t[:, None] * d
             return p[:, 2] - self.height(p[:, 0], p[:, 1])
@@ -191,7 +198,7 @@ class TerrainCaster:
         flo = np.where(np.isnan(flo), 1.0, flo)
         fhi = np.where(np.isnan(fhi), -1.0, fhi)
         t = hi.copy()
-        for _ in range(self.refine_iter):
+        for _ in range(iterations):
             denom = flo - fhi
             tn = np.where(
                 denom > 1e-12, hi - fhi * (hi - lo) / np.where(denom > 1e-12, denom, 1.0), hi
@@ -322,7 +329,9 @@ class Renderer:
         cst = self.caster
         # Stage 1: coarse march.
         cd = self._coarse_rays @ R.T
-        tc = cst.march(np.broadcast_to(C, cd.shape), cd).reshape(self._cv.size, self._cu.size)
+        # The coarse hits only seed Newton: a few refinement steps are plenty.
+        tc = cst.march(np.broadcast_to(C, cd.shape), cd, refine=3)
+        tc = tc.reshape(self._cv.size, self._cu.size)
         sky_c = np.isnan(tc)
         # Stage 2: interpolate and Newton on the full grid, in raster pixel units.
         t = cv2.remap(
