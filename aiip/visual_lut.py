@@ -7,11 +7,14 @@ segmentation is one table lookup per pixel.
 
 Choices the paper leaves open (see docs/segmentation.md):
 
-* **Bins.** RGB is quantized to ``levels`` = 32 per channel (bins of 8 levels, 32 768 cells):
-  the table fits in the L1/L2 cache, so the lookup runs at memory speed, and JPEG / sensor noise
-  (several levels) is smaller than a bin anyway. Adding a Gaussian at every pixel equals a
-  histogram of counts smoothed by a Gaussian (linearity), which is how it is computed: one
-  ``bincount`` per class plus one separable filter, seconds for millions of pixels.
+* **Bins.** RGB is quantized as RGB565: 5 bits of red and blue, 6 of green (bins of 8, 4, 8
+  levels; 65 536 cells). ``cv2.cvtColor(RGB2BGR565)`` computes the cell index of a whole frame
+  in one memory-bound pass and the 64 kB table stays in cache, so the lookup runs at memory
+  speed; green gets the extra bit because it is what separates a yellow core from an orange
+  edge. JPEG / sensor noise (several levels) is about a bin anyway.
+* **Kernels.** Adding a Gaussian at every pixel equals a histogram of counts smoothed by a
+  Gaussian (linearity), which is how it is computed: one ``bincount`` per class plus one
+  separable filter, well under a second for millions of pixels.
 * **Class imbalance.** Background outnumbers fire by orders of magnitude, so the literal
   add/subtract marks everything background. Each class's histogram is normalized to unit mass
   (``weight`` scales the background one) before subtracting; the score is then
@@ -42,7 +45,9 @@ from aiip.confirmation import choose_core_level
 __all__ = ["PRCurve", "VisualLUT", "pr_curve", "rgb_histograms", "train_visual_lut"]
 
 KIND = "visual_lut"
-_LEVELS = (16, 32)
+#: Cells of the table over (R, G, B): RGB565.
+GRID = (32, 64, 32)
+CELLS = 32 * 64 * 32
 
 
 @dataclass(frozen=True)
@@ -83,40 +88,30 @@ def pr_curve(scores: np.ndarray, labels: np.ndarray, max_points: int = 256) -> P
     return PRCurve(t, precision, tp / n_fire)
 
 
-def _index_tables(levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    shift = 8 - int(np.log2(levels))
-    bits = int(np.log2(levels))
-    q = (np.arange(256) >> shift).astype(np.uint16)
-    return q << (2 * bits), q << bits, q
-
-
-def _color_index(img: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
-    # Three cv2.LUT calls and two adds beat numpy shifts (uint16 throughout), and extracting the
-    # channels one by one is cheaper than cv2.split.
-    parts = [cv2.LUT(cv2.extractChannel(img, c), tables[c]) for c in range(3)]
-    if img.shape[0] * img.shape[1] <= 4:  # OpenCV would read such tiny arrays as scalars
-        return parts[0] + parts[1] + parts[2]
-    return cv2.add(cv2.add(parts[0], parts[1]), parts[2])
+def _color_index(img: np.ndarray) -> np.ndarray:
+    """RGB565 cell index (uint16 HxW, ``r5 << 11 | g6 << 5 | b5``) of an RGB uint8 image."""
+    if img.shape[0] * img.shape[1] <= 4:  # OpenCV may read such tiny arrays as scalars
+        r, g, b = (img[..., c].astype(np.uint16) for c in range(3))
+        return (r >> 3 << 11) | (g >> 2 << 5) | (b >> 3)
+    code = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR565)
+    return code.view(np.uint16)[..., 0]
 
 
 def rgb_histograms(
-    images: Sequence[np.ndarray], masks: Sequence[np.ndarray], levels: int = 32
+    images: Sequence[np.ndarray], masks: Sequence[np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Colour-cell counts of fire and background pixels over image/mask pairs (levels³ each)."""
-    if levels not in _LEVELS:
-        raise ValueError(f"levels: expected one of {_LEVELS}, got {levels}")
+    """Colour-cell counts (65 536 RGB565 cells each) of fire and background pixels."""
     if len(images) != len(masks) or len(images) == 0:
         raise ValueError(
             f"images/masks: expected equal non-zero counts, got {len(images)}/{len(masks)}"
         )
-    tables = _index_tables(levels)
-    cells = levels**3
+    cells = CELLS
     fire = np.zeros(cells, np.float64)
     bg = np.zeros(cells, np.float64)
     for k, (img, mask) in enumerate(zip(images, masks, strict=True)):
         img = check_rgb(img, f"images[{k}]")
         m = check_mask(mask, img.shape, f"masks[{k}]")
-        idx = _color_index(img, tables)
+        idx = _color_index(img)
         fire += np.bincount(idx[m], minlength=cells)
         bg += np.bincount(idx[~m], minlength=cells)
     return fire, bg
@@ -128,15 +123,15 @@ class VisualLUT:
 
     Attributes
     ----------
-    score : (levels, levels, levels) float32
+    score : (32, 64, 32) float32
         Smoothed, class-normalized fire-minus-background histogram over (R, G, B) cells.
     threshold : float
         A colour is fire where ``score > threshold``.
-    levels, sigma, weight : training parameters (cells per channel, kernel sigma in RGB levels,
+    sigma, weight : training parameters (kernel sigma in RGB levels,
         background weight after normalization).
     pr : PRCurve or None
         Validation precision/recall curve the threshold was chosen from.
-    core_table, core_min : (levels, levels, levels) bool or None, int
+    core_table, core_min : (32, 64, 32) bool or None, int
         Region confirmation: a region becomes a fire alarm only with ``core_min`` pixels whose
         colour is in the strict ``core_table`` (flame-core colours; ``core_min=0`` disables it).
     correction, min_area : binary correction and smallest blob (pixels) used by the detector.
@@ -148,7 +143,6 @@ class VisualLUT:
 
     score: np.ndarray
     threshold: float
-    levels: int = 32
     sigma: float = 8.0
     weight: float = 1.0
     pr: PRCurve | None = None
@@ -160,13 +154,10 @@ class VisualLUT:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.levels not in _LEVELS:
-            raise ValueError(f"VisualLUT.levels: expected one of {_LEVELS}, got {self.levels}")
         s = np.asarray(self.score, np.float32)
-        if s.shape != (self.levels,) * 3:
-            raise ValueError(f"VisualLUT.score: expected shape {(self.levels,) * 3}, got {s.shape}")
+        if s.shape != GRID:
+            raise ValueError(f"VisualLUT.score: expected shape {GRID}, got {s.shape}")
         self.score = s
-        self._tables = _index_tables(self.levels)
         self._table = (s.ravel() > self.threshold).astype(np.uint8)
         if self.core_table is None:
             core = np.zeros(s.size, np.uint8)
@@ -186,8 +177,8 @@ class VisualLUT:
 
     @property
     def table(self) -> np.ndarray:
-        """The Boolean look-up table (levels³ over R, G, B)."""
-        return self._table.view(bool).reshape((self.levels,) * 3)
+        """The Boolean look-up table over (R, G, B) RGB565 cells."""
+        return self._table.view(bool).reshape(GRID)
 
     def with_threshold(self, threshold: float) -> VisualLUT:
         """The same table thresholded at ``threshold``."""
@@ -195,15 +186,15 @@ class VisualLUT:
 
     def scores(self, img: np.ndarray) -> np.ndarray:
         """Per-pixel table score (float32 HxW) of an RGB uint8 image."""
-        return self.score.ravel()[_color_index(check_rgb(img), self._tables)]
+        return self.score.ravel()[_color_index(check_rgb(img))]
 
     def segment(self, img: np.ndarray) -> np.ndarray:
         """Raw fire mask (bool HxW) of an RGB uint8 image: one table lookup per pixel (§3.1.1)."""
-        return np.take(self._table, _color_index(check_rgb(img), self._tables)).view(bool)
+        return np.take(self._table, _color_index(check_rgb(img))).view(bool)
 
     def segment_core(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Raw fire mask and confirmation (core) mask, both bool, of one frame (one lookup)."""
-        idx = _color_index(check_rgb(img), self._tables)
+        idx = _color_index(check_rgb(img))
         if self.core_min <= 0:
             return np.take(self._table, idx).view(bool), None
         both = np.take(self._both, idx)
@@ -217,7 +208,6 @@ class VisualLUT:
         arrays.update(
             score=self.score,
             threshold=np.array(self.threshold),
-            levels=np.array(self.levels),
             sigma=np.array(self.sigma),
             weight=np.array(self.weight),
             core_min=np.array(self.core_min),
@@ -242,7 +232,6 @@ class VisualLUT:
         return cls(
             score=a["score"],
             threshold=float(a["threshold"]),
-            levels=int(a["levels"]),
             sigma=float(a["sigma"]),
             weight=float(a["weight"]),
             pr=pr,
@@ -252,15 +241,13 @@ class VisualLUT:
         )
 
 
-def _score_table(
-    fire: np.ndarray, bg: np.ndarray, levels: int, sigma: float, weight: float
-) -> np.ndarray:
+def _score_table(fire: np.ndarray, bg: np.ndarray, sigma: float, weight: float) -> np.ndarray:
     if fire.sum() == 0:
         raise ValueError("training set has no fire pixels: cannot train a fire look-up table")
     if bg.sum() == 0:
         raise ValueError("training set has no background pixels")
-    shape = (levels,) * 3
-    s = sigma / (256 / levels)  # kernel sigma in cells
+    shape = GRID
+    s = tuple(sigma / (256 / n) for n in GRID)  # kernel sigma in cells, per axis
     pf = gaussian_filter((fire / fire.sum()).reshape(shape), s, mode="constant", truncate=3.0)
     pb = gaussian_filter((bg / bg.sum()).reshape(shape), s, mode="constant", truncate=3.0)
     return (pf - weight * pb).astype(np.float32)
@@ -270,7 +257,6 @@ def train_visual_lut(
     images: Sequence[np.ndarray],
     masks: Sequence[np.ndarray],
     *,
-    levels: int = 32,
     sigma: float = 8.0,
     weights: Sequence[float] = (1.0, 10.0, 100.0, 1000.0, 10000.0),
     val_fraction: float = 0.3,
@@ -294,8 +280,6 @@ def train_visual_lut(
     ----------
     images, masks : sequences of RGB uint8 HxWx3 and HxW bool (non-zero = fire)
         Training pairs, ideally compressed as the channel compresses them (paper §6).
-    levels : 16 or 32
-        Cells per colour channel.
     sigma : float
         Standard deviation of the added/subtracted Gaussian kernel, in RGB levels.
     weights : sequence of float
@@ -323,12 +307,11 @@ def train_visual_lut(
     order = np.random.default_rng(seed).permutation(n)
     n_val = min(n - 1, max(1, int(round(val_fraction * n))))
     val, train = order[:n_val], order[n_val:]
-    fire, bg = rgb_histograms([images[i] for i in train], [masks[i] for i in train], levels)
+    fire, bg = rgb_histograms([images[i] for i in train], [masks[i] for i in train])
     truths = [check_mask(masks[i], images[i].shape) for i in val]
     vy = np.concatenate([t.ravel() for t in truths])
-    tables = _index_tables(levels)
-    val_idx = [_color_index(check_rgb(images[i]), tables) for i in val]
-    scores = {w: _score_table(fire, bg, levels, sigma, w) for w in weights}
+    val_idx = [_color_index(check_rgb(images[i])) for i in val]
+    scores = {w: _score_table(fire, bg, sigma, w) for w in weights}
 
     seg = None
     for w, score in scores.items():
@@ -352,7 +335,6 @@ def train_visual_lut(
     model = VisualLUT(
         scores[w_seg],
         threshold=float(curve.thresholds[j]),
-        levels=levels,
         sigma=sigma,
         weight=w_seg,
         pr=curve,
@@ -389,7 +371,7 @@ def train_visual_lut(
             raise ValueError("validation images have no segmented region: cannot set confirmation")
         _, w_conf, level, pd, pf = conf
         # "score > level" must include the chosen level itself
-        core = (scores[w_conf].ravel() > np.nextafter(level, -np.inf)).reshape((levels,) * 3)
+        core = (scores[w_conf].ravel() > np.nextafter(level, -np.inf)).reshape(GRID)
         model = replace(model, core_table=core, core_min=core_min)
         info.update(
             core_weight=w_conf,

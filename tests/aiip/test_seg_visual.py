@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aiip.visual_lut import VisualLUT, pr_curve, rgb_histograms, train_visual_lut
+from aiip.visual_lut import GRID, VisualLUT, pr_curve, rgb_histograms, train_visual_lut
 from uav_sim.appearance import JPEG_QUALITY_FLOOR
 from uav_sim.imagesets import make_set
 
@@ -33,7 +33,7 @@ def test_class_normalization_recovers_fire_colours_literal_histogram_loses(sim_s
     assert fire.sum() < 0.05 * bg.sum()
 
     def smooth(h: np.ndarray) -> np.ndarray:
-        return gaussian_filter(h.reshape(32, 32, 32), 1.0, mode="constant").ravel()
+        return gaussian_filter(h.reshape(GRID), (1.0, 2.0, 1.0), mode="constant").ravel()
 
     literal = smooth(fire) - smooth(bg)
     normalized = smooth(fire / fire.sum()) - smooth(bg / bg.sum())
