@@ -136,8 +136,22 @@ class World:
         self.vehicles[task.uav].set_task(task)
 
     def set_active(self, uav: str, active: bool) -> None:
-        """A vehicle that is inactive (left the mission) neither moves nor senses."""
-        self.vehicles[uav].active = active
+        """A vehicle that is inactive (left the mission) neither moves nor senses; when it
+        comes back its sensors resume on their period grids after now (no catch-up burst)."""
+        v = self.vehicles[uav]
+        if active and not v.active:
+            for key in [k for k in self._next if k[0] == uav]:
+                while self._next[key] <= self.t + 1e-9:
+                    self._reschedule(key, self._period(key))
+        v.active = active
+
+    def _period(self, key: tuple[str, str]) -> float:
+        v = self.vehicles[key[0]]
+        if key[1] == "pose":
+            return self.pose_period
+        if key[1] == "firesensor":
+            return v.model.fire_sensor.period
+        return v.model.camera(key[1]).period
 
     def renderer(self, uav: str, cam: str) -> Renderer:
         key = (uav, cam)
@@ -172,18 +186,26 @@ class World:
             key = (name, "pose")
             if t >= self._next[key] - 1e-9:
                 out.poses.append(v.pose(t))
-                self._next[key] += self.pose_period
+                self._reschedule(key, self.pose_period)
             fs = v.model.fire_sensor
             if fs is not None and t >= self._next[(name, "firesensor")] - 1e-9:
                 out.readings.append(self.fire_sensor_reading(name))
-                self._next[(name, "firesensor")] += fs.period
+                self._reschedule((name, "firesensor"), fs.period)
             streaming = self.idle_cameras or v.task is None or v.task.kind != "idle"
             for cam in v.model.cameras:
                 k = (name, cam.name)
                 if k in self._next and t >= self._next[k] - 1e-9:
                     if streaming:
                         out.frames.append(self.frame(name, cam.name))
-                    self._next[k] += cam.period
+                    self._reschedule(k, cam.period)
+
+    def _reschedule(self, key: tuple[str, str], period: float) -> None:
+        """Next sensing time on the ``period`` grid, skipping the slots missed while the
+        vehicle was inactive (no burst of catch-up frames when it comes back)."""
+        nxt = self._next[key] + period
+        if nxt <= self.t + 1e-9:
+            nxt += period * math.ceil((self.t + 1e-9 - nxt) / period + 1e-12)
+        self._next[key] = nxt
 
     # ------------------------------------------------------------------ sensors
 

@@ -105,3 +105,13 @@ def test_frames_are_reproducible_from_the_seed(small_scenario, small_terrain):
 
     a, b, c = frames(5), frames(5), frames(6)
     assert len(a) == 3 and a == b and a != c
+
+
+def test_returning_vehicle_does_not_burst(world_factory):
+    w = world_factory(cameras=False)
+    w.set_active("marvin", False)
+    w.step(10.0)
+    w.set_active("marvin", True)
+    out = w.step(2.0)
+    assert sum(p.uav == "marvin" for p in out.poses) == 10  # 5 Hz, no catch-up burst
+    assert len(out.readings) == 1
