@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from aiip.unscented import combine, sigma_points
+from aiip.unscented import combine, matrix_sqrt, merwe_weights
 from comets_core import frames
 from comets_core.dem import DEM, intersect_rays
 from comets_core.messages import CameraInfo, Pose
@@ -130,39 +130,102 @@ def geolocate_blob(
     sigma points do (grazing geometry), never a half-valid covariance.
     """
     o = _pixel(pixel, camera)
-    Co = _cov(C_o, 2, "C_o")
+    return geolocate_blobs(
+        o[None],
+        C_o,
+        pose,
+        camera,
+        dem,
+        max_range=max_range,
+        alpha=alpha,
+        beta=beta,
+        kappa=kappa,
+        min_std=min_std,
+    )[0]
+
+
+def geolocate_blobs(
+    pixels: np.ndarray,
+    C_o: np.ndarray,
+    pose: Pose,
+    camera: CameraInfo,
+    dem: DEM,
+    *,
+    max_range: float = DEFAULT_MAX_RANGE,
+    alpha: float = 1.0,
+    beta: float = 2.0,
+    kappa: float = 0.0,
+    min_std: float = 0.01,
+) -> list[GeoResult]:
+    """:func:`geolocate_blob` for all blobs of one frame at once (one ray cast for all).
+
+    ``pixels`` (B, 2); ``C_o`` one 2×2 covariance or one per blob (B, 2, 2). The joint
+    covariance is block-diagonal (pose, pixel, DEM), so its Cholesky factor is the
+    block-diagonal of the blocks' factors: the pose block is factored once for every blob, and
+    the sigma points equal those of :func:`aiip.unscented.sigma_points` on the full 11-D state.
+    """
+    pix = np.asarray(pixels, dtype=np.float64)
+    if pix.ndim != 2 or pix.shape[1] != 2 or not np.all(np.isfinite(pix)):
+        raise ValueError(f"pixels: expected finite (B, 2) [u, v], got shape {pix.shape}")
+    nb = pix.shape[0]
+    Co = np.asarray(C_o, dtype=np.float64)
+    if Co.shape == (2, 2):
+        Co = np.broadcast_to(_cov(Co, 2, "C_o"), (nb, 2, 2))
+    elif Co.shape == (nb, 2, 2):
+        for c in Co:
+            _cov(c, 2, "C_o")
+    else:
+        raise ValueError(f"C_o: expected 2×2 or ({nb}, 2, 2), got {Co.shape}")
     Cs = _cov(pose.cov, 8, "pose.cov")
-    if not (0 <= o[0] <= camera.width - 1 and 0 <= o[1] <= camera.height - 1):
-        return _failed(f"pixel {o.tolist()} outside the {camera.width}×{camera.height} image")
-    x0 = np.concatenate([pose.position, pose.attitude, [pose.pan, pose.tilt], o, [0.0]])
-    miss = "the pixel's ray misses the terrain (sky, off the map or beyond range)"
-    if np.ndim(dem.height_std) == 0:
-        dh_std = float(dem.height_std)
-    else:  # the height error where the mean ray lands: one extra cast
-        p0, hit0 = project_states(x0[None], camera, dem, max_range)
-        if not hit0[0]:
-            return _failed(miss)
-        dh_std = float(dem.height_std_at(p0[0, 0], p0[0, 1]))
-    P = np.zeros((11, 11))
-    P[:8, :8] = Cs
-    P[8:10, 8:10] = Co
-    P[10, 10] = dh_std * dh_std
-    sp = sigma_points(x0, P, alpha, beta, kappa)
-    pts, hit = project_states(sp.points, camera, dem, max_range)
-    n_hit = int(hit.sum())
-    if not hit[0]:  # the centre sigma point is the mean ray
-        return _failed(miss, n_hit)
-    if n_hit < hit.size:
-        return _failed(
-            f"{hit.size - n_hit} of {hit.size} sigma points miss the terrain (grazing ray); "
-            "measure rejected",
-            n_hit,
+    out: list[GeoResult | None] = [None] * nb
+    inside = (
+        (pix[:, 0] >= 0)
+        & (pix[:, 0] <= camera.width - 1)
+        & (pix[:, 1] >= 0)
+        & (pix[:, 1] <= camera.height - 1)
+    )
+    for i in np.flatnonzero(~inside):
+        out[i] = _failed(
+            f"pixel {pix[i].tolist()} outside the {camera.width}×{camera.height} image"
         )
-    mean, cov = combine(pts, sp.wm, sp.wc)
-    w, V = np.linalg.eigh(cov)
-    w = np.maximum(w, min_std * min_std)
-    cov = (V * w) @ V.T
-    return GeoResult(mean, 0.5 * (cov + cov.T), True, "", n_hit)
+    idx = np.flatnonzero(inside)
+    if idx.size:
+        n = len(STATE)
+        base = np.concatenate([pose.position, pose.attitude, [pose.pan, pose.tilt]])
+        x0 = np.column_stack([np.tile(base, (idx.size, 1)), pix[idx], np.zeros(idx.size)])
+        if np.ndim(dem.height_std) == 0:
+            dh_std = np.full(idx.size, float(dem.height_std))
+        else:  # the height error where the mean ray lands: one extra cast
+            p0, hit0 = project_states(x0, camera, dem, max_range)
+            dh_std = np.where(hit0, dem.height_std_at(p0[:, 0], p0[:, 1]), 0.0)
+        wm, wc = merwe_weights(n, alpha, beta, kappa)
+        lam = alpha * alpha * (n + kappa) - n
+        L = np.zeros((idx.size, n, n))
+        L[:, :8, :8] = matrix_sqrt(Cs)
+        L[:, 8:10, 8:10] = np.stack([matrix_sqrt(c) for c in Co[idx]])  # per blob, 2×2
+        L[:, 10, 10] = dh_std
+        offs = np.sqrt(n + lam) * np.swapaxes(L, 1, 2)  # rows: columns of L
+        X = np.concatenate([x0[:, None, :], x0[:, None, :] + offs, x0[:, None, :] - offs], axis=1)
+        pts, hit = project_states(X.reshape(-1, n), camera, dem, max_range)
+        pts = pts.reshape(idx.size, 2 * n + 1, 3)
+        hit = hit.reshape(idx.size, 2 * n + 1)
+        miss = "the pixel's ray misses the terrain (sky, off the map or beyond range)"
+        for k, i in enumerate(idx):  # loop over blobs (a handful per frame)
+            n_hit = int(hit[k].sum())
+            if not hit[k, 0]:  # the centre sigma point is the mean ray
+                out[i] = _failed(miss, n_hit)
+            elif n_hit < hit.shape[1]:
+                out[i] = _failed(
+                    f"{hit.shape[1] - n_hit} of {hit.shape[1]} sigma points miss the terrain "
+                    "(grazing ray); measure rejected",
+                    n_hit,
+                )
+            else:
+                mean, cov = combine(pts[k], wm, wc)
+                w, V = np.linalg.eigh(cov)
+                cov = (V * np.maximum(w, min_std * min_std)) @ V.T
+                out[i] = GeoResult(mean, 0.5 * (cov + cov.T), True, "", n_hit)
+    return out  # type: ignore[return-value]
 
 
 def blob_base_pixel(

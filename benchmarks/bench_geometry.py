@@ -14,7 +14,7 @@ import time
 import cv2
 import numpy as np
 
-from aiip.geolocation import geolocate_blob, project_states
+from aiip.geolocation import geolocate_blob, geolocate_blobs, project_states
 from aiip.homography import apply_h, corner_error, find_homography
 from aiip.matching import MatchParams, track_windows
 from aiip.stabilize import Stabilizer, interframe_psnr, warp_to_reference
@@ -121,14 +121,23 @@ def _ut_rows() -> list[Row]:
 
     t_mine = time_per_call(lambda: geolocate_blob(pixel, C_o, pose, cam, dem))
     t_loop = time_per_call(looped)
+    blobs = np.column_stack([np.linspace(100, 540, 10), np.linspace(150, 400, 10)])
+    t_ten = time_per_call(lambda: geolocate_blobs(blobs, C_o, pose, cam, dem)) / len(blobs)
     return [
+        Row.compare(
+            "UT geolocation per measure, 10 blobs per frame, vs filterpy",
+            1e6 * t_ten,
+            "us",
+            "filterpy MerweScaledSigmaPoints + Python loop",
+            1e6 * t_loop,
+        ),
         Row.compare(
             "UT geolocation per measure vs filterpy",
             1e6 * t_mine,
             "us",
             "filterpy MerweScaledSigmaPoints + Python loop",
             1e6 * t_loop,
-        )
+        ),
     ]
 
 

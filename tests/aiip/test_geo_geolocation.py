@@ -148,3 +148,24 @@ def test_base_pixel_follows_the_image_of_world_down_under_roll() -> None:
     mask[100:120, 200:210] = True
     b = blob_base_pixel(mask, pose, CAM)
     assert 100 <= b[1] <= 120
+
+
+def test_many_blobs_at_once_equal_the_generic_unscented_transform() -> None:
+    from aiip.geolocation import geolocate_blobs
+    from aiip.unscented import unscented_transform
+
+    pose = _pose(120, 50)
+    pixels = np.array([[100.0, 300.0], [330.0, 250.0], [600.0, 400.0], [-3.0, 5.0]])
+    C_o = np.stack([np.diag([4.0, 9.0]), np.array([[3.0, 1.0], [1.0, 2.0]]), np.eye(2), np.eye(2)])
+    results = geolocate_blobs(pixels, C_o, pose, CAM, DEM)
+    assert [r.ok for r in results] == [True, True, True, False]
+    for px, co, res in zip(pixels[:3], C_o[:3], results[:3], strict=True):
+        x0 = np.concatenate([pose.position, pose.attitude, [pose.pan, pose.tilt], px, [0.0]])
+        P = np.zeros((11, 11))
+        P[:8, :8], P[8:10, 8:10], P[10, 10] = CS, co, 1.0
+        mean, cov = unscented_transform(lambda X: project_states(X, CAM, DEM)[0], x0, P)
+        np.testing.assert_allclose(res.position, mean, atol=1e-6)
+        np.testing.assert_allclose(res.cov, cov, atol=1e-6 * np.abs(cov).max())
+        single = geolocate_blob(px, co, pose, CAM, DEM)
+        # (batched rays may take one more refinement step: micrometre differences)
+        np.testing.assert_allclose(single.cov, res.cov, atol=1e-6 * np.abs(cov).max())
