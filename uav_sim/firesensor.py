@@ -22,11 +22,18 @@ Terrain occlusion of the sources is not modelled (the Lousã airfield is open gr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from comets_core.frames import rot_y, rot_z, rotation_world_body
+
+if TYPE_CHECKING:
+    from uav_sim.scenario import Scenario
+
+HeightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]  # terrain height (e, n) -> h
 
 
 @dataclass(frozen=True)
@@ -78,7 +85,7 @@ class UVSources:
     is_fire: np.ndarray  # bool (M,)
 
 
-def uv_sources(scenario: object, ground_height: object) -> UVSources:
+def uv_sources(scenario: Scenario, ground_height: HeightFn) -> UVSources:
     """Collect the UV sources of a scenario; ``ground_height(e, n)`` gives terrain heights."""
     sun = scenario.sun_direction
     mirror = np.array([-sun[0], -sun[1], sun[2]])  # sunlight reflected by a level surface

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -614,7 +615,9 @@ class Renderer:
         return Rendered(image, layers)
 
 
-def place_fires(fires: tuple[Fire, ...], ground_height: object) -> tuple[FireGeom, ...]:
+def place_fires(
+    fires: tuple[Fire, ...], ground_height: Callable[[np.ndarray, np.ndarray], np.ndarray]
+) -> tuple[FireGeom, ...]:
     """Put each fire's base on the terrain (``ground_height(e, n)``)."""
     out = []
     for f in fires:

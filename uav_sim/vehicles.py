@@ -19,6 +19,7 @@ estimate (truth + error) and ``C_s`` = the diagonal of those variances.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -212,7 +213,7 @@ class Vehicle:
         start: np.ndarray,
         yaw: float,
         rng: np.random.Generator,
-        ground_height: object,
+        ground_height: Callable[[np.ndarray, np.ndarray], np.ndarray],
         wind: np.ndarray | None = None,
     ) -> None:
         self.name = name

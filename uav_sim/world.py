@@ -18,7 +18,7 @@ import numpy as np
 
 from comets_core.dem import DEM
 from comets_core.frames import camera_pose
-from comets_core.messages import FireSensorReading, Frame, Pose, Task
+from comets_core.messages import CameraInfo, FireSensorReading, Frame, Pose, Task
 from uav_sim.firesensor import read_sensor, uv_sources
 from uav_sim.render import Renderer, encode_jpeg, encode_mask_png, place_fires
 from uav_sim.scenario import Scenario, load_scenario
@@ -275,7 +275,11 @@ class World:
 
 
 def motion_blur(
-    image: np.ndarray, camera: object, R_prev: np.ndarray, R_now: np.ndarray, fraction: float
+    image: np.ndarray,
+    camera: CameraInfo,
+    R_prev: np.ndarray,
+    R_now: np.ndarray,
+    fraction: float,
 ) -> np.ndarray:
     """Blur along the image motion of the optical axis during the exposure (rotation only).
 
