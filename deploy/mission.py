@@ -121,7 +121,7 @@ class Mission:
                 say=self.opts.progress,
             )
             sim.stop()  # no new step; let the last one run through DACLE and the control centre
-            if not monitor.settle([nodes.DACLE, nodes.CONTROL]):
+            if not monitor.settle([nodes.DACLE, nodes.CONTROL], until=world.t):
                 log.warning("the last step did not complete within 10 s")
         finally:
             for stop in stoppers:

@@ -140,14 +140,14 @@ class MissionMonitor:
             times = [self.progress.get(n) for n in self.sim_nodes]
         return 0.0 if None in times or not times else float(min(times))
 
-    def settle(self, nodes: list[str], timeout: float = 10.0) -> bool:
-        """After the simulator stopped: wait until ``nodes`` completed its last step, so the
-        final alarms contain every measure sensed (and equal an offline replay)."""
+    def settle(self, nodes: list[str], until: float, timeout: float = 10.0) -> bool:
+        """After the simulator stopped at mission time ``until``: wait until ``nodes`` have
+        completed that last step, so the final alarms hold every measure sensed (and equal an
+        offline replay)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            t = self.sim_time()
             with self.lock:
-                if all(self.progress.get(n, -math.inf) >= t for n in nodes):
+                if all(self.progress.get(n, -math.inf) >= until - 1e-9 for n in nodes):
                     return True
             time.sleep(0.02)
         return False
