@@ -4,8 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from comets_core.messages import Event, Pose
+from comets_core.messages import Event, Pose, Task
 from uav_sim.control_centre import ControlCentre, lawnmower
 from uav_sim.scenario import Area
 
@@ -137,3 +139,34 @@ def test_alarm_raised_again_where_one_was_just_discarded_is_ignored():
     # A later "confirmed" of an ignored alarm still starts the observation.
     tasks = _by_uav(cc.on_event(_event("confirmed", 2, [25.0, 12.0, 100.0], t=401.0)))
     assert cc.stage == "observation"
+
+
+_STEP = st.one_of(
+    st.tuples(
+        st.sampled_from(["detected", "discarded", "confirmed", "relocated"]),
+        st.integers(1, 5),
+        st.floats(-90, 90),
+        st.floats(-140, 140),
+    ),
+    st.tuples(st.sampled_from(["leave", "join"]), st.sampled_from(["marvin", "heliv", "karma"])),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_STEP, max_size=25))
+def test_any_event_sequence_gives_valid_tasks_for_present_vehicles(steps):
+    cc = _cc()
+    cc.start(0.0)
+    for k, step in enumerate(steps):
+        t = 1.0 + k
+        if step[0] in ("leave", "join"):
+            tasks = cc.on_vehicle(step[0], step[1], t)
+        else:
+            kind, aid, e, n = step
+            tasks = cc.on_event(_event(kind, aid, [e, n, 100.0], t=t))
+        assert cc.stage in ("search", "confirmation", "observation")
+        for task in tasks:
+            assert task.uav in cc.present
+            assert Task.from_dict(task.to_dict()).kind == task.kind
+            if task.kind in ("hold", "goto_view", "observe"):
+                assert task.target is not None and len(task.waypoints) == 1
