@@ -112,3 +112,17 @@ def test_fused_states_equal_stone_soup_on_the_same_associations() -> None:
     ours = associate_nearest(ai, mj, d2, np.zeros(30, dtype=int), 30)
     agree = np.mean(ours.alarm[alarm_of >= 0] == alarm_of[alarm_of >= 0])
     assert agree > 0.8
+
+
+def test_static_fusion_is_order_independent() -> None:
+    """§4.2.1: static alarms let measures be fused in any order and with any latency."""
+    prob = association_problem(1, 30, seed=8)
+    rng = np.random.default_rng(3)
+    x0, C0 = fuse_one(prob["xa"][0], prob["Ca"][0], prob["xm"], prob["Cm"])
+    for _ in range(5):
+        order = rng.permutation(30)
+        x, C = prob["xa"][0], prob["Ca"][0]
+        for k in np.array_split(order, 4):  # in four late batches, shuffled
+            x, C = fuse_one(x, C, prob["xm"][k], prob["Cm"][k])
+        np.testing.assert_allclose(x, x0, atol=1e-9)
+        np.testing.assert_allclose(C, C0, atol=1e-12)
