@@ -9,7 +9,13 @@ import numpy as np
 
 from aiip._checks import check_mask
 
-__all__ = ["Correction", "binary_correction", "confirm_regions", "remove_small"]
+__all__ = [
+    "Correction",
+    "binary_correction",
+    "confirm_regions",
+    "correct_and_confirm",
+    "remove_small",
+]
 
 _CROSS = np.ones((3, 3), np.uint8)
 
@@ -135,3 +141,29 @@ def confirm_regions(
         table[:n] = keep
         return cv2.LUT(labels.astype(np.uint8), table).view(bool)
     return keep[labels]
+
+
+def correct_and_confirm(
+    raw: np.ndarray,
+    core: np.ndarray | None,
+    params: Correction | None = None,
+    *,
+    min_area: int = 1,
+    core_min: int = 0,
+) -> np.ndarray:
+    """:func:`binary_correction` then :func:`confirm_regions`, computed inside the bounding box of
+    the raw fire pixels (plus a 2-pixel margin, where both steps see only background, so the
+    result is identical to whole-frame processing): fire is a small part of a mission frame."""
+    p = params or Correction()
+    r = np.ascontiguousarray(check_mask(raw)).view(np.uint8)
+    out = np.zeros(r.shape, bool)
+    x, y, w, h = cv2.boundingRect(r) if r.shape[0] * r.shape[1] > 4 else (0, 0, *r.shape[::-1])
+    if w == 0 or h == 0:
+        return out
+    pad = max(2, (p.closing + 1) // 2 + 1)
+    y0, y1 = max(0, y - pad), min(r.shape[0], y + h + pad)
+    x0, x1 = max(0, x - pad), min(r.shape[1], x + w + pad)
+    c = None if core is None else check_mask(core, r.shape, "core")[y0:y1, x0:x1]
+    corrected = binary_correction(r[y0:y1, x0:x1].view(bool), p)
+    out[y0:y1, x0:x1] = confirm_regions(corrected, c, min_area=min_area, core_min=core_min)
+    return out

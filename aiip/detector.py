@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from aiip._model_io import open_model
-from aiip.binary import binary_correction, confirm_regions
+from aiip.binary import correct_and_confirm
 from aiip.blobs import Blob, extract_blobs
 from aiip.ir_threshold import IRThresholdModel
 from aiip.visual_lut import VisualLUT
@@ -77,8 +77,8 @@ class FireDetector:
         if core is not None and np.count_nonzero(core) < m.core_min:
             # no region can be confirmed (most frames of a mission): skip correction and labels
             return np.zeros(raw.shape, bool)
-        return confirm_regions(
-            binary_correction(raw, m.correction), core, min_area=m.min_area, core_min=m.core_min
+        return correct_and_confirm(
+            raw, core, m.correction, min_area=m.min_area, core_min=m.core_min
         )
 
     def detect(self, img: np.ndarray) -> list[Blob]:

@@ -77,3 +77,24 @@ def test_blob_edge_cases() -> None:
         from aiip._checks import check_mask
 
         check_mask(one, (4, 4))
+
+
+def test_bounding_box_shortcut_equals_whole_frame_processing() -> None:
+    from aiip.binary import correct_and_confirm
+
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        h, w = rng.integers(5, 60, size=2)
+        raw = np.zeros((h, w), bool)
+        y, x = rng.integers(0, h), rng.integers(0, w)
+        dy, dx = rng.integers(1, 15, size=2)
+        raw[y : y + dy, x : x + dx] = rng.random((min(dy, h - y), min(dx, w - x))) > 0.3
+        if trial % 5 == 0:
+            raw |= rng.random((h, w)) > 0.97  # scattered noise too
+        core = raw & (rng.random((h, w)) > 0.5)
+        for params in (Correction(), Correction(closing=5), Correction(closing=0)):
+            whole = confirm_regions(binary_correction(raw, params), core, min_area=4, core_min=3)
+            np.testing.assert_array_equal(
+                correct_and_confirm(raw, core, params, min_area=4, core_min=3), whole
+            )
+    assert not correct_and_confirm(np.zeros((1, 1), bool), None).any()
