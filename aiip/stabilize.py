@@ -48,7 +48,7 @@ class StabilizeParams:
 
     match: MatchParams = field(
         default_factory=lambda: MatchParams(
-            max_corners=120, min_distance=12.0, lk_window=15, lk_levels=2, detect_levels=1
+            max_corners=100, min_distance=12.0, lk_window=13, lk_levels=2, detect_levels=1
         )
     )
     method: str = "lmeds+fair"
