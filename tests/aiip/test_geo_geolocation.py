@@ -17,6 +17,7 @@ from comets_core.dem import hilly_dem
 from comets_core.messages import CameraInfo, FireMeasure, Pose
 
 DEM = hilly_dem(3000.0, 5.0, amplitude=60.0, seed=7, height_std=1.0)
+EXACT_DEM = hilly_dem(3000.0, 5.0, amplitude=60.0, seed=7, height_std=0.0)
 CAM = CameraInfo(
     "ir", 640, 480, frames.pinhole_K(640, 480, np.radians(50)), np.array([-0.12, 0.02, 0, 0, 0])
 )
@@ -60,13 +61,7 @@ def test_perfect_pose_hits_the_true_ground_point_within_1cm() -> None:
         if np.linalg.norm(p - truth) > 1.0:
             continue
         errors.append(np.linalg.norm(p - truth))
-        res = geolocate_blob(
-            uv[0],
-            np.zeros((2, 2)),
-            pose,
-            CAM,
-            hilly_dem(3000.0, 5.0, amplitude=60.0, seed=7, height_std=0.0),
-        )
+        res = geolocate_blob(uv[0], np.zeros((2, 2)), pose, CAM, EXACT_DEM)
         assert res.ok
         assert np.linalg.norm(res.position - truth) < 0.01
     assert len(errors) > 30
