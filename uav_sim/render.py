@@ -388,11 +388,20 @@ class Renderer:
         self.last_march = 0
         if ys.size:
             dd = np.stack([de[ys, xs], dn[ys, xs], du[ys, xs]], axis=1).astype(np.float64)
-            tf = self._refine_subset(C, dd, t[ys, xs].astype(np.float64))
-            todo = np.isnan(tf)
+            # Rays that never enter the terrain's bounding box (the sky, and rays leaving the
+            # map above its highest point) are sky without further work.
+            b0, b1 = cst._box(np.broadcast_to(C, dd.shape), dd)
+            enters = b1 > b0
+            tf = np.full(ys.size, np.nan)
+            tf[enters] = self._refine_subset(C, dd[enters], t[ys, xs][enters].astype(np.float64))
+            todo = np.isnan(tf) & enters
             if todo.any():
                 # Few pixels: afford denser sampling than the coarse stage (long grazing rays).
-                tf[todo] = cst.march(np.broadcast_to(C, dd[todo].shape), dd[todo], samples=96)
+                # Many of them (a skyline band): far, near-horizontal rays where a coarser
+                # sampling only blurs the terrain's far edge; few: sample densely.
+                n_todo = int(todo.sum())
+                samples = 96 if n_todo < 1000 else 32
+                tf[todo] = cst.march(np.broadcast_to(C, dd[todo].shape), dd[todo], samples=samples)
                 self.last_march = int(todo.sum())
             t[ys, xs] = tf
             ok = ~np.isnan(tf)
@@ -411,7 +420,7 @@ class Renderer:
     def _refine_subset(self, C: np.ndarray, d: np.ndarray, t0: np.ndarray) -> np.ndarray:
         """More Newton steps for the pixels the fine stage left unverified (float64).
 
-        Accepted only if the residual falls under ``tol`` *and* a 24-sample check of the ray
+        Accepted only if the residual falls under ``tol`` *and* a 12-sample check of the ray
         before the hit finds no terrain in front (Newton may converge behind a silhouette);
         the rest (NaN) are marched.
         """
@@ -438,7 +447,7 @@ class Renderer:
             good = (np.abs(p[:, 2] - cst.height(p[:, 0], p[:, 1])) < self.tol) & (t > 0)
         if good.any():
             idx = np.nonzero(good)[0]
-            s = np.linspace(0.02, 0.97, 24)
+            s = np.linspace(0.02, 0.97, 12)
             tt = t[idx, None] * s[None, :]
             pe = C[0] + tt * d[idx, 0:1]
             pn = C[1] + tt * d[idx, 1:2]
