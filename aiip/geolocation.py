@@ -233,14 +233,22 @@ def blob_base_pixel(
     pose: Pose,
     camera: CameraInfo,
     percentile: float = 95.0,
+    *,
+    centre: bool = True,
 ) -> np.ndarray:
-    """The image point of a blob's base: its lowest part along the image of the world's down.
+    """The image point of a blob's base (flame-height bias, module docstring).
 
     Flames rise along world up; a camera with roll or looking steeply down does not see "up" as
     the image's -v axis, so the direction is computed: the centroid's ray is followed 100 m, the
     point and a point 1 m below it are projected, and the blob's pixels are ordered along that
-    image direction. The base is the centroid moved along it to the ``percentile`` of the
-    pixels (robust to a few stray pixels, where the maximum is not).
+    image direction (``s``) and across it (``w``). The lowest part is the ``percentile`` of
+    ``s`` (robust to stray pixels, where the maximum is not): the *near rim* of the burning base.
+
+    With ``centre`` the point is moved up from the near rim to the base's centre: the base disc
+    is seen as an ellipse whose half-width ``a`` (half the 5-95 % spread of ``w`` over the
+    lowest third of the blob, where a cone of flame is widest) and whose half-height is
+    ``a · sin(depression)`` of the ray; otherwise geolocation lands one base radius in front of
+    the fire.
 
     Parameters
     ----------
@@ -264,4 +272,14 @@ def blob_base_pixel(
         return centroid
     down /= norm
     s = (pix - centroid) @ down
-    return centroid + float(np.percentile(s, percentile)) * down
+    s_low = float(np.percentile(s, percentile))
+    base = centroid + s_low * down
+    if not centre or pix.shape[0] < 6:
+        return base
+    across = np.array([-down[1], down[0]])
+    lo, hi = float(s.min()), float(s.max())
+    bottom = s >= hi - (hi - lo) / 3.0
+    w = (pix[bottom] - centroid) @ across
+    a = 0.5 * float(np.percentile(w, 95) - np.percentile(w, 5))
+    depression = float(np.clip(-ray[2], 0.0, 1.0))  # sin of the angle below the horizon
+    return base - a * depression * down

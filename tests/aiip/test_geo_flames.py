@@ -53,6 +53,21 @@ def test_base_pixel_removes_most_of_the_flame_height_bias() -> None:
     bias_centroid, bias_base = np.array(bias_centroid), np.array(bias_base)
     # the centroid puts the fire behind its base, by metres
     assert np.median(bias_centroid) > 2.0
-    # the base pixel lands within the flame's base radius
-    assert np.max(np.abs(bias_base)) < 1.5
-    assert np.median(np.abs(bias_base)) < 0.3 * np.median(bias_centroid)
+    # the base pixel (near rim moved up by the base ellipse's half-height) lands on the base
+    assert np.max(np.abs(bias_base)) < 1.0
+    assert np.median(np.abs(bias_base)) < 0.15 * np.median(bias_centroid)
+
+
+def test_near_rim_without_centring_is_one_radius_in_front() -> None:
+    dem = hilly_dem(1000.0, 5.0, amplitude=0.0, seed=0)
+    base = np.array([0.0, 0.0, 0.0])
+    pos = np.array([-200.0, 0.0, 100.0])
+    att = np.array([0.0, 0.0, 0.0])
+    pan, tilt = frames.pan_tilt_towards(pos, att, base + [0, 0, 2.0])
+    pose = Pose(0.0, "h", pos, att, float(pan), float(tilt), np.eye(8) * 1e-6)
+    R, C = frames.camera_pose(pos, att, pan, tilt, CAM)
+    mask = flame_mask(base, 2.0, 6.0, R, C, np.random.default_rng(1))
+    rim, _ = geolocate_pixel(blob_base_pixel(mask, pose, CAM, centre=False), pose, CAM, dem)
+    ctr, _ = geolocate_pixel(blob_base_pixel(mask, pose, CAM), pose, CAM, dem)
+    assert -2.3 < rim[0] < -1.0  # near the rim, about one radius towards the camera
+    assert abs(ctr[0]) < 0.5
