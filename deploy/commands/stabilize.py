@@ -88,8 +88,12 @@ def run(args: argparse.Namespace) -> int:
     stab = Stabilizer(StabilizeParams(anchor=args.anchor))
     out, Hs, failed = [], [], 0
     start = time.perf_counter()
-    for f in frames:  # loop over frames
-        info = stab.update(f)
+    for i, f in enumerate(frames):  # loop over frames
+        try:
+            info = stab.update(f)
+        except ValueError as exc:  # e.g. a frame of another size in the folder
+            print(f"comets stabilize: frame {i}: {exc}", file=sys.stderr)
+            return 2
         failed += not info.ok
         Hs.append(info.H)
         out.append(warp_to_reference(f, info.H))

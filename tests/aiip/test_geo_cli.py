@@ -49,6 +49,9 @@ def test_stabilize_folder_and_video_print_psnr(tmp_path, capsys) -> None:
     assert (tmp_path / "out.avi").stat().st_size > 0
     assert "PSNR after" in capsys.readouterr().out
     assert main(["stabilize", str(tmp_path / "nothing.mp4"), "--out", str(tmp_path / "x")]) == 2
+    cv2.imwrite(str(folder / "999.png"), np.zeros((50, 60, 3), np.uint8))  # another size
+    assert main(["stabilize", str(folder), "--out", str(tmp_path / "out2")]) == 2
+    assert "frame 12" in capsys.readouterr().err
 
 
 def test_mosaic_writes_an_image(tmp_path, capsys) -> None:
