@@ -80,35 +80,42 @@ def test_event_replans_and_vehicle_leaving_is_replanned(mission):
     assert "heliv" not in centre.present
 
 
+@pytest.mark.timeout(60)
 def test_lockstep_waits_for_the_aiip_consumer(small_scenario, small_terrain):
+    import threading
+
     from uav_sim.node import SimulationNode
     from uav_sim.world import World
 
     world = World(small_scenario, terrain=small_terrain, cameras={"heliv/ir"})
     with blackboard.Mesh("lockstep") as mesh:
         boards = {name: mesh.node(name) for name in world.vehicles}
-        sim = SimulationNode(
-            world, boards, mesh.node("sim"), speed=None, step=0.5, sync_timeout=0.3
-        )
+        clock = mesh.node("sim")
+        sim = SimulationNode(world, boards, clock, speed=None, step=0.5, sync_timeout=30.0)
+        # No consumer has announced a view of this camera: nothing to wait for (a wait would
+        # hit the test timeout, 30 s of sync_timeout).
+        sensed = sim.step_once()
+        assert sensed.frames
+        sim._wait_for_consumers(sensed)
+        # A consumer announces itself, then answers the next frame only later: the simulator
+        # must not return before that answer.
         aiip = mesh.node("aiip-heliv-ir")
-        # A consumer that has announced itself but then stops answering: each step waits for
-        # it (bounded by sync_timeout), so the world advances ~0.5 s per 0.3 s of wall time.
         aiip.write(keys.aiip_view("heliv", "ir"), {"t": 0.0}, blackboard.Channel.CONTROL)
-        assert _wait(lambda: mesh.node("sim").read(keys.aiip_view("heliv", "ir")) is not None)
-        sim.start()
-        time.sleep(1.5)
-        slow_t = world.t
-        # Now the consumer keeps up: it answers every frame at once.
-        watch = aiip.watch(
-            keys.uav_frame("heliv", "ir"),
-            lambda rec: aiip.write(
-                keys.aiip_view("heliv", "ir"), {"t": rec.value["t"]}, blackboard.Channel.CONTROL
-            ),
-        )
-        t_start = world.t
-        time.sleep(1.5)
-        fast_dt = world.t - t_start
-        watch.close()
-        sim.stop()
-    assert slow_t < 5.0  # about 0.5 s of mission per 0.3 s wait, at most
-    assert fast_dt > 2 * slow_t
+        assert _wait(lambda: clock.read(keys.aiip_view("heliv", "ir")) is not None)
+        sensed = sim.step_once()
+        answered = threading.Event()
+
+        def answer() -> None:
+            time.sleep(0.3)
+            answered.set()
+            aiip.write(
+                keys.aiip_view("heliv", "ir"),
+                {"t": sensed.frames[-1].t},
+                blackboard.Channel.CONTROL,
+            )
+
+        threading.Thread(target=answer, daemon=True).start()
+        sim._wait_for_consumers(sensed)
+        assert answered.is_set()
+        rec = clock.read(keys.aiip_view("heliv", "ir"))
+        assert rec.value["t"] >= sensed.frames[-1].t
