@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aiip._checks import check_mask
 from aiip._model_io import open_model
 from aiip.binary import correct_and_confirm
 from aiip.blobs import Blob, extract_blobs
@@ -61,10 +62,15 @@ class FireDetector:
     """
 
     model: Model
+    #: Pixels to leave out (bool HxW, True = ignore), e.g. burned-in on-screen graphics: they
+    #: are excluded from the IR histogram and can never be fire.
+    ignore: np.ndarray | None = None
 
     @classmethod
-    def load(cls, path_or_sensor: str | os.PathLike) -> FireDetector:
-        return cls(load_model(path_or_sensor))
+    def load(
+        cls, path_or_sensor: str | os.PathLike, *, ignore: np.ndarray | None = None
+    ) -> FireDetector:
+        return cls(load_model(path_or_sensor), ignore=ignore)
 
     @property
     def sensor(self) -> str:
@@ -72,8 +78,14 @@ class FireDetector:
 
     def mask(self, img: np.ndarray) -> np.ndarray:
         """Final fire mask: segmentation, binary correction, region confirmation (area, core)."""
-        raw, core = self.model.segment_core(img)
         m = self.model
+        if self.ignore is None:
+            raw, core = m.segment_core(img)
+        else:
+            valid = ~check_mask(self.ignore, img.shape[:2], "ignore")
+            raw, core = m.segment_core(img, valid)
+            raw = raw & valid
+            core = None if core is None else core & valid
         if core is not None and np.count_nonzero(core) < m.core_min:
             # no region can be confirmed (most frames of a mission): skip correction and labels
             return np.zeros(raw.shape, bool)

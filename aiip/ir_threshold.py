@@ -51,14 +51,24 @@ KIND = "ir_anfis"
 FEATURE_NAMES = ("mode", "tail", "saturated")
 
 
-def _histogram(img: np.ndarray) -> np.ndarray:
-    return cv2.calcHist([img], [0], None, [256], [0, 256]).ravel().astype(np.float64)
+def _histogram(img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    m = None if valid is None else np.ascontiguousarray(valid).view(np.uint8)
+    return cv2.calcHist([img], [0], m, [256], [0, 256]).ravel().astype(np.float64)
 
 
-def histogram_features(img: np.ndarray) -> np.ndarray:
-    """Multiresolution histogram features (3,) of an infrared uint8 image (see module notes)."""
-    h = _histogram(check_gray(img))
+def histogram_features(img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Multiresolution histogram features (3,) of an infrared uint8 image (see module notes).
+
+    ``valid`` (bool HxW) restricts the histogram to those pixels, e.g. to leave out burned-in
+    on-screen graphics that would otherwise pose as a saturated tail.
+    """
+    img = check_gray(img)
+    if valid is not None:
+        valid = check_mask(valid, img.shape, "valid")
+    h = _histogram(img, valid)
     n = h.sum()
+    if n == 0:  # nothing valid: a neutral, fire-free histogram
+        return np.array([0.5, 0.5, 0.0])
     coarse = gaussian_filter1d(h, 8.0, mode="nearest")
     mode = float(np.argmax(coarse)) / 255.0
     cdf = np.cumsum(h) / n
@@ -133,20 +143,23 @@ class IRThresholdModel:
     def sensor(self) -> str:
         return "ir"
 
-    def threshold(self, img: np.ndarray) -> float:
-        """Threshold predicted for one frame (fire is ``img > t``)."""
-        t = float(self.anfis.predict(histogram_features(img)[None])[0])
+    def threshold(self, img: np.ndarray, valid: np.ndarray | None = None) -> float:
+        """Threshold predicted for one frame (fire is ``img > t``), from its ``valid`` pixels."""
+        t = float(self.anfis.predict(histogram_features(img, valid)[None])[0])
         return float(np.clip(t, self.t_min, 255.0))
 
-    def segment(self, img: np.ndarray) -> np.ndarray:
+    def segment(self, img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Raw fire mask (bool HxW) of an infrared uint8 frame (§3.1.2)."""
-        t = self.threshold(img)
+        t = self.threshold(img, valid)
         _, out = cv2.threshold(img, int(np.floor(t)), 1, cv2.THRESH_BINARY)
         return out.view(bool)
 
-    def segment_core(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Raw fire mask and the confirmation (core) mask of one frame."""
-        raw = self.segment(img)
+    def segment_core(
+        self, img: np.ndarray, valid: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Raw fire mask and the confirmation (core) mask of one frame (threshold from the
+        ``valid`` pixels' histogram; the masks themselves are not restricted here)."""
+        raw = self.segment(img, valid)
         if self.core_min <= 0:
             return raw, None
         _, core = cv2.threshold(img, float(np.ceil(self.core_level)) - 1, 1, cv2.THRESH_BINARY)

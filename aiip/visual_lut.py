@@ -192,8 +192,14 @@ class VisualLUT:
         """Raw fire mask (bool HxW) of an RGB uint8 image: one table lookup per pixel (§3.1.1)."""
         return np.take(self._table, _color_index(check_rgb(img))).view(bool)
 
-    def segment_core(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Raw fire mask and confirmation (core) mask, both bool, of one frame (one lookup)."""
+    def segment_core(
+        self, img: np.ndarray, valid: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Raw fire mask and confirmation (core) mask, both bool, of one frame (one lookup).
+
+        ``valid`` is accepted for the detector's common interface; a per-pixel table needs no
+        frame statistics, so it does not change the lookup.
+        """
         idx = _color_index(check_rgb(img))
         if self.core_min <= 0:
             return np.take(self._table, idx).view(bool), None

@@ -138,3 +138,23 @@ def test_tiny_strided_and_uniform_frames() -> None:
     ir = FireDetector.load("ir")
     assert ir.mask(np.full((1, 1), 255, np.uint8)).shape == (1, 1)
     assert not ir.mask(np.zeros((30, 40), np.uint8)).any()
+
+
+def test_ignore_mask_drops_burned_in_graphics() -> None:
+    # a saturated on-screen logo poses as fire and drags the IR histogram's tail
+    images, masks = make_set(
+        6, "ir", seed=71, jpeg_quality=None, fire_prob=0.0, distractor_prob=0.0
+    )
+    ignore = np.zeros(images[0].shape, bool)
+    ignore[:20, :40] = True
+    plain = FireDetector.load("ir")
+    masked = FireDetector.load("ir", ignore=ignore)
+    for img in images:
+        logo = img.copy()
+        logo[4:16, 4:36] = 255
+        assert plain.mask(logo).any()
+        assert not masked.mask(logo).any()
+    with pytest.raises(ValueError, match="ignore"):
+        FireDetector.load("visual", ignore=np.zeros((3, 3), bool)).mask(
+            np.zeros((5, 5, 3), np.uint8)
+        )
