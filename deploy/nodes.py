@@ -141,7 +141,9 @@ def build_simulation(
 ) -> SimulationNode:
     """The simulator node ``name`` publishing the vehicles in ``boards`` (each on its own
     blackboard node, the writer of that vehicle's slots)."""
-    barrier = StepBarrier(sim_bb, name, [CONTROL], consumes=lambda k: k.endswith("/task"))
+    # only the tasks of its own vehicles: a per-vehicle simulator never sees the others'
+    tasks = {keys.uav_task(uav) for uav in boards}
+    barrier = StepBarrier(sim_bb, name, [CONTROL], consumes=tasks.__contains__)
     return SimulationNode(
         world, boards, sim_bb, speed=speed, step=step, barrier=barrier, write_clock=write_clock
     )

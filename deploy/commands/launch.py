@@ -1,0 +1,85 @@
+"""``comets launch MISSION.toml [--hosts local|netns] [--seed N] [--out DIR]``."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "launch",
+        help="run a mission file with every node its own process (optionally one network "
+        "namespace per host)",
+        description="Starts the Zenoh router, a monitor and every node of the mission "
+        "(vehicles, AIIPs, DACLE, control centre) as its own process, logs per node in "
+        "OUT/logs/, and writes the same summary.json and report as `comets mission`. "
+        "--role runs one host's part of a multi-host deployment instead (docs/deploy.md).",
+    )
+    p.add_argument("mission_file", type=Path, metavar="MISSION.toml")
+    p.add_argument(
+        "--hosts",
+        choices=("local", "netns"),
+        default="local",
+        help="local: processes on this host; netns: each UAV and the ground station in its "
+        "own network namespace (root)",
+    )
+    p.add_argument("--seed", type=int, default=None, help="seed (default: file, then scenario)")
+    p.add_argument("--out", type=Path, default=None, help="output folder")
+    p.add_argument("--speed", type=float, default=None, help="real-time multiple")
+    p.add_argument(
+        "--role",
+        default=None,
+        help="run only one host's part: router (router + monitor, writes the outputs), "
+        "ground, or a vehicle name",
+    )
+    p.add_argument("--mission", default=None, help="blackboard mission name (--role: required)")
+    p.add_argument("--connect", default=None, help="--role ground|<uav>: the router endpoint")
+    p.add_argument("--listen", default=None, help="the router's listen endpoint")
+    p.add_argument("--join-timeout", type=float, default=180.0, help="s to wait for the nodes")
+    p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    from deploy.launch import Launcher, LaunchOptions, MissionFileError
+    from deploy.monitor import format_table
+    from deploy.netns import NetnsError
+    from uav_sim.scenario import ScenarioError
+
+    if args.speed is not None and not args.speed > 0:
+        print("comets launch: --speed must be positive", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, _interrupt)  # a terminated launcher stops its nodes first
+    opts = LaunchOptions(
+        mission_file=args.mission_file,
+        hosts=args.hosts,
+        role=args.role,
+        seed=args.seed,
+        out=args.out,
+        speed=args.speed,
+        mission=args.mission,
+        connect=args.connect,
+        listen=args.listen,
+        join_timeout=args.join_timeout,
+        report=not args.no_report,
+        progress=None if args.quiet else print,
+    )
+    try:
+        launcher = Launcher(opts)
+        if args.role is not None and args.role != "router":
+            return launcher.run_role()
+        summary = launcher.run()
+    except (MissionFileError, ScenarioError, NetnsError, ValueError, RuntimeError) as exc:
+        print(f"comets launch: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(summary))
+    print(f"outputs in {launcher.out}/ (summary.json, report.html, recording.mcap, logs/)")
+    return 0
