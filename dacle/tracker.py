@@ -58,6 +58,7 @@ class TrackerConfig:
     look_min_angle: float = math.radians(10.0)  # new viewpoint => new independent look
     look_window: float = math.inf  # s; a new look after this long even from the same viewpoint
     relocate_distance: float = 5.0  # m; a "relocated" event when an alarm moves this far
+    shared_error: float = 0.1  # fraction of a measure's covariance common to all looks of a UAV
     margin_px: float = 0.0  # visibility: distance from the image border
     clearance: float = 0.5  # visibility: terrain clearance of the line of sight, m
     end_margin: float = 3.0  # visibility: ignore terrain this close to the alarm, m
@@ -71,6 +72,8 @@ class TrackerConfig:
             raise ValueError(f"eps={self.eps} outside (0, 0.5)")
         if self.min_witnesses < 1:
             raise ValueError("min_witnesses must be >= 1")
+        if not 0.0 <= self.shared_error < 1.0:
+            raise ValueError(f"shared_error={self.shared_error} outside [0, 1)")
 
 
 @dataclass
@@ -136,15 +139,45 @@ class Track:
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     cov: np.ndarray = field(default_factory=lambda: np.eye(3))
     p: float = 0.5
+    shared_error: float = 0.0  # TrackerConfig.shared_error
+
+    def _camera_information(self) -> tuple[np.ndarray, np.ndarray]:
+        """Information of the looks, per UAV with a shared error (eqs. 9-10 generalized).
+
+        The looks of one UAV share its navigation error, which no per-frame covariance
+        reveals. With a fraction ``ρ`` of a measure's covariance common to all of that UAV's
+        ``n`` looks (equicorrelated errors), their combination has covariance
+        ``ρ·C̄ + (1 - ρ)·(Σ Y_L)⁻¹`` (``C̄`` the covariance of one average look): one look gives
+        exactly eq. 9-10, many looks no better than ``ρ·C̄``. UAVs are independent.
+        """
+        groups: dict[str, list[np.ndarray]] = {}
+        for source, looks in self.looks.items():
+            g = groups.setdefault(source.split("/", 1)[0], [np.zeros((3, 3)), np.zeros(3), 0])
+            for look in looks:
+                if look.m:
+                    Yl, yl = look.information()
+                    g[0] = g[0] + Yl
+                    g[1] = g[1] + yl
+                    g[2] += 1
+        Y, y = np.zeros((3, 3)), np.zeros(3)
+        rho = self.shared_error
+        for Ys, ys, n in groups.values():
+            if n == 0:
+                continue
+            if rho == 0.0 or n == 1:
+                Y += Ys
+                y += ys
+                continue
+            C_ind = inv3(Ys)
+            x_u = C_ind @ ys
+            Yu = inv3(rho * inv3(Ys / n) + (1.0 - rho) * C_ind)
+            Y += Yu
+            y += Yu @ x_u
+        return Y, y
 
     def refresh(self) -> None:
         """Recompute ``x_a, C_a`` (eqs. 9-10 over grid + looks) and ``p`` (eqs. 11-12)."""
-        Y, y = np.zeros((3, 3)), np.zeros(3)
-        for looks in self.looks.values():
-            for look in looks:
-                Yl, yl = look.information()
-                Y += Yl
-                y += yl
+        Y, y = self._camera_information()
         lo = 0.0
         if self.grid is not None:
             Yg = inv3(self.grid.cov)
@@ -210,7 +243,7 @@ class AlarmTracker:
         return [t for t in self.tracks.values() if t.active]
 
     def _new_track(self, t: float) -> Track:
-        track = Track(id=self._next_id, t=t)
+        track = Track(id=self._next_id, t=t, shared_error=self.config.shared_error)
         self._next_id += 1
         self.tracks[track.id] = track
         self.counts["births"] += 1

@@ -37,7 +37,9 @@ def test_new_image_alarm_starts_at_eq3() -> None:
 
 
 def test_paper_exact_mode_reproduces_eq11_and_eq12_sequence() -> None:
-    cfg = TrackerConfig(look_min_angle=0.0, eps=1e-6, min_witnesses=1, confirm=0.999999)
+    cfg = TrackerConfig(
+        look_min_angle=0.0, eps=1e-6, min_witnesses=1, confirm=0.999999, shared_error=0.0
+    )
     tr = AlarmTracker(cfg)
     pd, pf = 0.8, 0.1
     frame(tr, 0.0, [FIRE], orbit_view(0.0, 0.0, 0, pd=pd, pf=pf), pd, pf)
@@ -122,12 +124,14 @@ def test_duplicates_from_the_3d_gate_are_merged() -> None:
     active = [t for t in merged.tracks.values() if t.active]
     assert len(active) == 1 and active[0].n_measures == 400  # every measure in one alarm
     assert merged.counts["merged"] > 0
-    # one look per 10° of viewpoint, each worth one measure (correlated frames, see docs)
+    # one look per 10° of viewpoint, each worth one measure (correlated frames, see docs), and
+    # a fraction rho of the error shared by all looks of the UAV
     n_looks = len(active[0].looks["heliv/ir"])
     assert 15 < n_looks < 30
-    np.testing.assert_allclose(active[0].cov, C_M / n_looks, rtol=1e-9)
+    rho = TrackerConfig().shared_error
+    np.testing.assert_allclose(active[0].cov, rho * C_M + (1 - rho) * C_M / n_looks, rtol=1e-9)
     # the paper's eqs. 9-10 (every frame independent): all 400 measures' information
-    paper = run(TrackerConfig(look_min_angle=0.0))
+    paper = run(TrackerConfig(look_min_angle=0.0, shared_error=0.0))
     (one,) = [t for t in paper.tracks.values() if t.active]
     assert one.n_measures == 400
     np.testing.assert_allclose(one.cov, C_M / 400, rtol=1e-9)
@@ -253,3 +257,23 @@ def test_split_region_of_an_active_alarm_stays_one_alarm() -> None:
     (track,) = tr.tracks.values()
     assert ev == [] or all(e.type == "relocated" for e in ev)
     assert track.grid.grid_id == 2  # the larger region now represents the alarm
+
+
+def test_shared_navigation_error_keeps_the_covariance_honest() -> None:
+    """A UAV's navigation bias is common to all its looks: NEES ~ 3 with the model, not without."""
+    rng = np.random.default_rng(5)
+    rho = 0.3
+    nees = {0.0: [], rho: []}
+    views = [orbit_view(float(k), math.radians(11.0 * k), k) for k in range(30)]
+    for _ in range(25):
+        bias = rng.multivariate_normal(np.zeros(3), rho * C_M)
+        noise = rng.multivariate_normal(np.zeros(3), (1 - rho) * C_M, size=30)
+        for shared in nees:
+            tr = AlarmTracker(TrackerConfig(shared_error=shared))
+            for k in range(30):  # 30 viewpoints 11° apart: 30 looks
+                frame(tr, float(k), [FIRE + bias + noise[k]], views[k])
+            (track,) = [t for t in tr.tracks.values() if t.active]
+            e = track.position - FIRE
+            nees[shared].append(float(e @ np.linalg.solve(track.cov, e)))
+    assert 1.5 < np.mean(nees[rho]) < 5.0  # χ²₃ has mean 3
+    assert np.mean(nees[0.0]) > 10.0  # ignoring the shared error: over-confident
