@@ -94,6 +94,9 @@ class ControlCentre:
     view_distance, view_altitude : confirmer viewpoint, horizontal distance and height AGL (m).
     observe_radius, observe_altitude : observation hover circle (m).
     overview_altitude : airship overview height AGL (m).
+    sweep_first : ``True``: alarms found during the search are queued and confirmed only once
+        the searcher has finished its lawnmower (all of Figure 15's alarms come from one
+        sweep); ``False`` (default): the first alarm interrupts the search, as §5.1 words it.
     rediscover_radius, rediscover_window : a new alarm within this distance (m) of one
         discarded less than this long ago (s) is noted but does not interrupt the search: the
         fire-sensor grid tends to raise the same false alarm again right after the images
@@ -116,6 +119,7 @@ class ControlCentre:
         overview_altitude: float = 100.0,
         rediscover_radius: float = 20.0,
         rediscover_window: float = 300.0,
+        sweep_first: bool = False,
     ) -> None:
         for name, vtype in vehicles.items():
             if vtype not in CAPABILITIES:
@@ -133,6 +137,7 @@ class ControlCentre:
         self.observe_altitude = observe_altitude
         self.overview_altitude = overview_altitude
         self.rediscover_radius = rediscover_radius
+        self.sweep_first = sweep_first
         self.rediscover_window = rediscover_window
         self.discarded_at: dict[int, float] = {}
         self.stage = "idle"
@@ -189,7 +194,10 @@ class ControlCentre:
     # ------------------------------------------------------------------ inputs
 
     def on_pose(self, pose: Pose) -> list[Task]:
-        """Track vehicle positions (viewpoints, search progress); returns no task."""
+        """Track vehicle positions (viewpoints, search progress).
+
+        Returns tasks only with ``sweep_first``, when the sweep just ended with alarms queued.
+        """
         self.positions[pose.uav] = np.asarray(pose.position, np.float64)
         if self.stage == "search" and pose.uav == self.searcher and self.search_path is not None:
             path = self.search_path
@@ -197,7 +205,15 @@ class ControlCentre:
             while k < len(path) and np.linalg.norm(path[k] - pose.position) < 8.0:
                 k += 1
             self.search_progress = k
+            if self.sweep_first and k >= len(path) and self._pending():
+                self.stage = "confirmation"
+                self.log.append((pose.t, "sweep done: confirmation"))
+                return self._plan(pose.t)
         return []
+
+    @property
+    def sweep_done(self) -> bool:
+        return self.search_path is not None and self.search_progress >= len(self.search_path)
 
     def start(self, t: float) -> list[Task]:
         """Begin the mission: the search stage."""
@@ -217,6 +233,9 @@ class ControlCentre:
                 self.log.append((t, f"alarm {aid} ignored: near a recently discarded one"))
                 return []
             self.alarms[aid] = AlarmInfo(aid, pos, "tentative")
+            if self.stage == "search" and self.sweep_first and not self.sweep_done:
+                self.log.append((t, f"alarm {aid} queued until the sweep ends"))
+                return []
             if self.stage == "search":
                 self.stage = "confirmation"
                 self.log.append((t, f"confirmation of alarm {aid}"))

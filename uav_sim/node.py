@@ -343,7 +343,7 @@ class ControlCentreNode:
         try:
             pose = Pose.from_dict(rec.value)
             with self._lock:
-                self.centre.on_pose(pose)
+                self._send(self.centre.on_pose(pose))  # tasks when a sweep_first sweep ends
         except MessageError:
             self.errors += 1
         finally:

@@ -170,3 +170,20 @@ def test_any_event_sequence_gives_valid_tasks_for_present_vehicles(steps):
             assert Task.from_dict(task.to_dict()).kind == task.kind
             if task.kind in ("hold", "goto_view", "observe"):
                 assert task.target is not None and len(task.waypoints) == 1
+
+
+def test_sweep_first_queues_alarms_until_the_lawnmower_ends():
+    cc = ControlCentre(
+        AREA, ground, {"marvin": "marvin", "heliv": "heliv"}, search_spacing=40.0, sweep_first=True
+    )
+    cc.on_pose(_pose("marvin", [-90, -140, 110]))
+    path = _by_uav(cc.start(0.0))["marvin"].waypoints
+    assert cc.on_event(_event("detected", 1, [20.0, 10.0, 100.0])) == []
+    assert cc.on_event(_event("detected", 2, [-60.0, 90.0, 100.0])) == []
+    assert cc.stage == "search"
+    tasks = []
+    for wp in path:
+        tasks += cc.on_pose(_pose("marvin", wp))
+    assert cc.stage == "confirmation" and cc.sweep_done
+    kinds = {t.uav: t.kind for t in tasks}
+    assert kinds == {"marvin": "hold", "heliv": "goto_view"}
