@@ -234,6 +234,8 @@ def undistort_normalized(
     xy_d = np.asarray(xy_d, dtype=np.float64)
     if not np.any([k1, k2, p1, p2, k3]) or xy_d.size == 0:
         return xy_d.copy()
+    if p1 == 0.0 and p2 == 0.0:
+        return _undistort_radial(xy_d, k1, k2, k3, iterations)
     x, y = xy_d[..., 0], xy_d[..., 1]
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -257,6 +259,27 @@ def undistort_normalized(
         if np.max(np.abs(dx) + np.abs(dy)) < 1e-12:
             break
     return np.stack([x, y], axis=-1)
+
+
+def _undistort_radial(
+    xy_d: np.ndarray, k1: float, k2: float, k3: float, iterations: int
+) -> np.ndarray:
+    """Radial-only distortion is a 1-D problem in the radius: Newton on
+    ``r (1 + k1 r² + k2 r⁴ + k3 r⁶) = r_d``, then the point is scaled by ``r / r_d`` (a
+    quarter of the work of the 2-D Newton, which matters inside the UT's inner loop)."""
+    rd = np.hypot(xy_d[..., 0], xy_d[..., 1])
+    r2 = rd * rd
+    r = rd / (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)))
+    for _ in range(iterations):
+        r2 = r * r
+        g = r * (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) - rd
+        dg = 1.0 + r2 * (3.0 * k1 + r2 * (5.0 * k2 + 7.0 * k3 * r2))
+        step = g / dg
+        r = r - step
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    scale = np.where(rd > 0, r / np.where(rd > 0, rd, 1.0), 1.0)
+    return xy_d * scale[..., None]
 
 
 def project(

@@ -89,6 +89,21 @@ def test_pixel_rays_invert_projection_and_match_undistort_points() -> None:
         np.testing.assert_allclose(d_cam[:, :2] / d_cam[:, 2:], ref, atol=1e-6)
 
 
+def test_radial_only_undistortion_matches_cv2() -> None:
+    rng = np.random.default_rng(7)
+    K = frames.pinhole_K(640, 480, np.radians(70))
+    for dist in ([-0.3, 0.1, 0, 0, -0.02], [0.15, -0.05, 0, 0, 0.0], [-0.05, 0, 0, 0, 0]):
+        uv = rng.uniform([0, 0], [639, 479], (300, 2))
+        ref = cv2.undistortPoints(
+            uv.reshape(-1, 1, 2), K, np.array(dist), criteria=(3, 200, 1e-15)
+        ).reshape(-1, 2)
+        R = np.eye(3)
+        rays = frames.pixel_rays(uv, R, K, dist)
+        np.testing.assert_allclose(rays[:, :2] / rays[:, 2:], ref, atol=1e-7)
+        back, _ = frames.project(rays * 10.0, R, np.zeros(3), K, dist)
+        np.testing.assert_allclose(back, uv, atol=1e-7)
+
+
 def test_conventions_yaw_pitch_roll_pan_tilt() -> None:
     # yaw from east, counter-clockwise: yaw = +90° puts the nose north.
     R = frames.rotation_world_body([0.0, 0.0, np.pi / 2])
