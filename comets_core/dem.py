@@ -422,14 +422,18 @@ def intersect_rays(
     t0 = np.maximum(t_in, 0.0)
     t1 = np.minimum(t_out, float(max_range))
 
+    cache: dict[str, object] = {"idx": None}
+
     def f(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
         # height of the ray above the terrain (samples lie inside the clipped box, so the
-        # unchecked bilinear is safe)
-        if t.ndim == 1:
-            p, offs = O[idx] + t[:, None] * D[idx], off[idx]
-        else:
-            p, offs = O[idx, None, :] + t[..., None] * D[idx, None, :], off[idx, None]
-        return p[..., 2] - dem._bilinear(dem.heights, p[..., 0], p[..., 1], False) - offs
+        # unchecked bilinear is safe); the rays' components are gathered once per subset
+        if cache["idx"] is not idx:
+            cache.update(idx=idx, o=O[idx].T.copy(), d=D[idx].T.copy(), off=off[idx])
+        o, d, offs = cache["o"], cache["d"], cache["off"]
+        if t.ndim == 2:
+            o, d, offs = o[..., None], d[..., None], offs[:, None]
+        e, n, z = o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]
+        return z - dem._bilinear(dem.heights, e, n, False) - offs
 
     hit = np.zeros(n_rays, dtype=bool)
     ta = np.zeros(n_rays)
