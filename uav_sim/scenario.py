@@ -157,6 +157,7 @@ class Scenario:
     wind: np.ndarray  # [vE, vN] m/s, the velocity of the air
     search_altitude: float = 40.0  # m AGL for the fire-sensor sweep
     search_spacing: float = 40.0  # m between lawnmower legs
+    sweep_first: bool = False  # confirm alarms only after the whole sweep (ControlCentre)
     source: str = ""
 
     @property
@@ -197,6 +198,13 @@ def _nonneg(d: dict[str, Any], key: str, where: str, default: float | None = Non
     v = _num(d, key, where, default)
     if v < 0:
         raise ScenarioError(f"{where}.{key}: must be >= 0, got {v}")
+    return v
+
+
+def _flag(d: dict[str, Any], key: str, where: str, default: bool = False) -> bool:
+    v = d.get(key, default)
+    if not isinstance(v, bool):
+        raise ScenarioError(f"{where}.{key}: expected true or false, got {v!r}")
     return v
 
 
@@ -392,6 +400,7 @@ def parse_scenario(
         wind=np.array([wind_speed * math.sin(wind_to), wind_speed * math.cos(wind_to)]),
         search_altitude=_positive(search, "altitude", "search", 40.0),
         search_spacing=_positive(search, "spacing", "search", 40.0),
+        sweep_first=_flag(search, "sweep_first", "search"),
         source=source,
     )
 

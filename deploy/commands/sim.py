@@ -221,6 +221,7 @@ def _run_nodes(args: argparse.Namespace) -> int:
             {v.name: v.type for v in s.vehicles},
             search_altitude=s.search_altitude,
             search_spacing=s.search_spacing,
+            sweep_first=s.sweep_first,
         )
         for v in world.vehicles.values():
             centre.on_pose(v.pose(0.0))

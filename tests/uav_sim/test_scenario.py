@@ -20,6 +20,7 @@ def test_lousa_mirrors_paper_section_5():
     assert any("visual" in d.sensors and d.kind == "object" for d in s.distractors)
     assert any(c.kind == "concrete" for c in s.cover)
     assert {v.type for v in s.vehicles} == {"marvin", "heliv", "karma"}
+    assert s.sweep_first and s.search_spacing == 30.0
 
 
 def test_lousa_terrain_puts_fire_at_200_m_and_dem_has_utm():
@@ -88,6 +89,7 @@ intensity = 10.0
         ),
         ({"vehicles": [{"type": "zeppelin", "start": [0, 0, 1]}]}, "vehicles[0].type"),
         ({"sun": {"elevation_deg": -5.0}}, "sun.elevation_deg"),
+        ({"search": {"sweep_first": "yes"}}, "search.sweep_first"),
     ],
 )
 def test_bad_fields_are_named(change, needle):
