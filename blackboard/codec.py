@@ -1,16 +1,16 @@
 """Record codec: a small versioned msgpack envelope, numpy arrays as an ext type, validation.
 
 Wire format (documented for other languages in ``docs/blackboard.md``). One record is a msgpack
-map with short string keys::
+array of 8 elements::
 
-    {"v": 1,            # envelope version
-     "w": "dacle",      # writer node name
-     "i": 1234567,      # writer incarnation (uint64, random per Blackboard.open)
-     "b": 1.7e9,        # incarnation start, float seconds since the Unix epoch (HLC)
-     "s": 42,           # sequence number of this writer incarnation on this slot (from 1)
-     "t": 1.7e9,        # HLC timestamp of the write, float seconds since the Unix epoch
-     "c": 0,            # channel class: 0 control, 1 telemetry, 2 bulk
-     "d": <value>}      # the value: nil, bool, int, float, str, bin, array, map (str keys), nd
+    [1,            # envelope version
+     "dacle",      # writer node name
+     1234567,      # writer incarnation (uint63, random per Blackboard.open)
+     1.7e9,        # incarnation start ("born"), float seconds since the Unix epoch (HLC)
+     42,           # sequence number of this writer incarnation on this slot (from 1)
+     1.7e9,        # HLC timestamp of the write, float seconds since the Unix epoch
+     0,            # channel class: 0 control, 1 telemetry, 2 bulk
+     <value>]      # nil, bool, int, float, str, bin, array, map (str keys), numpy ext
 
 A numpy array is msgpack ext type 1 whose data is ``msgpack([dtype_str, [shape...], bin])``
 (C order, ``dtype_str`` as numpy writes it, e.g. ``"<f8"``, ``"|u1"``).
@@ -25,8 +25,9 @@ machine ``reason`` (counted by the blackboard) and a human message naming the fi
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import msgpack
 import numpy as np
@@ -230,6 +231,32 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
 
 # ------------------------------------------------------------------------------ envelope
 
+_UNPACK_KW: dict[Limits, dict[str, Any]] = {}
+
+
+def _unpack_kwargs(limits: Limits) -> dict[str, Any]:
+    kw = _UNPACK_KW.get(limits)
+    if kw is None:
+        kw = _UNPACK_KW[limits] = dict(
+            raw=False,
+            ext_hook=_ext_hook,
+            strict_map_key=False,
+            max_str_len=limits.max_str_len,
+            max_bin_len=limits.max_bin_len,
+            max_array_len=limits.max_items,
+            max_map_len=limits.max_items,
+            max_ext_len=limits.max_bin_len + 1024,
+        )
+    return kw
+
+
+def new_packer() -> msgpack.Packer:
+    """A reusable packer (one per slot: building a packer per record costs more than packing)."""
+    return msgpack.Packer(default=_default, use_bin_type=True)
+
+
+_PACKER = threading.local()
+
 
 def encode(
     *,
@@ -242,33 +269,34 @@ def encode(
     value: Any,
     limits: Limits = DEFAULT_LIMITS,
     validate: bool = True,
+    packer: msgpack.Packer | None = None,
 ) -> bytes:
-    """Encode one record (validating ``value`` first unless ``validate`` is false)."""
+    """Encode one record (validating ``value`` first unless ``validate`` is false).
+
+    ``packer`` (from :func:`new_packer`) must not be shared between threads.
+    """
     if validate:
         validate_value(value, limits)
-    env = {
-        "v": ENVELOPE_VERSION,
-        "w": writer,
-        "i": incarnation,
-        "b": born,
-        "s": seq,
-        "t": timestamp,
-        "c": channel,
-        "d": value,
-    }
+    if packer is None:
+        packer = getattr(_PACKER, "p", None)
+        if packer is None:
+            packer = _PACKER.p = new_packer()
     try:
-        data = msgpack.packb(env, default=_default, use_bin_type=True)
+        data = packer.pack(
+            [ENVELOPE_VERSION, writer, incarnation, born, seq, timestamp, channel, value]
+        )
     except RecordError:
+        packer.reset()
         raise
     except (TypeError, ValueError, OverflowError) as exc:
+        packer.reset()
         raise RecordError("type", f"value cannot be encoded ({exc})") from None
     if len(data) > limits.max_record_bytes:
         raise RecordError("too_large", f"record of {len(data)} bytes")
     return data
 
 
-@dataclass(frozen=True, slots=True)
-class Envelope:
+class Envelope(NamedTuple):
     """A decoded, validated envelope."""
 
     writer: str
@@ -280,29 +308,12 @@ class Envelope:
     value: Any
 
 
-def _num(env: dict, key: str, kind: type) -> Any:
-    v = env.get(key)
-    if type(v) is not kind and not (kind is float and type(v) is int):
-        raise RecordError("envelope", f"field {key!r} missing or not {kind.__name__}")
-    return v
-
-
-def decode(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Envelope:
+def decode(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> Envelope:
     """Decode and validate one record; raise :class:`RecordError` with a reason."""
     if len(data) > limits.max_record_bytes:
         raise RecordError("too_large", f"record of {len(data)} bytes")
     try:
-        env = msgpack.unpackb(
-            data,
-            raw=False,
-            ext_hook=_ext_hook,
-            strict_map_key=False,
-            max_str_len=limits.max_str_len,
-            max_bin_len=limits.max_bin_len,
-            max_array_len=limits.max_items,
-            max_map_len=limits.max_items,
-            max_ext_len=limits.max_bin_len + 1024,
-        )
+        env = msgpack.unpackb(data, **_unpack_kwargs(limits))
     except RecordError:
         raise
     except msgpack.OutOfData:
@@ -316,23 +327,23 @@ def decode(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Envelope:
         raise RecordError(reason, f"not msgpack ({msg})") from None
     except RecursionError:
         raise RecordError("too_large", "nested too deep") from None
-    if type(env) is not dict:
-        raise RecordError("envelope", f"record is a {type(env).__name__}, not a map")
-    version = env.get("v")
+    if type(env) is not list or len(env) != 8:
+        raise RecordError("envelope", "record is not an 8-element msgpack array")
+    version, writer, inc, born, seq, ts, ch, value = env
     if version != ENVELOPE_VERSION:
         raise RecordError("version", f"envelope version {version!r}, expected {ENVELOPE_VERSION}")
-    writer = env.get("w")
     if type(writer) is not str or not writer:
-        raise RecordError("envelope", "field 'w' (writer) missing or not a string")
-    inc = _num(env, "i", int)
-    born = float(_num(env, "b", float))
-    seq = _num(env, "s", int)
-    ts = float(_num(env, "t", float))
-    ch = _num(env, "c", int)
-    if seq < 1 or ch not in (0, 1, 2) or not (math.isfinite(ts) and math.isfinite(born)):
-        raise RecordError("envelope", f"bad seq/channel/timestamp ({seq}, {ch}, {ts})")
-    if "d" not in env:
-        raise RecordError("envelope", "field 'd' (value) missing")
-    value = env["d"]
-    validate_value(value, limits)
-    return Envelope(writer, inc, born, seq, ts, ch, value)
+        raise RecordError("envelope", "writer (element 1) missing or not a string")
+    if type(inc) is not int or type(seq) is not int or seq < 1 or type(ch) is not int:
+        raise RecordError("envelope", f"bad incarnation/seq/channel ({inc!r}, {seq!r}, {ch!r})")
+    if ch < 0 or ch > 2:
+        raise RecordError("envelope", f"unknown channel {ch}")
+    tb, tt = type(born), type(ts)
+    if (tb is not float and tb is not int) or (tt is not float and tt is not int):
+        raise RecordError("envelope", "born/timestamp (elements 3, 5) are not numbers")
+    if ts - ts != 0 or born - born != 0:
+        raise RecordError("envelope", "born/timestamp not finite")
+    tv = type(value)
+    if tv is not bytes and tv is not str and tv is not int and value is not None:
+        validate_value(value, limits)
+    return Envelope(writer, inc, float(born), seq, float(ts), ch, value)

@@ -32,14 +32,20 @@ import secrets
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import msgpack
 import zenoh
 import zenoh.ext as zext
 
-from blackboard.codec import DEFAULT_LIMITS, Envelope, Limits, RecordError, decode, encode
+from blackboard.codec import (
+    DEFAULT_LIMITS,
+    Envelope,
+    Limits,
+    RecordError,
+    decode,
+    new_packer,
+)
 from blackboard.codec import validate_value as _validate_value
 from blackboard.config import build_config
 from blackboard.qos import QOS, Channel
@@ -47,6 +53,7 @@ from blackboard.qos import QOS, Channel
 log = logging.getLogger("blackboard")
 
 _INFRA = "@bb"
+_CHANNELS = tuple(Channel)
 _STOP = object()
 
 
@@ -58,12 +65,11 @@ class SecondWriterError(BlackboardError):
     """A write to a slot that another live node owns."""
 
 
-@dataclass(frozen=True, slots=True)
-class Record:
+class Record(NamedTuple):
     """One slot value as held in a replica.
 
     ``timestamp`` is the writer's HLC time of the write (seconds since the Unix epoch); ``age``
-    is how old that is by the local clock.
+    is how old that is by the local clock. (A named tuple: cheap to build on the receive path.)
     """
 
     key: str
@@ -120,8 +126,11 @@ def _order(prev: Record | None, rec: Record) -> tuple[int, int]:
 class Watch:
     """A watch on a key expression: ``.close()`` ends it; iterable when made without callback.
 
-    Records are queued per watch (bounded; on overflow the oldest queued record is dropped and
-    counted), then handed to the callback on the watch's own thread, or to the iterating code.
+    Zenoh hands the watch's samples to a bounded ring (Rust side, drop-oldest, never blocks the
+    network); the watch's own thread decodes them, updates the shared replica and calls the
+    callback (or queues the record for the iterating code, again bounded). A slow watcher thus
+    only loses its own oldest records (seen as ``watch_gaps``/``watch_overflow``), it never
+    stalls a writer.
     """
 
     def __init__(
@@ -134,34 +143,60 @@ class Watch:
     ) -> None:
         self._bb = bb
         self.keyexpr = keyexpr
+        self._sub_key = bb.prefix + keyexpr
         self._callback = callback
-        self._maxsize = maxsize
+        self._maxsize = max(1, int(maxsize))
         self._deliver = deliver
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue | None = (
+            queue.SimpleQueue() if callback is None and deliver else None
+        )
         self._last: dict[str, Record] = {}
         self._closed = False
         self._errors = 0
-        self.received = [0, 0, 0]  # per channel; one zenoh thread writes these
+        self.received = [0, 0, 0]  # per channel; only the watch thread writes these
         self.overflow = 0
+        self.gaps = 0
+        self.out_of_order = 0
+        self.duplicates = 0
         self._thread: threading.Thread | None = None
         self._sub = None
         self._miss = None
-        if callback is not None and deliver:
-            self._thread = threading.Thread(
-                target=self._run, name=f"bb-watch-{bb.node}-{keyexpr}", daemon=True
-            )
-            self._thread.start()
+        self._pending: list[Record] = []  # replica records offered before the thread starts
 
-    # called on a zenoh thread, under no lock
+    def _start(self, handler: Any) -> None:
+        self._thread = threading.Thread(
+            target=self._run,
+            args=(handler,),
+            name=f"bb-watch-{self._bb.node}-{self.keyexpr}",
+            daemon=True,
+        )
+        self._thread.start()
+
+    # called on the watch thread (and once, under the lock, for the replica's initial state)
     def _offer(self, rec: Record) -> None:
         prev = self._last.get(rec.key)
-        verdict, _ = _order(prev, rec)
-        if verdict not in (_NEW, _RESTART):
+        verdict, missed = _order(prev, rec)
+        if verdict != _NEW and verdict != _RESTART:
+            if verdict == _OLD:
+                self.out_of_order += 1
+            elif verdict == _DUP:
+                self.duplicates += 1
             return
         self._last[rec.key] = rec
+        if missed:
+            self.gaps += missed
         if not self._deliver or self._closed:
             return
         q = self._queue
+        if q is None:
+            cb = self._callback
+            try:
+                cb(rec)
+            except Exception:
+                self._errors += 1
+                if self._errors <= 3:
+                    log.exception("watch callback on %r failed", self.keyexpr)
+            return
         if q.qsize() >= self._maxsize:
             try:
                 q.get_nowait()
@@ -170,23 +205,27 @@ class Watch:
                 pass
         q.put(rec)
 
-    def _run(self) -> None:
-        get = self._queue.get
-        cb = self._callback
+    def _run(self, handler: Any) -> None:
+        recv = handler.recv
+        accept = self._bb._accept
+        pending, self._pending = self._pending, []
+        for rec in pending:
+            self._offer(rec)
         while True:
-            rec = get()
-            if rec is _STOP:
-                return
             try:
-                cb(rec)
-            except Exception:
-                self._errors += 1
-                if self._errors <= 3:
-                    log.exception("watch callback on %r failed", self.keyexpr)
+                sample = recv()
+            except Exception:  # the ring is closed: subscriber undeclared or session closed
+                break
+            try:
+                accept(sample, self)
+            except Exception:  # never let one record kill the watch
+                log.exception("blackboard %s: unexpected error on a sample", self._bb.node)
+        if self._queue is not None:
+            self._queue.put(_STOP)
 
     def get(self, timeout: float | None = None) -> Record | None:
         """Next record of an iterator watch, or ``None`` after ``timeout`` s or on close."""
-        if self._callback is not None:
+        if self._queue is None:
             raise BlackboardError("this watch delivers to a callback; it cannot be read")
         if self._closed and self._queue.empty():
             return None
@@ -217,7 +256,8 @@ class Watch:
                     ent.undeclare()
                 except Exception:  # session already closed
                     pass
-        self._queue.put(_STOP)
+        if self._queue is not None:
+            self._queue.put(_STOP)
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
 
@@ -231,7 +271,20 @@ class Watch:
 class _Slot:
     """Writer-side state of one slot this node writes."""
 
-    __slots__ = ("key", "full", "channel", "pub", "token", "claim_t", "seq", "lock", "sent")
+    __slots__ = (
+        "key",
+        "full",
+        "channel",
+        "pub",
+        "token",
+        "claim_t",
+        "seq",
+        "lock",
+        "sent",
+        "packer",
+        "ch",
+        "data",
+    )
 
     def __init__(self, key: str, full: str, channel: Channel) -> None:
         self.key = key
@@ -243,6 +296,9 @@ class _Slot:
         self.seq = 0
         self.lock = threading.Lock()
         self.sent = 0
+        self.packer = new_packer()
+        self.ch = int(channel)
+        self.data: bytes | None = None
 
 
 # --------------------------------------------------------------------------------- blackboard
@@ -276,11 +332,11 @@ class Blackboard:
         conf, self.listen = build_config(mode, connect, listen, config_file)
         self.connect = tuple(connect) if not isinstance(connect, str) else (connect,)
         self._session = zenoh.open(conf)
+        self._new_timestamp = self._session.new_timestamp
         self._closed = False
         self._lock = threading.RLock()
         self._replica: dict[str, Record] = {}
         self._owner: dict[str, str] = {}
-        self._own: dict[str, tuple[Record, bytes]] = {}
         self._slots: dict[str, _Slot] = {}
         self._lost: dict[str, str] = {}
         self._claims: dict[str, dict[str, int]] = {}
@@ -290,9 +346,6 @@ class Blackboard:
         self._validator_cache: dict[str, tuple[tuple[str, Callable[[Any], Any]], ...]] = {}
         self._rejected: dict[str, int] = {}
         self._counts = {
-            "duplicates": 0,
-            "out_of_order": 0,
-            "gaps": 0,
             "missed": 0,
             "restarts": 0,
             "takeovers": 0,
@@ -375,41 +428,55 @@ class Blackboard:
         The first write claims the slot; :class:`SecondWriterError` if another live node owns
         it. :class:`~blackboard.codec.RecordError` (a ``ValueError``) if the value is invalid.
         """
-        _validate_value(value, self.limits)
+        slot = self._slots.get(key)
+        if slot is None or slot.channel is not channel or self._lost:
+            slot = self._write_slot(key, value, channel)
+        tv = type(value)
+        if tv is bytes:
+            if len(value) > self.limits.max_bin_len:
+                raise RecordError("too_large", f"value: {len(value)} bytes")
+        elif tv is not int and tv is not str and value is not None:
+            _validate_value(value, self.limits)
+        with slot.lock:
+            ts = self._new_timestamp()
+            t = ts.get_time_as_ntp64().as_secs_f64()
+            seq = slot.seq + 1
+            try:
+                data = slot.packer.pack(
+                    [1, self.node, self._incarnation, self._born, seq, t, slot.ch, value]
+                )
+            except RecordError:
+                slot.packer.reset()
+                raise
+            except (TypeError, ValueError, OverflowError) as exc:
+                slot.packer.reset()
+                raise RecordError("type", f"value cannot be encoded ({exc})") from None
+            if len(data) > self.limits.max_record_bytes:
+                raise RecordError("too_large", f"record of {len(data)} bytes")
+            slot.pub.put(data, timestamp=ts)
+            slot.seq = seq
+            slot.sent += 1
+            slot.data = data
+            self._replica[key] = Record(
+                key, value, self.node, seq, t, slot.channel, self._incarnation, self._born
+            )
+        return seq
+
+    def _write_slot(self, key: str, value: Any, channel: Channel) -> _Slot:
+        """The slow path of :meth:`write`: first write (claim), wrong channel, lost claim."""
+        channel = Channel(channel)
         slot = self._slots.get(key)
         if slot is None:
-            slot = self._claim(key, Channel(channel))
+            _validate_value(value, self.limits)  # do not claim a slot for an invalid value
+            slot = self._claim(key, channel)
         elif slot.channel != channel:
             raise ValueError(
-                f"slot {key!r} was opened on channel {slot.channel.name}, "
-                f"not {Channel(channel).name}"
+                f"slot {key!r} was opened on channel {slot.channel.name}, not {channel.name}"
             )
         lost_to = self._lost.get(key)
         if lost_to is not None:
             raise SecondWriterError(f"slot {key!r} is owned by node {lost_to!r}; write refused")
-        with slot.lock:
-            ts = self._session.new_timestamp()
-            t = ts.get_time_as_ntp64().as_secs_f64()
-            seq = slot.seq + 1
-            data = encode(
-                writer=self.node,
-                incarnation=self._incarnation,
-                born=self._born,
-                seq=seq,
-                timestamp=t,
-                channel=int(slot.channel),
-                value=value,
-                limits=self.limits,
-                validate=False,
-            )
-            slot.pub.put(data, timestamp=ts)
-            slot.seq = seq
-            slot.sent += 1
-            rec = Record(key, value, self.node, seq, t, slot.channel, self._incarnation, self._born)
-            self._own[key] = (rec, data)
-            self._replica[key] = rec
-            self._owner[key] = self.node
-        return seq
+        return slot
 
     def _claim(self, key: str, channel: Channel) -> _Slot:
         _check_key(key, pattern=False)
@@ -463,6 +530,8 @@ class Blackboard:
                 sample_miss_detection=miss,
                 publisher_detection=True,
             )
+            with self._lock:
+                self._owner[key] = self.node
             self._slots[key] = slot
             self._covered.add(key)
             return slot
@@ -525,17 +594,13 @@ class Blackboard:
         if self._closed:
             raise BlackboardError("blackboard is closed")
         w = Watch(self, keyexpr, callback, maxsize, deliver)
-        w._sub_key = self.prefix + keyexpr
         with self._lock:
             self._watches.append(w)
             # records already in the replica are this watch's starting state
             ke = zenoh.KeyExpr(w._sub_key)
             for rec in list(self._replica.values()):
                 if ke.intersects(zenoh.KeyExpr(self.prefix + rec.key)):
-                    w._offer(rec)
-
-        def on_sample(sample: zenoh.Sample, w: Watch = w) -> None:
-            self._on_sample(sample, w)
+                    w._pending.append(rec)
 
         def on_miss(miss: Any) -> None:
             with self._lock:
@@ -544,7 +609,7 @@ class Blackboard:
         w._sub = zext.declare_advanced_subscriber(
             self._session,
             w._sub_key,
-            on_sample,
+            zenoh.handlers.RingChannel(w._maxsize if deliver else 256),
             history=zext.HistoryConfig(detect_late_publishers=True, max_samples=1),
             recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True),
         )
@@ -552,6 +617,7 @@ class Blackboard:
             w._miss = w._sub.sample_miss_listener(on_miss)
         except Exception as exc:  # miss listener is an extra, never fatal
             log.debug("no sample miss listener: %s", exc)
+        w._start(w._sub.handler)
         return w
 
     def _drop_watch(self, w: Watch) -> None:
@@ -652,41 +718,32 @@ class Blackboard:
             env.writer,
             env.seq,
             env.timestamp,
-            Channel(env.channel),
+            _CHANNELS[env.channel],
             env.incarnation,
             env.born,
         )
         with self._lock:
             owner = self._owner.get(key)
-            if owner is not None and owner != rec.writer:
-                if not self._may_take_over(key, owner, rec.writer):
-                    reject = True
-                else:
-                    reject = False
-                    self._owner[key] = rec.writer
-                    self._counts["takeovers"] += 1
-            else:
-                reject = False
+            if owner != rec.writer:
                 if owner is None:
                     self._owner[key] = rec.writer
-            if not reject:
-                prev = self._replica.get(key)
-                verdict, missed = _order(prev, rec)
-                if verdict == _NEW or verdict == _RESTART:
+                elif self._may_take_over(key, owner, rec.writer):
+                    self._owner[key] = rec.writer
+                    self._counts["takeovers"] += 1
+                else:
+                    owner_refused = owner
+                    verdict = -1
+            if owner == rec.writer or owner is None or self._owner[key] == rec.writer:
+                verdict, _ = _order(self._replica.get(key), rec)
+                if verdict == _NEW:
                     self._replica[key] = rec
-                    if missed:
-                        self._counts["gaps"] += missed
-                    if verdict == _RESTART:
-                        self._counts["restarts"] += 1
-                elif verdict == _DUP:
-                    if w is None:
-                        self._counts["duplicates"] += 1
-                elif verdict == _OLD:
-                    self._counts["out_of_order"] += 1
-        if reject:
+                elif verdict == _RESTART:
+                    self._replica[key] = rec
+                    self._counts["restarts"] += 1
+        if verdict == -1:
             self._reject(
                 "second_writer",
-                f"slot {key!r} is owned by {owner!r}; records from {rec.writer!r} refused",
+                f"slot {key!r} is owned by {owner_refused!r}; records from {rec.writer!r} refused",
                 rec.writer,
                 key,
             )
@@ -702,7 +759,7 @@ class Blackboard:
         if w is not None:
             w.received[rec.channel] += 1
             w._offer(rec)
-        return rec if verdict in (_NEW, _RESTART, _DUP) else None
+        return rec if verdict != _OLD else None
 
     def _may_take_over(self, key: str, owner: str, writer: str) -> bool:
         """Whether ``writer`` may replace ``owner`` on ``key`` (called under the lock)."""
@@ -715,19 +772,12 @@ class Blackboard:
             return (claims[writer], writer) < (claims[owner], owner)
         return False
 
-    def _on_sample(self, sample: zenoh.Sample, w: Watch) -> None:
-        try:
-            self._accept(sample, w)
-        except Exception:  # never let one record kill the subscriber thread
-            log.exception("blackboard %s: unexpected error on a sample", self.node)
-
     def _on_query(self, query: zenoh.Query) -> None:
         try:
             ke = query.key_expr
-            for key, (_rec, data) in list(self._own.items()):
-                full = self.prefix + key
-                if ke.intersects(zenoh.KeyExpr(full)):
-                    query.reply(full, data)
+            for slot in list(self._slots.values()):
+                if slot.data is not None and ke.intersects(zenoh.KeyExpr(slot.full)):
+                    query.reply(slot.full, slot.data)
         except Exception:
             log.exception("blackboard %s: query failed", self.node)
 
@@ -818,11 +868,14 @@ class Blackboard:
             sent[slot.channel] += slot.sent
         with self._lock:
             recv = list(self._received_gone)
-            overflow = 0
+            overflow = gaps = ooo = dups = 0
             for w in self._watches:
                 for n in range(3):
                     recv[n] += w.received[n]
                 overflow += w.overflow
+                gaps += w.gaps
+                ooo += w.out_of_order
+                dups += w.duplicates
             rejected = dict(self._rejected)
             out = {
                 "node": self.node,
@@ -832,6 +885,9 @@ class Blackboard:
                 "rejected": rejected,
                 "rejected_total": sum(rejected.values()),
                 **self._counts,
+                "gaps": gaps,
+                "out_of_order": ooo,
+                "duplicates": dups,
                 "watch_overflow": overflow,
                 "slots": len(self._replica),
                 "nodes": sorted(self._nodes),

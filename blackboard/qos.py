@@ -3,7 +3,7 @@
 =========  ================  ===========  ==========  =======  =====================================
 channel    priority          reliability  congestion  express  cache / recovery
 =========  ================  ===========  ==========  =======  =====================================
-CONTROL    INTERACTIVE_HIGH  reliable     BLOCK       yes      64 samples, heartbeat gap recovery
+CONTROL    INTERACTIVE_HIGH  reliable     BLOCK       no       64 samples, heartbeat gap recovery
 TELEMETRY  DATA_HIGH         reliable     DROP        no       last sample, heartbeat last-sample
 BULK       DATA_LOW          best effort  DROP        no       last sample (late joiners only)
 =========  ================  ===========  ==========  =======  =====================================
@@ -12,6 +12,10 @@ CONTROL (alarms, events, tasks, measures, fire-sensor readings) is never dropped
 link makes the writer wait. TELEMETRY (poses, clock, grid) is keep-latest: a sample lost to
 congestion is superseded by the next one, and the heartbeat lets a reader recover the last one.
 BULK (images) is droppable, freshest wins, and yields the link to the other classes.
+
+``express`` (no batching) is off for every class: measured here it cuts small-record
+throughput more than tenfold (35k vs 450k msg/s), while an idle link already sends a lone
+record at once; priority alone puts vital data first when links are busy.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ QOS: dict[Channel, QoS] = {
         zenoh.Priority.INTERACTIVE_HIGH,
         zenoh.Reliability.RELIABLE,
         zenoh.CongestionControl.BLOCK,
-        True,
+        False,
         64,
         0.5,
         4096,

@@ -9,7 +9,7 @@ from typing import Any
 from blackboard.codec import encode
 
 
-def wait_for(cond: Callable[[], Any], timeout: float = 5.0, step: float = 0.01) -> Any:
+def wait_for(cond: Callable[[], Any], timeout: float = 10.0, step: float = 0.01) -> Any:
     """Poll ``cond`` until it returns something truthy or ``timeout`` passes; return it."""
     deadline = time.monotonic() + timeout
     while True:

@@ -206,9 +206,11 @@ def test_slow_watcher_does_not_stall_writer(mesh):
     b.watch("q", fast.append)
     for i in range(200):
         a.write("q", i)
-    assert wait_for(lambda: len(fast) == 200)
-    assert wait_for(lambda: b.stats()["watch_overflow"] > 0)
+    assert wait_for(lambda: len(fast) == 200)  # the writer and the fast watch went on
+    assert [r.value for r in fast] == list(range(200))
     release.set()
+    # the slow watch lost the oldest of its backlog, and says so
+    assert wait_for(lambda: b.stats()["gaps"] > 0)
 
 
 def test_write_errors(mesh):

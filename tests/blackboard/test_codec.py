@@ -92,19 +92,23 @@ def test_garbage_truncated_and_envelope_errors():
         decode(msgpack.packb([1, 2, 3]))
     assert err.value.reason == "envelope"
     with pytest.raises(RecordError) as err:
-        decode(msgpack.packb({"v": 99, "w": "x"}))
-    assert err.value.reason == "version"
-    env = msgpack.unpackb(good)
-    del env["s"]
-    with pytest.raises(RecordError) as err:
-        decode(msgpack.packb(env))
+        decode(msgpack.packb({"v": 1, "w": "x"}))
     assert err.value.reason == "envelope"
+    env = msgpack.unpackb(good)
+    with pytest.raises(RecordError) as err:
+        decode(msgpack.packb([99, *env[1:]]))
+    assert err.value.reason == "version"
+    for n, bad in ((1, ""), (2, "x"), (4, 0), (5, float("nan")), (6, 5)):
+        broken = list(env)
+        broken[n] = bad
+        with pytest.raises(RecordError) as err:
+            decode(msgpack.packb(broken))
+        assert err.value.reason == "envelope", (n, bad)
 
 
 def test_array_shape_mismatch_rejected():
     bad_inner = msgpack.packb(["<f8", [3, 3], b"\x00" * 8], use_bin_type=True)
-    env = {"v": 1, "w": "x", "i": 1, "b": 1.0, "s": 1, "t": 1.0, "c": 0}
-    env["d"] = msgpack.ExtType(1, bad_inner)
+    env = [1, "x", 1, 1.0, 1, 1.0, 0, msgpack.ExtType(1, bad_inner)]
     with pytest.raises(RecordError) as err:
         decode(msgpack.packb(env, use_bin_type=True))
     assert err.value.reason == "array"

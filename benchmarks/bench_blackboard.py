@@ -1,0 +1,168 @@
+"""Blackboard vs raw zenoh-python: write→remote-callback latency, throughput, local read.
+
+Both sides run in one process through an in-process router on loopback, two client sessions.
+The baseline is a plain ``declare_publisher`` (congestion BLOCK) and a ``declare_subscriber``
+callback that takes the payload bytes; the blackboard is ``Blackboard.write`` on the CONTROL
+channel (BLOCK) and a ``watch`` callback, which includes the codec, validation, replica update
+and the watch's own thread. Latency is one record in flight at a time; throughput is a burst of
+records, timed from the first write to the last callback. Runs are interleaved so that machine
+load hits both alike.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from benchmarks.harness import Row, time_per_call
+from blackboard.config import build_config
+from blackboard.core import Blackboard
+from blackboard.mesh import open_router
+from blackboard.qos import Channel
+
+SIZES = {"64B": 64, "64KiB": 64 * 1024}
+
+
+class _Waiter:
+    """Counts callbacks; ``wait(n)`` blocks until ``n`` have arrived."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.t_last = 0.0
+        self.target = 0
+        self.done = threading.Event()
+
+    def __call__(self, _obj: object) -> None:
+        self.count += 1
+        if self.count >= self.target:
+            self.t_last = time.perf_counter()
+            self.done.set()
+
+    def arm(self, n: int) -> None:
+        self.done.clear()
+        self.target = self.count + n
+
+    def wait(self, timeout: float = 30.0) -> bool:
+        return self.done.wait(timeout)
+
+
+def _latency(send, waiter: _Waiter, n: int) -> np.ndarray:
+    out = np.empty(n)
+    for i in range(n):
+        waiter.arm(1)
+        t0 = time.perf_counter()
+        send()
+        if not waiter.wait(5.0):
+            raise RuntimeError("benchmark record lost")
+        out[i] = waiter.t_last - t0
+    return out
+
+
+def _throughput(send, waiter: _Waiter, n: int) -> float:
+    waiter.arm(n)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        send()
+    if not waiter.wait(60.0):
+        raise RuntimeError(f"only {waiter.count} of {n} records arrived")
+    return n / (waiter.t_last - t0)
+
+
+def _raw_pair(endpoint: str, key: str):
+    sessions = []
+    for _ in range(2):
+        conf, _ = build_config("client", (endpoint,), ())
+        sessions.append(zenoh.open(conf))
+    waiter = _Waiter()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        # a subscriber that never looks at the data measures nothing useful: take the bytes
+        waiter(sample.payload.to_bytes())
+
+    sub = sessions[1].declare_subscriber(key, on_sample)
+    pub = sessions[0].declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+    return sessions, pub, sub, waiter
+
+
+def run(quick: bool) -> list[Row]:
+    n_lat = 300 if quick else 2000
+    n_thr = {"64B": 5000 if quick else 30000, "64KiB": 1000 if quick else 5000}
+    router, endpoints = open_router()
+    ep = endpoints[0]
+    rows: list[Row] = []
+    try:
+        sessions, pub, sub, raw_w = _raw_pair(ep, "bench/raw")
+        a = Blackboard.open("bench", "writer", mode="client", connect=(ep,))
+        b = Blackboard.open("bench", "reader", mode="client", connect=(ep,))
+        bb_w = _Waiter()
+        b.watch("bench/bb", bb_w)
+        time.sleep(0.3)  # let subscriptions propagate through the router
+        for label, size in SIZES.items():
+            payload = bytes(np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8))
+
+            def raw_send(p=payload):
+                pub.put(p)
+
+            def bb_send(p=payload):
+                a.write("bench/bb", p, channel=Channel.CONTROL)
+
+            # warm up both paths (declarations, caches, first-write claim)
+            _latency(raw_send, raw_w, 20)
+            _latency(bb_send, bb_w, 20)
+            # interleave the measurements so machine load hits both alike
+            raw_lat, bb_lat = [], []
+            for _ in range(4):
+                raw_lat.append(_latency(raw_send, raw_w, n_lat // 4))
+                bb_lat.append(_latency(bb_send, bb_w, n_lat // 4))
+            rl, bl = np.concatenate(raw_lat) * 1e6, np.concatenate(bb_lat) * 1e6
+            rows.append(
+                Row.compare(
+                    f"write→remote callback latency p50 {label}",
+                    float(np.percentile(bl, 50)),
+                    "us",
+                    "raw zenoh put/subscribe",
+                    float(np.percentile(rl, 50)),
+                )
+            )
+            rows.append(
+                Row.compare(
+                    f"write→remote callback latency p99 {label}",
+                    float(np.percentile(bl, 99)),
+                    "us",
+                    "raw zenoh put/subscribe",
+                    float(np.percentile(rl, 99)),
+                )
+            )
+            n = n_thr[label]
+            raw_t, bb_t = [], []
+            for _ in range(2):
+                raw_t.append(_throughput(raw_send, raw_w, n))
+                bb_t.append(_throughput(bb_send, bb_w, n))
+            rows.append(
+                Row.compare(
+                    f"throughput {label} (BLOCK)",
+                    max(bb_t),
+                    "msg/s",
+                    "raw zenoh put/subscribe",
+                    max(raw_t),
+                )
+            )
+        b.read("bench/bb")
+        t_read = time_per_call(lambda: b.read("bench/bb"), min_time=0.2 if quick else 1.0)
+        t_dict = time_per_call(lambda: b._replica.get("bench/bb"), min_time=0.2 if quick else 1.0)
+        rows.append(
+            Row.compare("local read", t_read * 1e6, "us", "dict.get of the replica", t_dict * 1e6)
+        )
+        rows.append(Row.compare("local read vs 5 us target", t_read * 1e6, "us", "target", 5.0))
+        a.close()
+        b.close()
+        sub.undeclare()
+        pub.undeclare()
+        for s in sessions:
+            s.close()
+    finally:
+        router.close()
+    return rows
