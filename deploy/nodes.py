@@ -119,6 +119,7 @@ def build_control(bb: Any, world: World, topo: Topology) -> ControlCentreNode:
         {name: v.model.type for name, v in world.vehicles.items()},
         search_altitude=scenario.search_altitude,
         search_spacing=scenario.search_spacing,
+        sweep_first=scenario.sweep_first,
     )
     barrier = StepBarrier(
         bb,

@@ -205,11 +205,25 @@ class ControlCentre:
             while k < len(path) and np.linalg.norm(path[k] - pose.position) < 8.0:
                 k += 1
             self.search_progress = k
-            if self.sweep_first and k >= len(path) and self._pending():
-                self.stage = "confirmation"
-                self.log.append((pose.t, "sweep done: confirmation"))
-                return self._plan(pose.t)
+            if self.sweep_first and k >= len(path):
+                if self._pending():
+                    self.stage = "confirmation"
+                    self.log.append((pose.t, "sweep done: confirmation"))
+                    return self._plan(pose.t)
+                if self._confirmed():
+                    self.log.append((pose.t, "sweep done"))
+                    return self._observe(pose.t)
         return []
+
+    def _confirmed(self) -> list[AlarmInfo]:
+        return [a for a in self.alarms.values() if a.status == "confirmed"]
+
+    def _observe(self, t: float) -> list[Task]:
+        """Observation of the first confirmed fire (paper §5.3)."""
+        self.stage = "observation"
+        self.observing = self._confirmed()[0].id
+        self.log.append((t, f"observation of fire {self.observing}"))
+        return self._plan(t)
 
     @property
     def sweep_done(self) -> bool:
@@ -256,6 +270,8 @@ class ControlCentre:
                 if aid == self.confirming:
                     self.confirming = None
                 if not self._pending():
+                    if self.sweep_first and self.sweep_done and self._confirmed():
+                        return self._observe(t)  # a fire confirmed during the sweep
                     self.stage = "search"
                     self.log.append((t, "search resumed"))
                 return self._plan(t)
@@ -263,6 +279,10 @@ class ControlCentre:
         if event.type == "confirmed":
             alarm.status = "confirmed"
             alarm.position = pos
+            if self.sweep_first and (not self.sweep_done or self._pending()):
+                # Figure 15's story: every alarm of the sweep is resolved before observation
+                self.log.append((t, f"fire {aid} confirmed; observation after the other alarms"))
+                return self._plan(t) if self.stage == "confirmation" else []
             if self.stage != "observation":
                 self.stage = "observation"
                 self.observing = aid
@@ -332,6 +352,8 @@ class ControlCentre:
     def _plan_confirmation(self, t: float) -> list[Task]:
         pending = self._pending()
         if not pending:
+            if self.sweep_first and self.sweep_done and self._confirmed():
+                return self._observe(t)
             self.stage = "search"
             return self._plan_search(t)
         searcher = self.searcher if self.searcher in self.present else self._pick(SEARCH_PREFERENCE)
