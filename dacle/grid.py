@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
@@ -41,6 +42,23 @@ class GridAlarm:
     cov: np.ndarray  # 3×3
     p: float  # mean cell probability of the region
     n_cells: int
+
+
+@lru_cache(maxsize=64)
+def _edge_rays_cached(h_aperture: float, v_aperture: float, n_edge: int) -> np.ndarray:
+    ha, hv = 0.5 * h_aperture, 0.5 * v_aperture
+    a_top = np.linspace(-ha, ha, n_edge)
+    b_side = np.linspace(-hv, hv, 9)
+    A = np.concatenate([a_top, a_top, np.full(9, -ha), np.full(9, ha)])
+    B = np.concatenate([np.full(n_edge, -hv), np.full(n_edge, hv), b_side, b_side])
+    out = np.stack([np.cos(B) * np.cos(A), np.cos(B) * np.sin(A), np.sin(B)], -1)
+    out.setflags(write=False)
+    return out
+
+
+def _edge_rays(h_aperture: float, v_aperture: float, n_edge: int) -> np.ndarray:
+    """Boundary rays of the aperture region in the sensor frame (cached per aperture)."""
+    return _edge_rays_cached(float(h_aperture), float(v_aperture), int(n_edge))
 
 
 class FireGrid:
@@ -142,31 +160,22 @@ class FireGrid:
         rho = math.sqrt(R * R - d_min * d_min)
         es = [pos[0] - rho, pos[0] + rho]
         ns = [pos[1] - rho, pos[1] + rho]
-        if r.h_aperture < math.pi and r.v_aperture < math.pi:
-            ha, hv = 0.5 * r.h_aperture, 0.5 * r.v_aperture
-            a_top = np.linspace(-ha, ha, n_edge)
-            b_side = np.linspace(-hv, hv, 9)
-            A = np.concatenate([a_top, a_top, np.full(9, -ha), np.full(9, ha)])
-            B = np.concatenate([np.full(n_edge, -hv), np.full(n_edge, hv), b_side, b_side])
-            local = np.stack([np.cos(B) * np.cos(A), np.cos(B) * np.sin(A), np.sin(B)], -1)
-            d = local.reshape(-1, 3) @ self.sensor_axes(r)  # (n², 3) world directions
-            dz = d[:, 2]
-            flat = np.abs(dz) < 1e-12
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ta, tb = lo_z / dz, hi_z / dz
-            inside_flat = d_min == 0.0
-            t0 = np.where(flat, np.where(inside_flat, 0.0, np.inf), np.minimum(ta, tb))
-            t1 = np.where(flat, np.where(inside_flat, np.inf, -np.inf), np.maximum(ta, tb))
-            t0 = np.maximum(t0, 0.0)
-            ok = t0 <= t1
-            if not np.any(ok):
-                return None
-            if self._bounded(r, lo_z, hi_z):
-                ends = np.concatenate([pos + t0[ok, None] * d[ok], pos + t1[ok, None] * d[ok]])
+        if r.h_aperture < math.pi and r.v_aperture < math.pi and d_min > 0.0:
+            dz_lo, dz_hi = self._dz_range(r)
+            below = hi_z < 0.0
+            if (below and dz_lo >= 0.0) or (not below and dz_hi <= 0.0):
+                return None  # no ray of the view ever reaches the terrain
+            if (below and dz_hi < -1e-9) or (not below and dz_lo > 1e-9):
+                # every ray meets the slab at a finite range: bound it by the boundary rays
+                d = _edge_rays(r.h_aperture, r.v_aperture, n_edge) @ self.sensor_axes(r)
+                ta, tb = lo_z / d[:, 2], hi_z / d[:, 2]
+                t0, t1 = np.minimum(ta, tb), np.maximum(ta, tb)
+                e = np.concatenate([t0 * d[:, 0], t1 * d[:, 0]])
+                n = np.concatenate([t0 * d[:, 1], t1 * d[:, 1]])
                 step = r.h_aperture / (n_edge - 1)
-                pad = float(t1[ok].max()) * step * step / 4.0 + self.cell
-                es = [max(es[0], ends[:, 0].min() - pad), min(es[1], ends[:, 0].max() + pad)]
-                ns = [max(ns[0], ends[:, 1].min() - pad), min(ns[1], ends[:, 1].max() + pad)]
+                pad = float(t1.max()) * step * step / 4.0 + self.cell
+                es = [max(es[0], pos[0] + e.min() - pad), min(es[1], pos[0] + e.max() + pad)]
+                ns = [max(ns[0], pos[1] + n.min() - pad), min(ns[1], pos[1] + n.max() + pad)]
         c = self.cell
         j0 = max(int(math.floor((min(es) - self.origin[0]) / c)), 0)
         j1 = min(int(math.ceil((max(es) - self.origin[0]) / c)), self.shape[1])
@@ -177,25 +186,23 @@ class FireGrid:
         return slice(i0, i1), slice(j0, j1)
 
     @staticmethod
-    def _bounded(r: FireSensorReading, lo_z: float, hi_z: float) -> bool:
-        """True if every ray of the aperture region meets the terrain slab at a finite range.
+    def _dz_range(r: FireSensorReading) -> tuple[float, float]:
+        """Exact ``(min, max)`` vertical component of the rays of the aperture region.
 
-        The vertical component of a ray is ``dz = cos β cos α sin(pitch) + sin β cos(pitch)``;
-        for a fixed ``α`` it is a sinusoid in ``β`` with its extreme at ``atan2(cos pitch, A)``,
-        and over ``α`` it is extreme at 0 or at the edges, so three ``α`` bound it exactly.
+        ``dz = cos β cos α sin(pitch) + sin β cos(pitch)``: for a fixed ``α`` a sinusoid in
+        ``β`` with its extremes at ``atan2(±cos pitch, ±A)`` (clipped to the aperture), and
+        linear in ``A = cos α sin(pitch)``, so ``α = 0`` and ``α = h/2`` bound it.
         """
-        if lo_z <= 0.0 <= hi_z:
-            return False
         sp, cp = math.sin(r.pitch), math.cos(r.pitch)
         ha, hv = 0.5 * r.h_aperture, 0.5 * r.v_aperture
-        below = hi_z < 0.0  # the terrain lies below the sensor: every ray must descend
-        sign = 1.0 if below else -1.0
-        worst = -math.inf
-        for alpha in (0.0, -ha, ha):
-            A = math.cos(alpha) * sp * sign
-            beta = min(max(math.atan2(cp * sign, A), -hv), hv)
-            worst = max(worst, A * math.cos(beta) + cp * sign * math.sin(beta))
-        return worst < -1e-9
+        lo, hi = math.inf, -math.inf
+        for alpha in (0.0, ha):
+            A = math.cos(alpha) * sp
+            for sign in (1.0, -1.0):
+                beta = min(max(math.atan2(sign * cp, sign * A), -hv), hv)
+                dz = A * math.cos(beta) + cp * math.sin(beta)
+                lo, hi = min(lo, dz), max(hi, dz)
+        return lo, hi
 
     def pd_pf(
         self, r: FireSensorReading, rows: slice, cols: slice
@@ -221,8 +228,7 @@ class FireGrid:
             & (np.abs(off_h) <= 0.5 * r.h_aperture)
             & (np.abs(off_v) <= 0.5 * r.v_aperture)
         )
-        w = self.model.weight(rng, off_h, off_v, r.max_range, r.h_aperture, r.v_aperture)
-        pd, pf = self.model.pd_pf(w)
+        pd, pf = self.model.pd_pf_inside(rng, off_h, off_v, r.max_range, r.h_aperture, r.v_aperture)
         return inside, pd, pf
 
     # ------------------------------------------------------------------ update (eqs. 5, 6)

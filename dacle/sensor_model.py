@@ -82,3 +82,34 @@ class FireSensorModel:
         pd = pf + w * (self.pd0 - self.pf0)
         lo, hi = self.eps, 1.0 - self.eps
         return np.clip(pd, lo, hi), np.clip(pf, lo, hi)
+
+    def pd_pf_inside(
+        self,
+        rng: np.ndarray,
+        off_h: np.ndarray,
+        off_v: np.ndarray,
+        max_range: float,
+        h_aperture: float,
+        v_aperture: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`weight` then :meth:`pd_pf`, exact for cells inside the view (grid hot path).
+
+        Inside the view every factor of ``w`` is already in [0, 1], so no clipping is needed;
+        ``P_D``/``P_F`` are linear in ``w``, so their clamp is needed only if the model's own
+        extremes leave the margin. Values outside the view are meaningless (masked by callers).
+        """
+
+        def fall(x: np.ndarray, scale: float, exp: float) -> np.ndarray:
+            u = x * (1.0 / scale)
+            return 1.0 - (u * u if exp == 2.0 else np.abs(u) ** exp)
+
+        w = fall(rng, max_range, self.range_exp)
+        w *= fall(off_h, 0.5 * h_aperture, self.h_exp)
+        w *= fall(off_v, 0.5 * v_aperture, self.v_exp)
+        base = self.pf0 * (1.0 - self.edge_pf_factor)  # P_F = P_D at the border
+        pf = base + (self.pf0 * self.edge_pf_factor) * w
+        pd = pf + (self.pd0 - self.pf0) * w
+        lo, hi = self.eps, 1.0 - self.eps
+        if base < lo or self.pd0 > hi:
+            return np.clip(pd, lo, hi), np.clip(pf, lo, hi)
+        return pd, pf

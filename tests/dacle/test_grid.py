@@ -196,3 +196,15 @@ def test_cached_alarms_equal_a_fresh_labelling() -> None:
         for x, y in zip(fa, fb, strict=True):
             assert x.p == pytest.approx(y.p, abs=1e-12)
             np.testing.assert_allclose(x.position, y.position)
+
+
+def test_fast_inside_model_equals_the_reference_inside_the_view() -> None:
+    rng = np.random.default_rng(9)
+    for model in (FireSensorModel(), FireSensorModel(pd0=0.999, pf0=0.3, h_exp=4.0, eps=0.05)):
+        r = rng.uniform(0, 60, 500)
+        a = rng.uniform(-0.5, 0.5, 500)
+        b = rng.uniform(-0.4, 0.4, 500)
+        pd_ref, pf_ref = model.pd_pf(model.weight(r, a, b, 60.0, 1.0, 0.8))
+        pd, pf = model.pd_pf_inside(r, a, b, 60.0, 1.0, 0.8)
+        np.testing.assert_allclose(pd, pd_ref, atol=1e-14)
+        np.testing.assert_allclose(pf, pf_ref, atol=1e-14)
