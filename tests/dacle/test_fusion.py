@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from benchmarks.bench_dacle import association_problem, stonesoup_pipeline
 from dacle.associator import associate_nearest
@@ -126,3 +128,35 @@ def test_static_fusion_is_order_independent() -> None:
             x, C = fuse_one(x, C, prob["xm"][k], prob["Cm"][k])
         np.testing.assert_allclose(x, x0, atol=1e-9)
         np.testing.assert_allclose(C, C0, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n_alarms=st.integers(0, 12),
+    n_measures=st.integers(0, 25),
+    n_uavs=st.integers(1, 3),
+    seed=st.integers(0, 10_000),
+)
+def test_association_invariants(n_alarms, n_measures, n_uavs, seed) -> None:
+    rng = np.random.default_rng(seed)
+    xa = rng.uniform(0, 30, (n_alarms, 3))
+    xm = rng.uniform(0, 30, (n_measures, 3))
+    Ca = np.repeat(np.eye(3)[None] * 4.0, n_alarms, 0)
+    Cm = np.repeat(np.eye(3)[None] * 2.0, n_measures, 0)
+    uav = rng.integers(0, n_uavs, n_measures)
+    ai, mj, d2 = gate(xa, Ca, xm, Cm)
+    asc = associate_nearest(ai, mj, d2, uav, n_measures)
+    gated = {(int(a), int(m)): float(d) for a, m, d in zip(ai, mj, d2, strict=True)}
+    seen = set()
+    for m in range(n_measures):
+        a = int(asc.alarm[m])
+        mine = [d for (aa, mm), d in gated.items() if mm == m]
+        if a >= 0:
+            assert (a, m) in gated and gated[(a, m)] == min(mine)  # its nearest gated alarm
+            assert (a, int(uav[m])) not in seen  # one measure per (alarm, UAV)
+            seen.add((a, int(uav[m])))
+            assert not asc.suppressed[m]
+        elif asc.suppressed[m]:
+            assert mine  # suppressed only if some gate accepted it
+        else:
+            assert not mine  # a new track only if no gate accepted it
