@@ -439,17 +439,25 @@ def run_node(opts: NodeOptions) -> int:
     _die_with_parent()
     proc = NodeProcess(opts)
 
+    started = False
+
     def on_signal(signum: int, _frame: Any) -> None:
         log.info("%s: signal %d", opts.kind, signum)
         proc.request_stop("all")
+        if not started:  # e.g. waiting for a router that is gone: give up at once
+            raise KeyboardInterrupt
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     try:
         proc.start()
+        started = True
         proc.wait()
+    except KeyboardInterrupt:
+        log.info("%s: interrupted while starting", opts.kind)
+        return 130
     finally:
-        proc.close()
+        proc.close(linger=0.5 if started else 0.0)
     log.info("%s: stopped", opts.kind)
     return 0
 
@@ -577,15 +585,20 @@ class Launcher:
             return 0
         if not self.opts.mission or not self.opts.connect:
             raise ValueError(f"--role {role} needs --mission and --connect (the router)")
-        for spec in (s for s in self.specs if s.host == role):
-            cmd = self._command(spec, self.opts.connect, self.opts.mission, None)
-            self.children.append(spawn(spec.name, cmd, log_path=None))
+        for name, cmd in self.role_commands(role, self.opts.connect, self.opts.mission):
+            self.children.append(spawn(name, cmd, log_path=None))
         try:
             codes = [c.proc.wait() for c in self.children]
         except KeyboardInterrupt:
             stop_children(self.children)
             raise
         return 0 if all(c == 0 for c in codes) else 1
+
+    def role_commands(self, role: str, connect: str, mission: str) -> list[tuple[str, list[str]]]:
+        """``(node, command)`` of every node ``--role ROLE`` starts on its host."""
+        return [
+            (s.name, self._command(s, connect, mission, None)) for s in self.specs if s.host == role
+        ]
 
     def _command(self, spec: NodeSpec, connect: str, mission: str, listen: str | None) -> list[str]:
         return node_command(
@@ -699,7 +712,7 @@ class Launcher:
                     observe_time=mf.observe_time,
                     max_sim_time=mf.max_time,
                     say=say,
-                    alive=self._alive,
+                    alive=lambda: self._alive() and self._present(mon_bb),
                 )
                 # the vehicles stop stepping; the last step runs through DACLE and the centre
                 mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
@@ -754,6 +767,13 @@ class Launcher:
             report=self.opts.report and end not in ("interrupted", "not started"),
         )
         self.summary = summary
+
+    def _present(self, bb: Any) -> bool:
+        """Every node's blackboard still in the mission (a remote node that died leaves)."""
+        gone = self.expected_boards() - bb.nodes()
+        if gone:
+            log.error("node(s) %s left the mission", ", ".join(sorted(gone)))
+        return not gone
 
     def _alive(self) -> bool:
         dead = [c for c in self.children if not c.alive()]

@@ -1,0 +1,155 @@
+"""``comets launch`` / ``comets node``: mission files, the node plan and commands (quick).
+
+The end-to-end runs (launch vs embedded, Ctrl-C) are in test_launch_e2e.py (slow) and
+test_netns.py (netns)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from deploy import launch
+from deploy.launch import GROUND, MissionFileError, load_mission_file, node_command, plan
+from uav_sim.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[2]
+LOUSA = REPO / "deploy" / "missions" / "lousa.toml"
+SMALL = REPO / "tests" / "deploy" / "data" / "small.toml"
+
+
+def write_mission(tmp_path: Path, body: str, name: str = "m.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(body)
+    return path
+
+
+def test_lousa_mission_file_plans_every_node():
+    mf = load_mission_file(LOUSA)
+    assert mf.name == "lousa" and mf.scenario == "lousa"
+    scenario = load_scenario(mf.scenario)
+    specs = plan(mf, scenario)
+    names = [s.name for s in specs]
+    vehicles = [v.name for v in scenario.vehicles]
+    assert names[: len(vehicles)] == [f"sim-{v}" for v in vehicles]
+    assert set(names) == {
+        *(f"sim-{v}" for v in vehicles),
+        "aiip-heliv-ir",
+        "aiip-heliv-visual",
+        "aiip-marvin-photo",
+        "dacle",
+        "control",
+    }
+    hosts = {s.name: s.host for s in specs}
+    assert hosts["aiip-marvin-photo"] == "marvin"  # on_board = true
+    assert hosts["aiip-heliv-ir"] == GROUND and hosts["dacle"] == GROUND
+    assert all(hosts[f"sim-{v}"] == v for v in vehicles)
+    assert sum(s.clock for s in specs) == 1  # exactly one vehicle writes the clock
+    assert launch.hosts_of(specs) == [GROUND, *vehicles]
+
+
+def test_relative_scenario_path_and_defaults(tmp_path):
+    (tmp_path / "sc").mkdir()
+    (tmp_path / "sc" / "small.toml").write_text(SMALL.read_text())
+    mf = load_mission_file(write_mission(tmp_path, '[mission]\nscenario = "sc/small.toml"\n'))
+    assert Path(mf.scenario) == (tmp_path / "sc" / "small.toml").resolve()
+    assert mf.name == "m" and mf.seed is None and mf.speed is None
+    specs = plan(mf, load_scenario(mf.scenario))
+    assert all(s.host == GROUND for s in specs if not s.is_vehicle)  # unlisted: on the ground
+
+
+@pytest.mark.parametrize(
+    ("body", "needle"),
+    [
+        ("[mission]\n", "scenario"),
+        ('scenario = "lousa"\n', "[mission]"),
+        ('[mission]\nscenario = "lousa"\nseed = "one"\n', "seed"),
+        ('[mission]\nscenario = "lousa"\nobserve_time = -1\n', "observe_time"),
+        ('[mission]\nscenario = "lousa"\nspeeed = 2\n', "speeed"),
+        (
+            '[mission]\nscenario = "lousa"\n[[aiip]]\nuav = "heliv"\ncam = "ir"\non_board = 1\n',
+            "on_board",
+        ),
+        ('[mission]\nscenario = "lousa"\n[vehicles]\n', "vehicles"),
+        ("[mission\n", "TOML"),
+    ],
+)
+def test_bad_mission_file_names_the_problem(tmp_path, body, needle):
+    with pytest.raises(MissionFileError, match=None) as err:
+        load_mission_file(write_mission(tmp_path, body))
+    assert needle in str(err.value)
+
+
+def test_aiip_of_unknown_camera_is_refused(tmp_path):
+    body = '[mission]\nscenario = "lousa"\n[[aiip]]\nuav = "karma"\ncam = "left"\non_board = true\n'
+    mf = load_mission_file(write_mission(tmp_path, body))
+    with pytest.raises(MissionFileError, match="karma/left"):
+        plan(mf, load_scenario(mf.scenario))
+
+
+def test_node_commands():
+    mf = load_mission_file(LOUSA)
+    specs = {s.name: s for s in plan(mf, load_scenario(mf.scenario))}
+    kw = dict(scenario="lousa", seed=5, mission="m5", connect="tcp/10.77.0.1:7447", out="/r")
+    clock = next(s for s in specs.values() if s.clock)
+    cmd = node_command(clock, speed=2.0, **kw)
+    assert cmd[:3] == ["comets", "node", clock.name]
+    assert "--clock" in cmd and cmd[cmd.index("--speed") + 1] == "2.0"
+    assert cmd[cmd.index("--config") + 1].endswith("uav-client.json5")
+    dacle = node_command(specs["dacle"], listen="tcp/10.77.0.2:0", **kw)
+    assert dacle[dacle.index("--out") + 1] == "/r"
+    assert dacle[dacle.index("--config") + 1].endswith("ground-peer.json5")
+    assert "--clock" not in dacle and "--speed" not in dacle
+    aiip = node_command(specs["aiip-marvin-photo"], **kw)
+    assert "--out" not in aiip and aiip[aiip.index("--connect") + 1] == "tcp/10.77.0.1:7447"
+
+
+def test_zenoh_configs_are_accepted_by_the_blackboard():
+    from blackboard.config import build_config
+
+    for name, mode in (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client")):
+        path = launch.ZENOH_DIR / f"{name}.json5"
+        conf, listen = build_config(mode, ("tcp/127.0.0.1:7447",), (), path)
+        assert conf.get_json("mode") == f'"{mode}"'
+        assert conf.get_json("scouting/multicast/enabled") == "false"
+        assert conf.get_json("connect/endpoints") == '["tcp/127.0.0.1:7447"]'
+        assert (listen == []) == (mode == "client")
+
+
+def test_node_opens_in_the_mode_of_its_config(tmp_path):
+    from blackboard.mesh import open_router
+
+    router, endpoints = open_router()
+    try:
+        bb = launch.open_board(
+            "t", "g", connect=endpoints[0], listen="tcp/127.0.0.1:0", config=launch.GROUND_CONFIG
+        )
+        assert bb.mode == "peer"
+        bb.close()
+        bb = launch.open_board("t", "u", connect=endpoints[0], config=launch.UAV_CONFIG)
+        assert bb.mode == "client"
+        bb.close()
+    finally:
+        router.close()
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "deploy", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_node_cli_refuses_an_unknown_node():
+    res = run_cli("node", "sim-zeppelin", "--scenario", str(SMALL), "--connect", "tcp/127.0.0.1:1")
+    assert res.returncode == 2
+    assert "sim-zeppelin" in res.stderr and "sim-heliv" in res.stderr
+
+
+def test_launch_cli_reports_a_bad_mission_file(tmp_path):
+    path = write_mission(tmp_path, '[mission]\nscenario = "atlantis"\n')
+    res = run_cli("launch", str(path), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2 and "atlantis" in res.stderr
+    res = run_cli("launch", str(LOUSA), "--role", "moon")
+    assert res.returncode == 2 and "--role" in res.stderr

@@ -1,0 +1,140 @@
+"""``comets launch`` end to end on the small scenario: every node its own process gives the
+embedded mission's outcome for the same seed; Ctrl-C leaves no process behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+SMALL = REPO / "tests" / "deploy" / "data" / "small.toml"
+SEED = 3
+NODES = {
+    "sim-marvin",
+    "sim-heliv",
+    "sim-karma",
+    "aiip-heliv-ir",
+    "aiip-heliv-visual",
+    "aiip-marvin-photo",
+    "dacle",
+    "control",
+}
+
+
+def small_mission(tmp_path: Path) -> Path:
+    path = tmp_path / "small_mission.toml"
+    path.write_text(
+        "[mission]\n"
+        'name = "small"\n'
+        f"scenario = {json.dumps(str(SMALL))}\n"
+        "[[aiip]]\n"
+        'uav = "marvin"\n'
+        'cam = "photo"\n'
+        "on_board = true\n"
+    )
+    return path
+
+
+def embedded_summary(out: Path, seed: int = SEED) -> dict[str, Any]:
+    from deploy.mission import Mission, MissionOptions
+
+    opts = MissionOptions(scenario=str(SMALL), seed=seed, out=out, report=False, progress=None)
+    return Mission(opts).run()
+
+
+def mission_processes(mission: str) -> list[int]:
+    """Pids of live processes whose command line names ``mission``."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if mission.encode() in cmdline and b"node" in cmdline:
+            pids.append(int(entry.name))
+    return pids
+
+
+def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict[str, Any]:
+    cmd = [sys.executable, "-m", "deploy", "launch", str(mission_file), "--seed", str(SEED)]
+    cmd += ["--out", str(out), "--no-report", "--quiet", "--mission", mission, *extra]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return json.loads((out / "summary.json").read_text())
+
+
+def assert_same_outcome(launched: dict[str, Any], embedded: dict[str, Any]) -> None:
+    """Same alarms and statuses, positions within 0.2 m (issue 7 §3)."""
+    assert launched["end"] == embedded["end"] == "observation done"
+    ids = [a["id"] for a in embedded["alarms"]]
+    assert [a["id"] for a in launched["alarms"]] == ids
+    for la, ea in zip(launched["alarms"], embedded["alarms"], strict=True):
+        assert la["status"] == ea["status"], (la, ea)
+        diff = max(abs(x - y) for x, y in zip(la["position"], ea["position"], strict=True))
+        assert diff <= 0.2, (la, ea)
+    assert any(a["status"] == "confirmed" for a in embedded["alarms"])
+    for ch in ("control", "telemetry", "bulk"):
+        assert launched["messages"][ch]["sent"] > 0
+        assert launched["messages"][ch]["received"] > 0
+
+
+def assert_clean_run(out: Path, mission: str) -> None:
+    logs = {p.stem for p in (out / "logs").glob("*.log")}
+    assert logs == NODES
+    for name in NODES:
+        text = (out / "logs" / f"{name}.log").read_text()
+        assert f"{name}: stopped" in text, text[-2000:]
+        assert "Traceback" not in text, text[-2000:]
+    assert (out / "recording.mcap").stat().st_size > 0
+    assert (out / "dacle_state").is_dir()
+    assert mission_processes(mission) == []
+
+
+@pytest.mark.slow
+def test_launch_equals_embedded_mission(tmp_path):
+    embedded = embedded_summary(tmp_path / "embedded")
+    mission = f"t{os.getpid()}x{time.time_ns() % 10**9}"
+    launched = run_launch(small_mission(tmp_path), tmp_path / "launch", mission=mission)
+    assert_same_outcome(launched, embedded)
+    assert launched["hosts"] == "local"
+    assert_clean_run(tmp_path / "launch", mission)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_every_node(tmp_path):
+    out = tmp_path / "run"
+    mission = f"c{os.getpid()}x{time.time_ns() % 10**9}"
+    cmd = [sys.executable, "-m", "deploy", "launch", str(small_mission(tmp_path)), "--quiet"]
+    cmd += ["--out", str(out), "--no-report", "--mission", mission]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 120
+        logs = out / "logs"
+        while time.monotonic() < deadline:  # interrupt once every node is up
+            up = [p for p in logs.glob("*.log") if ": running" in p.read_text()]
+            if len(up) == len(NODES):
+                break
+            assert proc.poll() is None, proc.stdout.read().decode()
+            time.sleep(0.2)
+        else:
+            pytest.fail("the nodes did not start within 120 s")
+        assert len(mission_processes(mission)) == len(NODES)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert mission_processes(mission) == []
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end"] == "interrupted"
