@@ -32,6 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-fsync", action="store_true", help="do not fsync the journal")
     p.add_argument("--story", action="store_true", help="replay the §5 story offline and exit")
     p.add_argument("--seed", type=int, default=0, help="seed of --story")
+    p.add_argument(
+        "--figure", default=None, metavar="PNG", help="with --story: Figure 17 (σ and p vs time)"
+    )
     p.set_defaults(func=run)
 
 
@@ -83,7 +86,42 @@ def _story(args: argparse.Namespace, config) -> int:
             f"std {np.round(std, 2)} sources {', '.join(a.sources)}"
         )
     print(f"true fire at {story.fire}; hot spots at {[h.tolist() for h in story.hot_spots]}")
+    if args.figure:
+        _figure17(outs, story, args.figure)
+        print(f"figure written to {args.figure}")
     return 0
+
+
+def _figure17(outs, story, path: str) -> None:
+    """Figure 17 of the paper: σ_E, σ_N, σ_U of the true alarm and p of every alarm vs time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from comets_core.messages import Alarm
+
+    series: dict[int, list[Alarm]] = {}
+    for o in outs:
+        if o.key.startswith("dacle/alarms/"):
+            a = Alarm.from_dict(o.value)
+            series.setdefault(a.id, []).append(a)
+    true_id = min(series, key=lambda i: np.linalg.norm(series[i][-1].position - story.fire))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    ts = [a.t for a in series[true_id]]
+    std = np.array([np.sqrt(np.diag(a.cov)) for a in series[true_id]])
+    for k, name in enumerate(("Easting", "Northing", "Height")):
+        left.plot(ts, std[:, k], label=name, drawstyle="steps-post")
+    left.set(xlabel="time (s)", ylabel="standard deviation (m)", title=f"alarm {true_id}")
+    left.legend()
+    for i, s in sorted(series.items()):
+        right.plot([a.t for a in s], [a.p for a in s], label=f"alarm {i}", drawstyle="steps-post")
+    right.set(xlabel="time (s)", ylabel="p", ylim=(0, 1), title="alarm probabilities")
+    right.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,6 +16,12 @@ def test_story_command_prints_the_paper_outcome(capsys) -> None:
     assert "confirmed alarm 2" in out and out.count("discarded alarm") == 2
 
 
+def test_story_figure(tmp_path) -> None:
+    png = tmp_path / "fig17.png"
+    assert main(["dacle", "--story", "--figure", str(png)]) == 0
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
 def test_toml_configuration(tmp_path) -> None:
     from deploy.commands.dacle import _load_config
 
