@@ -32,6 +32,9 @@ from uav_sim.world import World
 
 #: The cameras whose AIIP looks for fire (Karma's stereo bench only takes overview images).
 FIRE_CAMERAS = (("heliv", "ir"), ("heliv", "visual"), ("marvin", "photo"))
+#: Cameras send images while confirming and observing (paper §5: the UV sweep finds alarms,
+#: Heliv's cameras confirm them, both helicopters and the airship observe the fire).
+STREAM_TASKS = frozenset({"hold", "goto_view", "observe", "overview"})
 DACLE = "dacle"
 CONTROL = "control"
 
@@ -77,7 +80,7 @@ def dacle_config(scenario: Scenario) -> DacleConfig:
 
 def make_world(scenario: Scenario, seed: int, vehicles: set[str] | None = None) -> World:
     """The simulated world (only ``vehicles`` active when given: one vehicle per process)."""
-    world = World(scenario, seed=seed, idle_cameras=False)
+    world = World(scenario, seed=seed, idle_cameras=False, stream_tasks=STREAM_TASKS)
     if vehicles is not None:
         for name in world.vehicles:
             world.set_active(name, name in vehicles)

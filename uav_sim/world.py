@@ -47,6 +47,8 @@ class World:
     pose_period, physics_dt : seconds.
     idle_cameras : ``False``: a vehicle whose task is ``idle`` sends no frames (its camera
         stream costs link bandwidth and ground processing for nothing).
+    stream_tasks : if given, cameras send frames only while their vehicle's task kind is one
+        of these (the mission: images to confirm and observe, none during the UV sweep).
     models : optional vehicle models by vehicle name (default: the presets of their types).
     terrain : prebuilt rasters of this scenario (saves rebuilding them).
     exposure : camera exposure time (s) for motion blur; 0 disables it.
@@ -64,6 +66,7 @@ class World:
         terrain: TerrainRasters | None = None,
         idle_cameras: bool = True,
         exposure: float = 0.0,
+        stream_tasks: set[str] | None = None,
     ) -> None:
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if pose_period <= 0 or physics_dt <= 0:
@@ -76,6 +79,7 @@ class World:
         self.sources = uv_sources(self.scenario, self.ground_height)
         self.pose_period = pose_period
         self.idle_cameras = idle_cameras
+        self.stream_tasks = None if stream_tasks is None else frozenset(stream_tasks)
         self.physics_dt = physics_dt
         self.t = 0.0
         root = np.random.SeedSequence(self.seed)
@@ -191,7 +195,10 @@ class World:
             if fs is not None and t >= self._next[(name, "firesensor")] - 1e-9:
                 out.readings.append(self.fire_sensor_reading(name))
                 self._reschedule((name, "firesensor"), fs.period)
-            streaming = self.idle_cameras or v.task is None or v.task.kind != "idle"
+            kind = "idle" if v.task is None else v.task.kind
+            streaming = (self.idle_cameras or kind != "idle") and (
+                self.stream_tasks is None or kind in self.stream_tasks
+            )
             for cam in v.model.cameras:
                 k = (name, cam.name)
                 if k in self._next and t >= self._next[k] - 1e-9:
