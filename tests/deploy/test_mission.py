@@ -143,3 +143,16 @@ def test_same_seed_same_summary(small_run: tuple[Path, dict], tmp_path: Path) ->
     assert [a["status"] for a in first["alarms"]] == [a["status"] for a in second["alarms"]]
     for a, b in zip(first["alarms"], second["alarms"], strict=True):
         assert np.allclose(a["position"], b["position"], atol=0.01)
+
+
+@pytest.mark.slow
+def test_lousa_mission_tells_the_papers_story(tmp_path: Path) -> None:
+    """The default mission: three grid alarms, the fire confirmed within 1 m, both false
+    alarms discarded (paper §5, Table II; the issue's acceptance)."""
+    opts = MissionOptions(out=tmp_path, report=False, record=False, progress=None)
+    summary = Mission(opts).run()
+    confirmed = [a for a in summary["alarms"] if a["status"] == "confirmed"]
+    assert len(confirmed) == 1 and confirmed[0]["p"] > 0.9
+    assert confirmed[0]["error_m"] <= 1.0
+    false = [a for a in summary["alarms"] if a["error_m"] > 10.0]
+    assert len(false) >= 2 and all(a["status"] == "discarded" and a["p"] < 0.2 for a in false)
