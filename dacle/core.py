@@ -136,11 +136,12 @@ class DacleCore:
 
     # ------------------------------------------------------------------ bookkeeping
 
-    def _count(self, what: str, n: int = 1) -> None:
+    def count(self, what: str, n: int = 1) -> None:
+        """Add ``n`` to the counter ``what`` (shown by :meth:`stats`)."""
         self.counts[what] = self.counts.get(what, 0) + n
 
     def _reject(self, reason: str, detail: str) -> list[Outbound]:
-        self._count(f"rejected:{reason}")
+        self.count(f"rejected:{reason}")
         self.errors.append(f"{reason}: {detail}")
         return []
 
@@ -157,7 +158,7 @@ class DacleCore:
         sensing time is the reference for the "far in the future" test.
         """
         if rec.seq >= 0 and rec.id in self.seen:
-            self._count("duplicate")
+            self.count("duplicate")
             return []
         kind = classify(rec.key)
         if kind is None:
@@ -196,15 +197,15 @@ class DacleCore:
             return self._reject("bad_view", f"{rec.key}: pd/pf or max_range")
         if rec.seq >= 0:
             self.seen.add(rec.id)
-        self._count(f"accepted:{what}")
+        self.count(f"accepted:{what}")
         if msg.t < self._released:
-            self._count("late")  # older than data already fused: still fused (§4.2.1)
+            self.count("late")  # older than data already fused: still fused (§4.2.1)
         if what == "view":
             k = (msg.uav, msg.cam, msg.frame_seq)
             self._pending_views[k] = msg
             while len(self._pending_views) > 1000:
                 self._pending_views.popitem(last=False)
-                self._count("view_without_measures")
+                self.count("view_without_measures")
         # ties in sensing time go by key and sequence, not arrival: the same records in any
         # arrival order are fused in the same order (reproducible runs and replays)
         heapq.heappush(self._heap, (msg.t, rec.key, rec.seq, next(self._order), what, msg))
@@ -219,7 +220,7 @@ class DacleCore:
     def flush(self) -> list[Outbound]:
         """Process everything still waiting in the reorder window (end of a replay)."""
         out = self._release(math.inf)
-        return out + self._grid_output(force=True)
+        return out + self.grid_output(force=True)
 
     def _release(self, until: float) -> list[Outbound]:
         events: list[Event] = []
@@ -245,9 +246,8 @@ class DacleCore:
         alarms = self.grid.alarms(r.t)
         present = {a.id for a in alarms}
         stale = {}
-        for gid, tid in self.tracker._grid_tracks.items():
-            comp = self.tracker.tracks[tid].grid
-            if gid not in present and comp is not None:
+        for gid, comp in self.tracker.grid_components().items():
+            if gid not in present:
                 stale[gid] = self._grid_p_at(comp.position)
         return self.tracker.update_grid(r.t, alarms, stale, source=f"{r.uav}/firesensor")
 
@@ -263,7 +263,7 @@ class DacleCore:
         x = np.array([f.position for f in m.measures]).reshape(-1, 3)
         C = np.array([f.cov for f in m.measures]).reshape(-1, 3, 3)
         events, associated = self.tracker.process_frame(m.t, m.uav, m.cam, m.pd, m.pf, x, C, view)
-        self._count("frames")
+        self.count("frames")
         if view is None:
             self._frames_done[k] = associated
             while len(self._frames_done) > 1000:
@@ -287,9 +287,10 @@ class DacleCore:
             alarm = self.tracker.tracks[tid].to_alarm()
             out.append(Outbound(keys.dacle_alarm(tid), alarm.to_dict(), "control"))
         self.tracker.changed.clear()
-        return out + self._grid_output()
+        return out + self.grid_output()
 
-    def _grid_output(self, force: bool = False) -> list[Outbound]:
+    def grid_output(self, force: bool = False) -> list[Outbound]:
+        """The downsampled grid, if it changed and its publication period has passed."""
         if not self._grid_dirty:
             return []
         t = self._released

@@ -77,7 +77,7 @@ class DurableCore:
             events += evs[max(published - before, 0) :]
         self = cls(core, journal, published, snapshot_every)
         self._since_snapshot = n_replayed
-        pending = events + core.alarm_outputs() + core._grid_output(force=True)
+        pending = events + core.alarm_outputs() + core.grid_output(force=True)
         core.tracker.changed.clear()
         return self, pending
 
@@ -86,7 +86,7 @@ class DurableCore:
     def handle(self, rec: Inbound, now: float | None = None) -> list[Outbound]:
         """Journal then process one record (a duplicate is dropped before the journal)."""
         if rec.seq >= 0 and rec.id in self.core.seen:
-            self.core._count("duplicate")
+            self.core.count("duplicate")
             return []
         if self.journal is not None:
             self.journal.append(("in", rec, now))

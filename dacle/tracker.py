@@ -476,6 +476,15 @@ class AlarmTracker:
         self.changed |= (touched | merged_ids) - self.hidden
         return events
 
+    def grid_components(self) -> dict[int, GridComponent]:
+        """The grid component of the track each known grid alarm id is bound to."""
+        out = {}
+        for gid, tid in self._grid_tracks.items():
+            comp = self.tracks[tid].grid
+            if comp is not None:
+                out[gid] = comp
+        return out
+
     def _bind_grid_alarm(self, t: float, ga: GridAlarm, new_ids: list[int]) -> int:
         """Track id a new grid alarm id belongs to (see :meth:`update_grid`)."""
         # a discarded track takes the region only while its own region is still there (a split
