@@ -16,7 +16,7 @@ import numpy as np
 
 from aiip.blobs import extract_blobs
 from aiip.detector import FireDetector
-from aiip.geolocation import DEFAULT_MAX_RANGE, blob_base_pixel, geolocate_blob
+from aiip.geolocation import DEFAULT_MAX_RANGE, blob_base_pixel, geolocate_blobs
 from comets_core import frames
 from comets_core.dem import DEM
 from comets_core.messages import FireMeasure, Frame, Measures, View
@@ -82,19 +82,29 @@ class FrameProcessor:
         pd, pf = self.detector.probabilities(frame.quality)
         measures: list[FireMeasure] = []
         rejected: list[str] = []
-        for blob in extract_blobs(mask)[: self.max_blobs]:
-            u0, v0, w, h = blob.bbox
-            vs, us = np.nonzero(mask[v0 : v0 + h, u0 : u0 + w])
-            pixels = np.column_stack([us + u0, vs + v0]).astype(np.float64)
-            base = blob_base_pixel(pixels, frame.pose, frame.camera)
-            base = np.clip(base, 0, [frame.camera.width - 1, frame.camera.height - 1])
-            geo = geolocate_blob(
-                base, blob.covariance, frame.pose, frame.camera, self.dem, max_range=self.max_range
+        blobs = extract_blobs(mask)[: self.max_blobs]
+        if blobs:
+            bases = []
+            for blob in blobs:  # loop over a frame's few blobs: the flame base of each (§3.2)
+                u0, v0, w, h = blob.bbox
+                vs, us = np.nonzero(mask[v0 : v0 + h, u0 : u0 + w])
+                pixels = np.column_stack([us + u0, vs + v0]).astype(np.float64)
+                bases.append(blob_base_pixel(pixels, frame.pose, frame.camera))
+            limit = [frame.camera.width - 1, frame.camera.height - 1]
+            bases_arr = np.clip(np.array(bases), 0, limit)
+            results = geolocate_blobs(
+                bases_arr,
+                np.array([b.covariance for b in blobs]),
+                frame.pose,
+                frame.camera,
+                self.dem,
+                max_range=self.max_range,
             )
-            if not geo.ok:
-                rejected.append(geo.reason)
-                continue
-            measures.append(FireMeasure(geo.position, geo.cov, base, float(blob.area)))
+            for blob, base, geo in zip(blobs, bases_arr, results, strict=True):
+                if geo.ok:
+                    measures.append(FireMeasure(geo.position, geo.cov, base, float(blob.area)))
+                else:
+                    rejected.append(geo.reason)
         R_world_cam, C_world = frames.camera_pose(
             frame.pose.position, frame.pose.attitude, frame.pose.pan, frame.pose.tilt, frame.camera
         )
