@@ -636,7 +636,9 @@ class Blackboard:
         """
         _check_key(keyexpr, pattern=True)
         out: dict[str, Record] = {}
-        replies = self._session.get(self.prefix + keyexpr, timeout=timeout)
+        replies = self._session.get(
+            self.prefix + keyexpr, target=zenoh.QueryTarget.ALL, timeout=timeout
+        )
         for reply in replies:
             sample = reply.ok
             if sample is None:

@@ -201,16 +201,17 @@ def test_restart_versus_replay(mesh, raw):
 def test_slow_watcher_does_not_stall_writer(mesh):
     a, b = mesh.node("a"), mesh.node("b")
     release = threading.Event()
-    fast = []
-    b.watch("q", lambda r: release.wait(10), maxsize=4)
+    fast, slow = [], []
+    b.watch("q", lambda r: (slow.append(r.seq), release.wait(10)), maxsize=4)
     b.watch("q", fast.append)
     for i in range(200):
         a.write("q", i)
     assert wait_for(lambda: len(fast) == 200)  # the writer and the fast watch went on
     assert [r.value for r in fast] == list(range(200))
     release.set()
-    # the slow watch lost the oldest of its backlog, and says so
-    assert wait_for(lambda: b.stats()["gaps"] > 0)
+    # the slow watch kept only the freshest of its backlog (its ring holds 4)
+    assert wait_for(lambda: slow and slow[-1] == 200)
+    assert len(slow) <= 6 and slow[-4:] == [197, 198, 199, 200]
 
 
 def test_write_errors(mesh):

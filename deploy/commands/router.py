@@ -1,0 +1,44 @@
+"""``comets router --listen tcp/127.0.0.1:7447``: a Zenoh router for blackboard nodes.
+
+The Python wheel has no ``zenohd``: this is a router-mode session in a Python process. It runs
+until interrupted (SIGINT/SIGTERM) or for ``--duration`` seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("router", help="run a Zenoh router for blackboard nodes")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="listen endpoint(s) (default tcp/127.0.0.1:7447)",
+    )
+    p.add_argument("--connect", action="append", metavar="ENDPOINT", help="other routers")
+    p.add_argument("--config", metavar="FILE", help="Zenoh json5 file overriding defaults")
+    p.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: never)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from blackboard.config import build_config
+
+    listen = args.listen or ([] if args.config else ["tcp/127.0.0.1:7447"])
+    conf, endpoints = build_config("router", tuple(args.connect or ()), tuple(listen), args.config)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    session = zenoh.open(conf)
+    try:
+        print(f"router {session.info.zid()} listening on {', '.join(endpoints)}", flush=True)
+        stop.wait(args.duration if args.duration > 0 else None)
+    finally:
+        session.close()
+    return 0
