@@ -1,7 +1,7 @@
 """Several OS processes on loopback: router, writer, second writer, raw zenoh sender, reader.
 
-Figures (late-joiner delay, kill -9 / SIGSTOP → leave delay) are printed, not asserted: timing belongs in
-benchmarks. The asserts are about what is seen.
+Figures (late-joiner delay, kill -9 / SIGSTOP → leave delay) are printed, not asserted: timing
+belongs in benchmarks. The asserts are about what is seen.
 """
 
 from __future__ import annotations
