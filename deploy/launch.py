@@ -545,6 +545,8 @@ class LaunchOptions:
     connect: str | None = None  # role ground/vehicle: the router
     listen: str | None = None  # the router's endpoint
     join_timeout: float = 180.0
+    link_delay_ms: float | None = None  # netns: air-link one-way delay
+    link_rate_mbit: float | None = None  # netns: air-link rate
     report: bool = True
     progress: Callable[[str], None] | None = print
 
@@ -558,6 +560,9 @@ class Launcher:
 
         if options.hosts not in ("local", "netns"):
             raise ValueError(f"--hosts must be local or netns, got {options.hosts!r}")
+        shaped = options.link_delay_ms is not None or options.link_rate_mbit is not None
+        if shaped and options.hosts != "netns":
+            raise ValueError("--link-delay and --link-rate need --hosts netns")
         self.opts = options
         self.mission_file = load_mission_file(options.mission_file)
         self.scenario = load_scenario(self.mission_file.scenario)
@@ -673,7 +678,13 @@ class Launcher:
             if opts.hosts == "netns" and spawn_nodes:
                 from deploy.netns import NetnsHosts
 
-                net = stack.enter_context(NetnsHosts(hosts_of(self.specs)))
+                net = stack.enter_context(
+                    NetnsHosts(
+                        hosts_of(self.specs),
+                        link_delay_ms=opts.link_delay_ms,
+                        link_rate_mbit=opts.link_rate_mbit,
+                    )
+                )
                 router_ip = net.router_address
             else:
                 router_ip = "127.0.0.1"

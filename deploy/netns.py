@@ -98,9 +98,33 @@ class NetnsHosts:
     ----------
     hosts : host names; ``"ground"`` gets 10.77.0.2, the others 10.77.0.10, .11, ...
     lock_timeout : seconds to wait for another netns launch on this machine to finish.
+    link_delay_ms, link_rate_mbit : optional air-link emulation (``tc``) on each vehicle
+        host's link, both directions: one-way delay (ms, needs the kernel's netem) and rate
+        (Mbit/s). The ground station's link (its LAN) is left as is.
     """
 
-    def __init__(self, hosts: Sequence[str], *, lock_timeout: float = 600.0) -> None:
+    def __init__(
+        self,
+        hosts: Sequence[str],
+        *,
+        lock_timeout: float = 600.0,
+        link_delay_ms: float | None = None,
+        link_rate_mbit: float | None = None,
+    ) -> None:
+        for name, v in (("link_delay_ms", link_delay_ms), ("link_rate_mbit", link_rate_mbit)):
+            if v is not None and not (v > 0 and v < 1e6):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        # the queueing discipline of a shaped link: netem for a delay (it also takes a rate),
+        # else a token bucket (tbf is in every kernel; netem is a module some lack)
+        self.netem: list[str] = []
+        if link_delay_ms is not None:
+            self.netem = ["netem", "delay", f"{link_delay_ms:g}ms"]
+            if link_rate_mbit is not None:
+                self.netem += ["rate", f"{link_rate_mbit:g}mbit"]
+        elif link_rate_mbit is not None:
+            burst = max(32 * 1024, int(link_rate_mbit * 1e6 / 8 / 50))  # ≥ 20 ms of traffic
+            self.netem = ["tbf", "rate", f"{link_rate_mbit:g}mbit", "burst", str(burst)]
+            self.netem += ["latency", "500ms"]
         if len(set(hosts)) != len(hosts):
             raise ValueError(f"host names must be unique, got {list(hosts)}")
         if len(hosts) > 200:
@@ -177,14 +201,32 @@ class NetnsHosts:
                 _ip("-n", ns, "link", "set", "lo", "up")
                 _ip("link", "set", outer, "master", self.bridge)
                 _ip("link", "set", outer, "up")
+                if self.netem and host != "ground":
+                    self._shape(outer, None)  # ground → vehicle
+                    self._shape("eth0", ns)  # vehicle → ground
         except BaseException:
             self.remove()
             raise
         log.info(
-            "netns hosts: %s",
+            "netns hosts: %s%s",
             ", ".join(f"{h}={self.address(h)}" for h in self.hosts),
+            f" (vehicle links: {' '.join(self.netem)})" if self.netem else "",
         )
         return self
+
+    def _shape(self, dev: str, ns: str | None) -> None:
+        cmd = ["tc", "qdisc", "add", "dev", dev, "root", *self.netem]
+        if ns is not None:
+            cmd = ["ip", "netns", "exec", ns, *cmd]
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
+        except OSError as exc:
+            raise NetnsError(f"link emulation needs tc (iproute2): {exc}") from None
+        if res.returncode != 0:
+            hint = ""
+            if self.netem[0] == "netem" and "unknown" in res.stderr:
+                hint = " (this kernel has no netem: --link-delay is unavailable, --link-rate works)"
+            raise NetnsError(f"{' '.join(cmd)}: {res.stderr.strip() or res.returncode}{hint}")
 
     def remove(self) -> None:
         """Delete everything created (idempotent; never raises)."""

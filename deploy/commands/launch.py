@@ -38,6 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mission", default=None, help="blackboard mission name (--role: required)")
     p.add_argument("--connect", default=None, help="--role ground|<uav>: the router endpoint")
     p.add_argument("--listen", default=None, help="the router's listen endpoint")
+    p.add_argument(
+        "--link-delay", type=float, default=None, help="netns: air-link one-way delay (ms)"
+    )
+    p.add_argument("--link-rate", type=float, default=None, help="netns: air-link rate (Mbit/s)")
     p.add_argument("--join-timeout", type=float, default=180.0, help="s to wait for the nodes")
     p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -69,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         connect=args.connect,
         listen=args.listen,
         join_timeout=args.join_timeout,
+        link_delay_ms=args.link_delay,
+        link_rate_mbit=args.link_rate,
         report=not args.no_report,
         progress=None if args.quiet else print,
     )

@@ -41,8 +41,15 @@ def need_netns():
 
 
 def test_namespaces_are_created_and_removed(need_netns):
-    hosts = netns.NetnsHosts(["ground", "heliv"])
+    hosts = netns.NetnsHosts(["ground", "heliv"], link_rate_mbit=20)
     with hosts:
+        for host, shaped in (("heliv", True), ("ground", False)):
+            qdisc = subprocess.run(
+                [*hosts.wrap(host), "tc", "qdisc", "show", "dev", "eth0"],
+                capture_output=True,
+                text=True,
+            ).stdout
+            assert ("tbf" in qdisc and "rate 20Mbit" in qdisc) == shaped, qdisc
         ns = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
         assert hosts.namespace("ground") in ns and hosts.namespace("heliv") in ns
         res = subprocess.run(
@@ -60,7 +67,9 @@ def test_launch_in_network_namespaces(tmp_path, need_netns):
     embedded = embedded_summary(tmp_path / "embedded")
     mission = f"n{os.getpid()}x{time.time_ns() % 10**9}"
     out = tmp_path / "netns"
-    launched = run_launch(small_mission(tmp_path), out, "--hosts", "netns", mission=mission)
+    # the vehicles' air links are rate-limited: the lockstep keeps the outcome
+    links = ("--link-rate", "20")
+    launched = run_launch(small_mission(tmp_path), out, "--hosts", "netns", *links, mission=mission)
     assert_same_outcome(launched, embedded)
     assert launched["hosts"] == "netns"
     assert_clean_run(out, mission)
