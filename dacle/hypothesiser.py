@@ -23,9 +23,39 @@ PAPER_GATE = 9.0
 
 
 def mahalanobis2(delta: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """``Δᵀ S⁻¹ Δ`` for ``(P, 3)`` innovations and ``(P, 3, 3)`` covariances."""
-    sol = np.linalg.solve(S, delta[..., None])[..., 0]
-    return np.einsum("pi,pi->p", delta, sol)
+    """``Δᵀ S⁻¹ Δ`` for ``(P, 3)`` innovations and ``(P, 3, 3)`` symmetric covariances.
+
+    Closed form through the adjugate of the symmetric 3×3 ``S`` (a dozen array operations
+    instead of one LAPACK call per pair): ``Δᵀ adj(S) Δ / det(S)``.
+    """
+    a, b, c = S[..., 0, 0], S[..., 1, 1], S[..., 2, 2]
+    d, e, f = S[..., 0, 1], S[..., 1, 2], S[..., 0, 2]
+    A = b * c - e * e
+    B = a * c - f * f
+    C = a * b - d * d
+    D = f * e - d * c  # adj[0, 1]
+    E = d * f - a * e  # adj[1, 2]
+    F = d * e - b * f  # adj[0, 2]
+    det = a * A + d * D + f * F
+    x, y, z = delta[..., 0], delta[..., 1], delta[..., 2]
+    q = A * x * x + B * y * y + C * z * z + 2.0 * (D * x * y + E * y * z + F * x * z)
+    return q / det
+
+
+def max_eigenvalue(C: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue of symmetric 3×3 matrices ``(N, 3, 3)``, closed form (Smith 1961)."""
+    a, b, c = C[:, 0, 0], C[:, 1, 1], C[:, 2, 2]
+    d, e, f = C[:, 0, 1], C[:, 1, 2], C[:, 0, 2]
+    q = (a + b + c) / 3.0
+    p1 = d * d + e * e + f * f
+    p2 = (a - q) ** 2 + (b - q) ** 2 + (c - q) ** 2 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    ba, bb, bc = (a - q) / safe, (b - q) / safe, (c - q) / safe
+    bd, be, bf = d / safe, e / safe, f / safe
+    det_b = ba * (bb * bc - be * be) - bd * (bd * bc - be * bf) + bf * (bd * be - bb * bf)
+    phi = np.arccos(np.clip(det_b / 2.0, -1.0, 1.0)) / 3.0
+    return np.where(p > 0, q + 2.0 * p * np.cos(phi), q)
 
 
 def gate_dense(
@@ -60,8 +90,9 @@ def gate(
     if L == 0 or N == 0:
         e = np.zeros(0, dtype=np.int64)
         return e, e.copy(), np.zeros(0)
-    lam_a = np.linalg.eigvalsh(C_a)[:, -1]
-    lam_m = np.linalg.eigvalsh(C_m)[:, -1]
+    # closed-form eigenvalues, padded: the ball must contain every pair eq. 8 can accept
+    lam_a = max_eigenvalue(C_a) * (1 + 1e-9) + 1e-12
+    lam_m = max_eigenvalue(C_m) * (1 + 1e-9) + 1e-12
     # Query from the side whose bound uses the other side's smaller maximum eigenvalue.
     if lam_m.max() <= lam_a.max():
         tree_pts, query_pts = x_m, x_a

@@ -160,3 +160,16 @@ def test_association_invariants(n_alarms, n_measures, n_uavs, seed) -> None:
             assert mine  # suppressed only if some gate accepted it
         else:
             assert not mine  # a new track only if no gate accepted it
+
+
+def test_closed_form_mahalanobis_and_eigenvalues_match_lapack() -> None:
+    from dacle.hypothesiser import max_eigenvalue
+
+    prob = association_problem(200, 200, seed=9)
+    S = prob["Ca"] + prob["Cm"]
+    delta = prob["xa"] - prob["xm"]
+    ref = np.einsum("pi,pi->p", delta, np.linalg.solve(S, delta[..., None])[..., 0])
+    np.testing.assert_allclose(mahalanobis2(delta, S), ref, rtol=1e-10)
+    np.testing.assert_allclose(max_eigenvalue(S), np.linalg.eigvalsh(S)[:, -1], rtol=1e-10)
+    iso = np.repeat(np.eye(3)[None] * 2.5, 3, 0)  # repeated eigenvalues (p = 0 branch)
+    np.testing.assert_allclose(max_eigenvalue(iso), 2.5)
