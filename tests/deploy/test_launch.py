@@ -1,7 +1,7 @@
 """``comets launch`` / ``comets node``: mission files, the node plan and commands (quick).
 
-The end-to-end runs (launch vs embedded, Ctrl-C) are in test_launch_e2e.py (slow) and
-test_netns.py (netns)."""
+The end-to-end runs are in test_launch_e2e.py (Ctrl-C and a killed launcher; launch vs
+embedded is slow) and test_netns.py (netns)."""
 
 from __future__ import annotations
 

@@ -110,25 +110,32 @@ def test_launch_equals_embedded_mission(tmp_path):
     assert_clean_run(tmp_path / "launch", mission)
 
 
-@pytest.mark.slow
-def test_ctrl_c_stops_every_node(tmp_path):
+def start_and_wait_for_nodes(tmp_path: Path, mission: str) -> tuple[subprocess.Popen, Path]:
+    """A launch of the small mission, returned once every node process is running."""
     out = tmp_path / "run"
-    mission = f"c{os.getpid()}x{time.time_ns() % 10**9}"
     cmd = [sys.executable, "-m", "deploy", "launch", str(small_mission(tmp_path)), "--quiet"]
     cmd += ["--out", str(out), "--no-report", "--mission", mission]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 120
+    logs = out / "logs"
+    while time.monotonic() < deadline:
+        up = [p for p in logs.glob("*.log") if ": running" in p.read_text()]
+        if len(up) == len(NODES):
+            break
+        if proc.poll() is not None:
+            pytest.fail(proc.stdout.read().decode())
+        time.sleep(0.2)
+    else:
+        proc.kill()
+        pytest.fail("the nodes did not start within 120 s")
+    assert len(mission_processes(mission)) == len(NODES)
+    return proc, out
+
+
+def test_ctrl_c_stops_every_node(tmp_path):
+    mission = f"c{os.getpid()}x{time.time_ns() % 10**9}"
+    proc, out = start_and_wait_for_nodes(tmp_path, mission)
     try:
-        deadline = time.monotonic() + 120
-        logs = out / "logs"
-        while time.monotonic() < deadline:  # interrupt once every node is up
-            up = [p for p in logs.glob("*.log") if ": running" in p.read_text()]
-            if len(up) == len(NODES):
-                break
-            assert proc.poll() is None, proc.stdout.read().decode()
-            time.sleep(0.2)
-        else:
-            pytest.fail("the nodes did not start within 120 s")
-        assert len(mission_processes(mission)) == len(NODES)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 130
     finally:
@@ -138,3 +145,19 @@ def test_ctrl_c_stops_every_node(tmp_path):
     assert mission_processes(mission) == []
     summary = json.loads((out / "summary.json").read_text())
     assert summary["end"] == "interrupted"
+    for name in NODES:
+        assert f"{name}: stopped" in (out / "logs" / f"{name}.log").read_text()
+
+
+def test_nodes_end_with_a_killed_launcher(tmp_path):
+    mission = f"k{os.getpid()}x{time.time_ns() % 10**9}"
+    proc, _ = start_and_wait_for_nodes(tmp_path, mission)
+    proc.kill()  # no chance to clean up: the nodes' parent-death signal must do it
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while mission_processes(mission) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = mission_processes(mission)
+    for pid in left:  # do not leave them behind for the rest of the suite
+        os.kill(pid, signal.SIGKILL)
+    assert left == []
