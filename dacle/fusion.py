@@ -16,9 +16,29 @@ import numpy as np
 
 
 def inv3(C: np.ndarray) -> np.ndarray:
-    """Batched inverse of symmetric 3×3 matrices ``(..., 3, 3)``, symmetrized."""
-    out = np.linalg.inv(C)
-    return 0.5 * (out + np.swapaxes(out, -1, -2))
+    """Batched inverse of symmetric 3×3 matrices ``(..., 3, 3)`` (adjugate / determinant).
+
+    Closed form: a dozen array operations instead of one LAPACK call per matrix, exactly
+    symmetric by construction. Raises ``np.linalg.LinAlgError`` for a singular matrix.
+    """
+    C = np.asarray(C, dtype=np.float64)
+    a, b, c = C[..., 0, 0], C[..., 1, 1], C[..., 2, 2]
+    d, e, f = C[..., 0, 1], C[..., 1, 2], C[..., 0, 2]
+    A = b * c - e * e
+    B = a * c - f * f
+    Cc = a * b - d * d
+    D = f * e - d * c
+    E = d * f - a * e
+    F = d * e - b * f
+    det = a * A + d * D + f * F
+    if np.any(det == 0) or not np.all(np.isfinite(det)):
+        raise np.linalg.LinAlgError("singular 3×3 covariance or information matrix")
+    out = np.empty(C.shape)
+    out[..., 0, 0], out[..., 1, 1], out[..., 2, 2] = A / det, B / det, Cc / det
+    out[..., 0, 1] = out[..., 1, 0] = D / det
+    out[..., 1, 2] = out[..., 2, 1] = E / det
+    out[..., 0, 2] = out[..., 2, 0] = F / det
+    return out
 
 
 def to_information(x: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -173,3 +173,14 @@ def test_closed_form_mahalanobis_and_eigenvalues_match_lapack() -> None:
     np.testing.assert_allclose(max_eigenvalue(S), np.linalg.eigvalsh(S)[:, -1], rtol=1e-10)
     iso = np.repeat(np.eye(3)[None] * 2.5, 3, 0)  # repeated eigenvalues (p = 0 branch)
     np.testing.assert_allclose(max_eigenvalue(iso), 2.5)
+
+
+def test_closed_form_inverse_matches_lapack() -> None:
+    from dacle.fusion import inv3
+
+    prob = association_problem(300, 1, seed=10)
+    np.testing.assert_allclose(inv3(prob["Ca"]), np.linalg.inv(prob["Ca"]), rtol=1e-10, atol=1e-14)
+    one = inv3(np.diag([4.0, 0.25, 1e-4]))
+    np.testing.assert_allclose(one, np.diag([0.25, 4.0, 1e4]))
+    with pytest.raises(np.linalg.LinAlgError):
+        inv3(np.zeros((3, 3)))
