@@ -51,6 +51,8 @@ ROUTER_CONFIG = ZENOH_DIR / "router.json5"
 GROUND_CONFIG = ZENOH_DIR / "ground-peer.json5"
 UAV_CONFIG = ZENOH_DIR / "uav-client.json5"
 DEFAULT_PORT = 7447
+#: ``MissionMonitor.supervise``'s answer when a node is gone (the run is then incomplete).
+NODE_LOST = "a node stopped"
 #: Environment variable set for launched nodes: the launcher's pid (they die with it).
 PARENT_ENV = "COMETS_LAUNCHER_PID"
 
@@ -567,7 +569,8 @@ class Launcher:
         self.mission_file = load_mission_file(options.mission_file)
         self.scenario = load_scenario(self.mission_file.scenario)
         mf = self.mission_file
-        self.seed = int(options.seed if options.seed is not None else mf.seed or self.scenario.seed)
+        seed = options.seed if options.seed is not None else mf.seed
+        self.seed = int(self.scenario.seed if seed is None else seed)
         self.speed = options.speed if options.speed is not None else mf.speed
         self.specs = plan(mf, self.scenario)
         self.out = Path(options.out) if options.out else default_out_dir(mf.name, self.seed)
@@ -725,15 +728,16 @@ class Launcher:
                     say=say,
                     alive=lambda: self._alive() and self._present(mon_bb),
                 )
-                # the vehicles stop stepping; the last step runs through DACLE and the centre
-                mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
-                until = self._wait_vehicles_stopped()
-                if until is None or not monitor.settle(
-                    [nodes.DACLE, nodes.CONTROL], until=until, timeout=15.0
-                ):
-                    log.warning("the last step did not complete within 15 s")
+                if end != NODE_LOST:
+                    # the vehicles stop stepping; the last step runs through DACLE and the centre
+                    mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
+                    until = self._wait_vehicles_stopped()
+                    if until is None or not monitor.settle(
+                        [nodes.DACLE, nodes.CONTROL], until=until, timeout=15.0
+                    ):
+                        log.warning("the last step did not complete within 15 s")
                 mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)
-                self._wait_stopped()
+                self._wait_stopped(timeout=20.0 if end != NODE_LOST else 5.0)
             except KeyboardInterrupt:
                 end = "interrupted"
                 try:
@@ -814,11 +818,17 @@ class Launcher:
         """After ``all``: wait for every node's final counters and (local) every exit."""
         want = self.expected_boards()
         deadline = time.monotonic() + timeout
+        all_exited: float | None = None
         while time.monotonic() < deadline:
             with self._stats_lock:
                 have = set(self.stats)
-            if want <= have and not any(c.alive() for c in self.children):
+            exited = not any(c.alive() for c in self.children)
+            if want <= have and exited:
                 return
+            if exited and self.children:  # a node that died sends no counters: 1 s grace
+                all_exited = all_exited or time.monotonic()
+                if time.monotonic() - all_exited > 1.0:
+                    return
             time.sleep(0.05)
 
 

@@ -53,7 +53,7 @@ def _interrupt(_signum: int, _frame: object) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deploy.launch import Launcher, LaunchOptions, MissionFileError
+    from deploy.launch import NODE_LOST, Launcher, LaunchOptions, MissionFileError
     from deploy.monitor import format_table
     from deploy.netns import NetnsError
     from uav_sim.scenario import ScenarioError
@@ -88,4 +88,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(format_table(summary))
     print(f"outputs in {launcher.out}/ (summary.json, report.html, recording.mcap, logs/)")
+    if summary.get("end") == NODE_LOST:
+        print(
+            f"comets launch: {NODE_LOST} before the end (see {launcher.out}/logs/)", file=sys.stderr
+        )
+        return 1
     return 0

@@ -161,3 +161,22 @@ def test_nodes_end_with_a_killed_launcher(tmp_path):
     for pid in left:  # do not leave them behind for the rest of the suite
         os.kill(pid, signal.SIGKILL)
     assert left == []
+
+
+def test_a_node_that_dies_ends_the_mission(tmp_path):
+    mission = f"d{os.getpid()}x{time.time_ns() % 10**9}"
+    proc, out = start_and_wait_for_nodes(tmp_path, mission)
+    try:
+        victim = next(
+            pid
+            for pid in mission_processes(mission)
+            if b"aiip-heliv-visual" in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        )
+        os.kill(victim, signal.SIGKILL)
+        assert proc.wait(timeout=90) == 1
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert mission_processes(mission) == []
+    assert json.loads((out / "summary.json").read_text())["end"] == "a node stopped"
