@@ -89,6 +89,45 @@ class Outbound:
     channel: str  # "control" | "telemetry"
 
 
+class SeenIds:
+    """The record ids already taken, in bounded memory.
+
+    Per slot run ``(key, writer, incarnation)`` it keeps the highest sequence number and the
+    numbers of the last ``window`` records; an id more than ``window`` records behind the highest
+    counts as seen (the blackboard's replica never delivers a slot's older records anyway, so
+    only an offline replay in a scrambled order could tell the difference).
+    """
+
+    def __init__(self, window: int = 4096) -> None:
+        self.window = int(window)
+        self._slots: dict[tuple[str, str, int], list[Any]] = {}
+        self.n = 0
+
+    def __contains__(self, rid: tuple[str, str, int, int]) -> bool:
+        entry = self._slots.get(rid[:3])
+        if entry is None:
+            return False
+        top, recent = entry
+        seq = rid[3]
+        if seq > top:
+            return False
+        return seq <= top - self.window or seq in recent
+
+    def add(self, rid: tuple[str, str, int, int]) -> None:
+        entry = self._slots.setdefault(rid[:3], [-1, set()])
+        seq = rid[3]
+        entry[1].add(seq)
+        self.n += 1
+        if seq > entry[0]:
+            entry[0] = seq
+        if len(entry[1]) > 2 * self.window:
+            low = entry[0] - self.window
+            entry[1] = {q for q in entry[1] if q > low}
+
+    def __len__(self) -> int:
+        return self.n
+
+
 def classify(key: str) -> tuple[str, str, str] | None:
     """``(kind, uav, cam)`` of a key DACLE consumes, or None."""
     parts = key.split("/")
@@ -120,7 +159,7 @@ class DacleCore:
             threshold=cfg.grid_threshold,
         )
         self.tracker = AlarmTracker(cfg.tracker, dem)
-        self.seen: set[tuple[str, str, int, int]] = set()
+        self.seen = SeenIds()
         self.counts: dict[str, int] = {}
         self.errors: deque[str] = deque(maxlen=50)
         self.n_events = 0  # events emitted so far (the node's publication marker)

@@ -161,3 +161,16 @@ def test_record_identity_includes_the_key() -> None:
     core.process(m)
     core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), m.writer, m.seq))
     assert core.counts.get("duplicate", 0) == 0 and core.counts["accepted:view"] == 1
+
+
+def test_seen_ids_are_bounded_and_exact_within_the_window() -> None:
+    from dacle.core import SeenIds
+
+    seen = SeenIds(window=100)
+    for q in range(0, 5000, 2):  # every other record of one slot
+        seen.add(("k", "w", 1, q))
+    assert ("k", "w", 1, 4998) in seen and ("k", "w", 1, 4997) not in seen
+    assert ("k", "w", 1, 5000) not in seen  # newer
+    assert ("k", "w", 1, 10) in seen  # far behind: counted as seen
+    assert ("k", "w", 2, 4998) not in seen and ("other", "w", 1, 4998) not in seen
+    assert sum(len(e[1]) for e in seen._slots.values()) <= 200
