@@ -96,7 +96,7 @@ def evaluate(
     scenario: str | Scenario = "lousa",
     out: Path | None = None,
     max_sim_time: float = 1800.0,
-    observe_time: float = 20.0,
+    observe_time: float = 60.0,
     on_run: Callable[[int, RunOutcome], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``runs`` randomized missions (seeded by ``seed``) and aggregate their metrics."""

@@ -17,6 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="lousa", help="base scenario (name or TOML file)")
     p.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="output folder")
     p.add_argument("--max-time", type=float, default=1800.0, help="mission time limit (s)")
+    p.add_argument("--observe", type=float, default=60.0, help="observation stage length (s)")
     p.set_defaults(func=run)
 
 
@@ -44,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
             scenario=args.scenario,
             out=args.out,
             max_sim_time=args.max_time,
+            observe_time=args.observe,
             on_run=on_run,
         )
     except (ScenarioError, ValueError, FileNotFoundError) as exc:
