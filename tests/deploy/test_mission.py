@@ -156,3 +156,32 @@ def test_lousa_mission_tells_the_papers_story(tmp_path: Path) -> None:
     assert confirmed[0]["error_m"] <= 1.0
     false = [a for a in summary["alarms"] if a["error_m"] > 10.0]
     assert len(false) >= 2 and all(a["status"] == "discarded" and a["p"] < 0.2 for a in false)
+
+
+def test_replay_command(small_run: tuple[Path, dict], capsys: pytest.CaptureFixture[str]) -> None:
+    from deploy.cli import main
+
+    out, _ = small_run
+    assert main(["replay", str(out / "recording.mcap")]) == 0
+    assert "same alarms as the live run" in capsys.readouterr().out
+    assert main(["replay", str(out / "nope.mcap")]) == 2
+
+
+def test_evaluate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from deploy.cli import main
+
+    args = ["evaluate", "--runs", "1", "--scenario", str(SMALL), "--out", str(tmp_path)]
+    assert main([*args, "--max-time", "300", "--observe", "10"]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    for key in (
+        "runs",
+        "detection_rate",
+        "false_confirmations",
+        "median_error_m",
+        "p95_error_m",
+        "nees_consistency",
+        "median_time_to_confirm_s",
+    ):
+        assert key in metrics, key
+    assert metrics["runs"] == 1 and metrics["detection_rate"] == 1.0
+    assert main(["evaluate", "--runs", "0"]) == 2
