@@ -721,13 +721,15 @@ class Launcher:
                     log_path = logs / f"{spec.name}.log"
                     self.children.append(spawn(spec.name, cmd, log_path=log_path, wrap=wrap))
             try:
-                self._wait_join(mon_bb)
-                end = monitor.supervise(
-                    observe_time=mf.observe_time,
-                    max_sim_time=mf.max_time,
-                    say=say,
-                    alive=lambda: self._alive() and self._present(mon_bb),
-                )
+                if self._wait_join(mon_bb):
+                    end = monitor.supervise(
+                        observe_time=mf.observe_time,
+                        max_sim_time=mf.max_time,
+                        say=say,
+                        alive=lambda: self._alive() and self._present(mon_bb),
+                    )
+                else:
+                    end = NODE_LOST
                 if end != NODE_LOST:
                     # the vehicles stop stepping; the last step runs through DACLE and the centre
                     mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
@@ -796,17 +798,17 @@ class Launcher:
             log.error("node %s exited with %s (log: %s)", c.name, c.proc.returncode, c.log_path)
         return not dead
 
-    def _wait_join(self, bb: Any) -> None:
+    def _wait_join(self, bb: Any) -> bool:
         """Wait until every node's blackboard is present (the lockstep waits anyway; this
-        names the node that never came)."""
+        names the node that never came); False if a node process exited meanwhile."""
         want = self.expected_boards()
         deadline = time.monotonic() + self.opts.join_timeout
         while True:
             missing = want - bb.nodes()
             if not missing:
-                return
+                return True
             if not self._alive():
-                raise RuntimeError(f"a node exited before the mission started: see {self.out}/logs")
+                return False  # a node exited before the mission started
             if time.monotonic() > deadline:
                 raise RuntimeError(
                     f"node(s) {', '.join(sorted(missing))} did not join within "

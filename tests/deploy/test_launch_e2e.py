@@ -180,3 +180,41 @@ def test_a_node_that_dies_ends_the_mission(tmp_path):
             proc.wait()
     assert mission_processes(mission) == []
     assert json.loads((out / "summary.json").read_text())["end"] == "a node stopped"
+
+
+@pytest.mark.slow
+def test_roles_as_separate_hosts_equal_embedded_mission(tmp_path):
+    """The multi-host deployment (compose.yaml) on loopback: one `--role` process per host."""
+    from blackboard.config import free_port
+
+    embedded = embedded_summary(tmp_path / "embedded")
+    path = small_mission(tmp_path)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    mission = f"r{os.getpid()}x{time.time_ns() % 10**9}"
+    common = ["--mission", mission, "--seed", str(SEED), "--out", str(tmp_path / "roles")]
+    base = [sys.executable, "-m", "deploy", "launch", str(path)]
+    router = subprocess.Popen(
+        [*base, "--role", "router", "--listen", endpoint, "--no-report", "--quiet", *common],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    roles = ("ground", "marvin", "heliv", "karma")
+    logs = {role: tmp_path / f"{role}.log" for role in roles}
+    hosts = []
+    for role in roles:
+        with open(logs[role], "wb") as log:
+            cmd = [*base, "--role", role, "--connect", endpoint, *common]
+            hosts.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT))
+    try:
+        assert router.wait(timeout=300) == 0, router.stdout.read().decode()
+        for role, h in zip(roles, hosts, strict=True):
+            assert h.wait(timeout=60) == 0, logs[role].read_text()[-3000:]
+    finally:
+        for p in (router, *hosts):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    launched = json.loads((tmp_path / "roles" / "summary.json").read_text())
+    assert launched["hosts"] == "remote"
+    assert_same_outcome(launched, embedded)
+    assert mission_processes(mission) == []
