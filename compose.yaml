@@ -3,7 +3,10 @@
 # the ground station (DACLE, control centre, ground AIIPs) and one service per UAV (its vehicle
 # node and on-board AIIPs). The UAVs reach the ground only through the router ("air" network).
 #
-#     docker compose up --build      # ends when the mission is over; outputs in ./runs/
+#     docker compose up --build                  # outputs in ./runs/lousa/
+#     MISSION=lousa2 docker compose up           # another run: a new name, a new folder
+#
+# A run's folder also holds DACLE's durable state: reusing a name resumes that run's state.
 #
 # Written as JSON-compatible YAML so tests read it without a YAML parser; each command is what
 # `comets launch deploy/missions/lousa.toml --role <service>` runs (tests/deploy/test_compose.py).
@@ -20,11 +23,11 @@
         "--role",
         "router",
         "--mission",
-        "lousa",
+        "${MISSION:-lousa}",
         "--seed",
         "2006",
         "--out",
-        "/runs",
+        "/runs/${MISSION:-lousa}",
         "--listen",
         "tcp/0.0.0.0:7447"
       ],
@@ -51,11 +54,11 @@
         "--role",
         "ground",
         "--mission",
-        "lousa",
+        "${MISSION:-lousa}",
         "--seed",
         "2006",
         "--out",
-        "/runs",
+        "/runs/${MISSION:-lousa}",
         "--connect",
         "tcp/router:7447"
       ],
@@ -81,11 +84,11 @@
         "--role",
         "marvin",
         "--mission",
-        "lousa",
+        "${MISSION:-lousa}",
         "--seed",
         "2006",
         "--out",
-        "/runs",
+        "/runs/${MISSION:-lousa}",
         "--connect",
         "tcp/router:7447"
       ],
@@ -108,11 +111,11 @@
         "--role",
         "heliv",
         "--mission",
-        "lousa",
+        "${MISSION:-lousa}",
         "--seed",
         "2006",
         "--out",
-        "/runs",
+        "/runs/${MISSION:-lousa}",
         "--connect",
         "tcp/router:7447"
       ],
@@ -135,11 +138,11 @@
         "--role",
         "karma",
         "--mission",
-        "lousa",
+        "${MISSION:-lousa}",
         "--seed",
         "2006",
         "--out",
-        "/runs",
+        "/runs/${MISSION:-lousa}",
         "--connect",
         "tcp/router:7447"
       ],

@@ -4,6 +4,7 @@ mission file, each running exactly what ``comets launch --role <host>`` runs."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -24,11 +25,20 @@ REPO = Path(__file__).resolve().parents[2]
 MISSION = "deploy/missions/lousa.toml"
 
 
+def interpolate(value: str) -> str:
+    """Compose's ``${VAR:-default}`` with VAR unset."""
+    return re.sub(r"\$\{[A-Z_]+:-([^}]*)\}", r"\1", value)
+
+
 def load_compose() -> dict:
-    """compose.yaml is JSON-compatible YAML (comment lines, then one JSON document)."""
+    """compose.yaml is JSON-compatible YAML (comment lines, then one JSON document), read
+    with its variables at their defaults."""
     text = (REPO / "compose.yaml").read_text()
     body = "\n".join(line for line in text.splitlines() if not line.lstrip().startswith("#"))
-    return json.loads(body)
+    doc = json.loads(body)
+    for svc in doc["services"].values():
+        svc["command"] = [interpolate(a) for a in svc["command"]]
+    return doc
 
 
 @pytest.fixture(scope="module")
@@ -57,9 +67,11 @@ def test_service_commands_are_the_launchers(compose, specs):
     services = compose["services"]
     mission = option(services[ROUTER]["command"], "--mission")
     seed = int(option(services[ROUTER]["command"], "--seed"))
+    out = option(services[ROUTER]["command"], "--out")
+    assert mission == "lousa" and out == "/runs/lousa"
     for name, svc in services.items():
         cmd = svc["command"]
-        assert cmd == role_command(MISSION, name, mission=mission, seed=seed), name
+        assert cmd == role_command(MISSION, name, mission=mission, seed=seed, out=out), name
         assert svc["build"] == "."
         if name != ROUTER:  # every host reaches the router by its service name
             host, port = option(cmd, "--connect").removeprefix("tcp/").split(":")
@@ -87,7 +99,7 @@ def test_role_runs_the_nodes_the_local_launcher_runs(compose, specs):
                 connect=option(cmd, "--connect"),
             )
         )
-        local = Launcher(LaunchOptions(REPO / MISSION, seed=seed, out=Path("/runs")))
+        local = Launcher(LaunchOptions(REPO / MISSION, seed=seed, out=Path(option(cmd, "--out"))))
         for node, node_cmd in launcher.role_commands(name, option(cmd, "--connect"), mission):
             spec = next(s for s in local.specs if s.name == node)
             assert spec.host == name
