@@ -10,10 +10,15 @@ the same ``summary.json`` and report as ``comets mission``.
 
 Shutdown goes through the blackboard, so it works the same across processes, namespaces and
 hosts: the monitor writes ``launch/stop`` = ``{"stage": "vehicles"}`` (every vehicle stops
-stepping, as ``sim.stop()`` in :meth:`deploy.mission.Mission.run`), waits until DACLE and the
-control centre completed the last step, then ``{"stage": "all"}``: every node stops, publishes
-its final blackboard counters on ``stats/<node>`` (what ``summary.json``'s ``messages`` sums)
-and exits. SIGINT/SIGTERM on a node has the effect of ``"all"``.
+stepping, as ``sim.stop()`` in :meth:`deploy.mission.Mission.run`, and answers on
+``launch/stopped/sim-<uav>`` with its last step's time), waits until DACLE and the control
+centre completed that step, then ``{"stage": "all"}``: every node stops, publishes its final
+blackboard counters on ``stats/<node>`` (what ``summary.json``'s ``messages`` sums) and exits.
+SIGINT/SIGTERM on a node has the effect of ``"all"``.
+
+``--hosts netns`` puts each host in its own network namespace (:mod:`deploy.netns`);
+``--role`` runs one host's part of a multi-host deployment (``router``: the router, monitor and
+outputs; ``ground`` or a vehicle: that host's nodes), as ``compose.yaml`` does.
 
 Mission files (``deploy/missions/*.toml``, format in docs/deploy.md) name the scenario and say
 where each AIIP runs (``on_board``: in the vehicle's host, or on the ground station).
