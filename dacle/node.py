@@ -161,19 +161,22 @@ class DacleNode:
             if self.barrier is not None:
                 self.barrier.processed(rec.key, rec.seq)
 
+    def _drain(self) -> None:
+        """Release the reorder window and publish what comes out (never raises)."""
+        try:
+            with self._lock:
+                outs = self.durable.drain()
+                if outs:
+                    self._publish(outs)
+                    self.durable.published()
+        except Exception:
+            self.errors += 1
+            log.exception("dacle: drain failed")
+
     def _drain_loop(self) -> None:
         while not self._stop.wait(min(self.idle_drain, 0.25)):
-            if time.monotonic() - self._last_input < self.idle_drain:
-                continue
-            try:
-                with self._lock:
-                    outs = self.durable.drain()
-                    if outs:
-                        self._publish(outs)
-                        self.durable.published()
-            except Exception:
-                self.errors += 1
-                log.exception("dacle: drain failed")
+            if time.monotonic() - self._last_input >= self.idle_drain:
+                self._drain()
 
     def _ack_loop(self) -> None:
         """Lockstep: release each completed step, publish, acknowledge (module docstring)."""
@@ -181,15 +184,7 @@ class DacleNode:
         while not self._stop.is_set():
             if not self.barrier.wait(k, timeout=0.2):
                 continue
-            try:
-                with self._lock:
-                    outs = self.durable.drain()
-                    if outs:
-                        self._publish(outs)
-                        self.durable.published()
-            except Exception:
-                self.errors += 1
-                log.exception("dacle: drain failed")
+            self._drain()
             self.barrier.ack(k, self.barrier.upstream_time() or 0.0)
             k += 1
 
