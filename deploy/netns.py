@@ -22,6 +22,7 @@ import logging
 import os
 import re
 import subprocess
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,7 +37,7 @@ FIRST_VEHICLE_IP = 10
 NS_PREFIX = "comets-"
 BRIDGE_PREFIX = "cb"
 VETH_PREFIX = "cv"
-LOCK_PATH = Path("/run/comets-netns.lock")
+LOCK_PATH = Path("/run" if Path("/run").is_dir() else tempfile.gettempdir()) / "comets-netns.lock"
 
 
 class NetnsError(RuntimeError):
