@@ -9,8 +9,10 @@ one for the control centre. The launcher hosts the Zenoh router and a passive mo
 the same ``summary.json`` and report as ``comets mission``.
 
 Shutdown goes through the blackboard, so it works the same across processes, namespaces and
-hosts: the monitor writes ``launch/stop`` = ``{"stage": "vehicles"}`` (every vehicle stops
-stepping, as ``sim.stop()`` in :meth:`deploy.mission.Mission.run`, and answers on
+hosts. The mission's end is a mission time (:meth:`deploy.monitor.MissionMonitor.supervise`):
+``launch/stop`` = ``{"stage": "at", "t": T}`` makes every vehicle stop stepping at ``T``, so the
+same seed ends on the same step. Then the monitor writes ``{"stage": "vehicles"}`` (every
+vehicle stops stepping, as ``sim.stop()`` in :meth:`deploy.mission.Mission.run`, and answers on
 ``launch/stopped/sim-<uav>`` with its last step's time), waits until DACLE and the control
 centre completed that step, then ``{"stage": "all"}``: every node stops, publishes its final
 blackboard counters on ``stats/<node>`` (what ``summary.json``'s ``messages`` sums) and exits.
@@ -359,6 +361,11 @@ class NodeProcess:
 
     def _on_stop(self, rec: Any) -> None:
         stage = rec.value.get("stage") if isinstance(rec.value, dict) else None
+        if stage == "at":  # the mission ends at this mission time: no step beyond it
+            t = rec.value.get("t")
+            if self.uav is not None and self._node is not None and isinstance(t, (int, float)):
+                self._node.stop_at = float(t)
+            return
         if stage in ("vehicles", "all"):
             log.info("%s: stop requested (%s)", self.opts.kind, stage)
             self.request_stop(stage)
@@ -730,6 +737,9 @@ class Launcher:
                     end = monitor.supervise(
                         observe_time=mf.observe_time,
                         max_sim_time=mf.max_time,
+                        stop_at=lambda t: mon_bb.write(
+                            STOP_KEY, {"stage": "at", "t": float(t)}, Channel.CONTROL
+                        ),
                         say=say,
                         alive=lambda: self._alive() and self._present(mon_bb),
                     )

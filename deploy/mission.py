@@ -118,6 +118,7 @@ class Mission:
             end = monitor.supervise(
                 observe_time=self.opts.observe_time,
                 max_sim_time=self.opts.max_sim_time,
+                stop_at=lambda t: setattr(sim, "stop_at", t),
                 say=self.opts.progress,
             )
             sim.stop()  # no new step; let the last one run through DACLE and the control centre

@@ -166,18 +166,35 @@ class MissionMonitor:
         *,
         observe_time: float,
         max_sim_time: float,
+        stop_at: Callable[[float], None] | None = None,
         say: Callable[[str], None] | None = print,
         alive: Callable[[], bool] = lambda: True,
         print_every: float = 30.0,
     ) -> str:
-        """Wait until the mission is over; returns why (a progress line every ``print_every``)."""
+        """Wait until the mission is over; returns why (a progress line every ``print_every``).
+
+        The end is a mission time fixed by the mission itself, not by when this loop looks:
+        ``max_sim_time``, or ``observe_time`` after the sensing time of the first ``observe``
+        task. ``stop_at(t)`` tells the simulator(s) to stop stepping at ``t`` (called with the
+        time limit first, then with the observation's end), so runs of the same seed end on
+        the same step.
+        """
         last_print = -math.inf
+        end = float(max_sim_time)
+        if stop_at is not None:
+            stop_at(end)
         while True:
             time.sleep(0.05)
             t = self.sim_time()
             stage = self.stage()
-            if stage == "observation" and self.observing_since is None:
-                self.observing_since = t
+            if self.observing_since is None:
+                with self.lock:
+                    starts = [x.t for x in self.tasks.values() if x.kind == "observe"]
+                if starts:
+                    self.observing_since = min(starts)
+                    end = min(end, self.observing_since + observe_time)
+                    if stop_at is not None:
+                        stop_at(end)
             if say is not None and t - last_print >= print_every:
                 last_print = t
                 with self.lock:
@@ -185,13 +202,8 @@ class MissionMonitor:
                         f"#{a.id}:{a.status[:4]} p={a.p:.2f}" for a in self.alarms.values()
                     )
                 say(f"t={t:6.0f} s  stage={stage:<12} alarms: {alarms or '-'}")
-            if self.observing_since is not None and t - self.observing_since >= observe_time:
-                with self.lock:
-                    tentative = any(a.status == "tentative" for a in self.alarms.values())
-                if not tentative:
-                    return "observation done"
-            if t >= max_sim_time:
-                return "time limit"
+            if t >= end - 1e-9:
+                return "observation done" if self.observing_since is not None else "time limit"
             if not alive():
                 return "a node stopped"
 

@@ -78,6 +78,7 @@ class SimulationNode:
         self.sync_timeout = sync_timeout
         self.barrier = barrier
         self.write_clock = write_clock  # one writer per slot: one simulator process writes it
+        self.stop_at: float | None = None  # mission time at which to stop stepping
         self._tasks: queue.Queue[Task] = queue.Queue()
         self._watches: list[Any] = []
         self._views: dict[tuple[str, str], Any] = {}
@@ -166,6 +167,9 @@ class SimulationNode:
         if self.barrier is not None:
             self.barrier.ack(step, self.world.t)
         while not self._stop.is_set():
+            if self.stop_at is not None and self.world.t >= self.stop_at - 1e-9:
+                self._stop.wait(0.02)  # the mission's end: no further step
+                continue
             if self.barrier is not None:
                 if not self.barrier.wait(step, timeout=0.2):
                     continue
