@@ -98,7 +98,9 @@ def run(quick: bool) -> list[Row]:
         a = Blackboard.open("bench", "writer", mode="client", connect=(ep,))
         b = Blackboard.open("bench", "reader", mode="client", connect=(ep,))
         bb_w = _Waiter()
-        b.watch("bench/bb", bb_w)
+        # a burst bigger than the default watch ring would lose its oldest records (by design,
+        # a slow watcher never stalls a writer); size the ring for the burst
+        b.watch("bench/bb", bb_w, maxsize=max(n_thr.values()) + 100)
         time.sleep(0.3)  # let subscriptions propagate through the router
         for label, size in SIZES.items():
             payload = bytes(np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8))

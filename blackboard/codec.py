@@ -231,22 +231,25 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
 
 # ------------------------------------------------------------------------------ envelope
 
-_UNPACK_KW: dict[Limits, dict[str, Any]] = {}
+_UNPACK_KW: dict[int, tuple[Limits, dict[str, Any]]] = {}
 
 
 def _unpack_kwargs(limits: Limits) -> dict[str, Any]:
-    kw = _UNPACK_KW.get(limits)
-    if kw is None:
-        kw = _UNPACK_KW[limits] = dict(
-            raw=False,
-            ext_hook=_ext_hook,
-            strict_map_key=False,
-            max_str_len=limits.max_str_len,
-            max_bin_len=limits.max_bin_len,
-            max_array_len=limits.max_items,
-            max_map_len=limits.max_items,
-            max_ext_len=limits.max_bin_len + 1024,
-        )
+    # keyed by identity: hashing a frozen dataclass on every record costs more than decoding
+    hit = _UNPACK_KW.get(id(limits))
+    if hit is not None and hit[0] is limits:
+        return hit[1]
+    kw = dict(
+        raw=False,
+        ext_hook=_ext_hook,
+        strict_map_key=False,
+        max_str_len=limits.max_str_len,
+        max_bin_len=limits.max_bin_len,
+        max_array_len=limits.max_items,
+        max_map_len=limits.max_items,
+        max_ext_len=limits.max_bin_len + 1024,
+    )
+    _UNPACK_KW[id(limits)] = (limits, kw)
     return kw
 
 
@@ -310,6 +313,11 @@ class Envelope(NamedTuple):
 
 def decode(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> Envelope:
     """Decode and validate one record; raise :class:`RecordError` with a reason."""
+    return Envelope._make(decode_fields(data, limits))
+
+
+def decode_fields(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> tuple:
+    """:func:`decode` as a plain ``(writer, incarnation, born, seq, t, channel, value)`` tuple."""
     if len(data) > limits.max_record_bytes:
         raise RecordError("too_large", f"record of {len(data)} bytes")
     try:
@@ -339,11 +347,17 @@ def decode(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> Envelop
     if ch < 0 or ch > 2:
         raise RecordError("envelope", f"unknown channel {ch}")
     tb, tt = type(born), type(ts)
-    if (tb is not float and tb is not int) or (tt is not float and tt is not int):
-        raise RecordError("envelope", "born/timestamp (elements 3, 5) are not numbers")
+    if tb is not float:
+        if tb is not int:
+            raise RecordError("envelope", "born (element 3) is not a number")
+        born = float(born)
+    if tt is not float:
+        if tt is not int:
+            raise RecordError("envelope", "timestamp (element 5) is not a number")
+        ts = float(ts)
     if ts - ts != 0 or born - born != 0:
         raise RecordError("envelope", "born/timestamp not finite")
     tv = type(value)
     if tv is not bytes and tv is not str and tv is not int and value is not None:
         validate_value(value, limits)
-    return Envelope(writer, inc, float(born), seq, float(ts), ch, value)
+    return writer, inc, born, seq, ts, ch, value

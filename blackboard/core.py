@@ -40,10 +40,9 @@ import zenoh.ext as zext
 
 from blackboard.codec import (
     DEFAULT_LIMITS,
-    Envelope,
     Limits,
     RecordError,
-    decode,
+    decode_fields,
     new_packer,
 )
 from blackboard.codec import validate_value as _validate_value
@@ -54,6 +53,8 @@ log = logging.getLogger("blackboard")
 
 _INFRA = "@bb"
 _CHANNELS = tuple(Channel)
+_PUT = zenoh.SampleKind.PUT
+_tuple_new = tuple.__new__
 _STOP = object()
 
 
@@ -692,38 +693,34 @@ class Blackboard:
         """Decode, validate and apply one sample; the record unless rejected or out of date."""
         full = str(sample.key_expr)
         key = full[self._plen :]
-        if sample.kind != zenoh.SampleKind.PUT:
+        if sample.kind != _PUT:
             return None
         try:
-            env: Envelope = decode(sample.payload.to_bytes(), self.limits)
+            writer, inc, born, seq, ts, ch, value = decode_fields(
+                sample.payload.to_bytes(), self.limits
+            )
         except RecordError as exc:
             self._reject(exc.reason, exc.detail, f"unknown writer ({key})", key)
             return None
-        if env.timestamp > time.time() + self.max_future:
+        if ts > time.time() + self.max_future:
             self._reject(
                 "future_timestamp",
-                f"timestamp {env.timestamp - time.time():.3f} s ahead (bound {self.max_future} s)",
-                env.writer,
+                f"timestamp {ts - time.time():.3f} s ahead (bound {self.max_future} s)",
+                writer,
                 key,
             )
             return None
-        validators = self._validators_for(key)
+        validators = self._validator_cache.get(key)
+        if validators is None:
+            validators = self._validators_for(key)
         for vkey, fn in validators:
             try:
-                fn(env.value)
+                fn(value)
             except Exception as exc:
-                self._reject("validator", f"{vkey}: {exc}", env.writer, key)
+                self._reject("validator", f"{vkey}: {exc}", writer, key)
                 return None
-        rec = Record(
-            key,
-            env.value,
-            env.writer,
-            env.seq,
-            env.timestamp,
-            _CHANNELS[env.channel],
-            env.incarnation,
-            env.born,
-        )
+        # tuple.__new__ skips the named tuple's Python-level __new__ (hot path)
+        rec = _tuple_new(Record, (key, value, writer, seq, ts, _CHANNELS[ch], inc, born))
         with self._lock:
             owner = self._owner.get(key)
             if owner != rec.writer:
@@ -759,7 +756,7 @@ class Blackboard:
             )
             return None
         if w is not None:
-            w.received[rec.channel] += 1
+            w.received[ch] += 1
             w._offer(rec)
         return rec if verdict != _OLD else None
 
