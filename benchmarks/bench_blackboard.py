@@ -11,6 +11,8 @@ load hits both alike.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 import time
 
@@ -87,6 +89,66 @@ def _raw_pair(endpoint: str, key: str):
     return sessions, pub, sub, waiter
 
 
+def _reader_main(mode: str, endpoint: str, key: str, n: int) -> int:
+    """Child process: count ``n`` records on ``key``; print seconds from the first to the last."""
+    first: list[float] = []
+    done = threading.Event()
+    count = [0]
+
+    def hit() -> None:
+        count[0] += 1
+        if count[0] == 1:
+            first.append(time.perf_counter())
+        if count[0] == n:
+            first.append(time.perf_counter())
+            done.set()
+
+    if mode == "raw":
+        conf, _ = build_config("client", (endpoint,), ())
+        session = zenoh.open(conf)
+        sub = session.declare_subscriber(key, lambda s: (s.payload.to_bytes(), hit()))
+    else:
+        bb = Blackboard.open("bench", "xreader", mode="client", connect=(endpoint,))
+        # seq 1 is the writer's claim record, delivered from its cache: not part of the burst
+        sub = bb.watch(key, lambda r: hit() if r.seq > 1 else None, maxsize=n + 100)
+    print("ready", flush=True)
+    ok = done.wait(30)
+    print(f"{first[1] - first[0] if ok else -1.0:.9f}", flush=True)
+    if mode == "bb":
+        sub.close()
+        bb.close()
+    else:
+        sub.undeclare()
+        session.close()
+    return 0
+
+
+def _cross_process(mode: str, endpoint: str, send, n: int) -> float:
+    """Throughput (records/s) seen by a reader in another process (no shared GIL)."""
+    key = "xp" if mode == "bb" else "bench/xraw"  # blackboard keys are mission-relative
+    child = subprocess.Popen(
+        [sys.executable, "-m", "benchmarks.bench_blackboard", mode, endpoint, key, str(n)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        if child.stdout.readline().strip() != "ready":
+            raise RuntimeError("benchmark reader did not start")
+        time.sleep(0.5)  # subscriptions reach the writer through the router
+        for _ in range(n):
+            send()
+        elapsed = float(child.stdout.readline())
+        if elapsed <= 0:
+            raise RuntimeError("benchmark reader lost records")
+        return (n - 1) / elapsed
+    finally:
+        try:
+            child.wait(40)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+
+
 def run(quick: bool) -> list[Row]:
     n_lat = 300 if quick else 2000
     n_thr = {"64B": 5000 if quick else 30000, "64KiB": 1000 if quick else 5000}
@@ -152,6 +214,28 @@ def run(quick: bool) -> list[Row]:
                     max(raw_t),
                 )
             )
+        # the same bursts with the reader in another process: no GIL shared with the writer
+        xpub = sessions[0].declare_publisher(
+            "bench/xraw", congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        for label, size in SIZES.items():
+            payload = bytes(size)
+            a.write("xp", payload)  # claim first: seq 1 is not part of the burst
+            n = n_thr[label]
+            raw_x = _cross_process("raw", ep, lambda p=payload: xpub.put(p), n)
+            bb_x = _cross_process(
+                "bb", ep, lambda p=payload: a.write("xp", p, channel=Channel.CONTROL), n
+            )
+            rows.append(
+                Row.compare(
+                    f"throughput {label} (BLOCK, reader in another process)",
+                    bb_x,
+                    "msg/s",
+                    "raw zenoh put/subscribe",
+                    raw_x,
+                )
+            )
+        xpub.undeclare()
         b.read("bench/bb")
         t_read = time_per_call(lambda: b.read("bench/bb"), min_time=0.2 if quick else 1.0)
         t_dict = time_per_call(lambda: b._replica.get("bench/bb"), min_time=0.2 if quick else 1.0)
@@ -168,3 +252,7 @@ def run(quick: bool) -> list[Row]:
     finally:
         router.close()
     return rows
+
+
+if __name__ == "__main__":
+    sys.exit(_reader_main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])))

@@ -26,11 +26,13 @@ slots they watch, fed by AdvancedSubscribers. Consistency rules (see docs/blackb
 
 from __future__ import annotations
 
+import atexit
 import logging
 import queue
 import secrets
 import threading
 import time
+import weakref
 from collections.abc import Callable, Iterator
 from typing import Any, NamedTuple
 
@@ -56,6 +58,23 @@ _CHANNELS = tuple(Channel)
 _PUT = zenoh.SampleKind.PUT
 _tuple_new = tuple.__new__
 _STOP = object()
+
+
+_OPEN: weakref.WeakSet = weakref.WeakSet()
+
+
+def _close_all() -> None:
+    # Zenoh's callback threads are not daemons: a session left open at interpreter exit keeps
+    # the exit waiting for them forever. Close what is left.
+    for bb in list(_OPEN):
+        try:
+            bb.close()
+        except Exception:
+            pass
+
+
+# threading's hook runs before the interpreter joins non-daemon threads; atexit runs after
+getattr(threading, "_register_atexit", atexit.register)(_close_all)
 
 
 class BlackboardError(RuntimeError):
@@ -334,6 +353,7 @@ class Blackboard:
         self.connect = tuple(connect) if not isinstance(connect, str) else (connect,)
         self._session = zenoh.open(conf)
         self._new_timestamp = self._session.new_timestamp
+        _OPEN.add(self)
         self._closed = False
         self._lock = threading.RLock()
         self._replica: dict[str, Record] = {}

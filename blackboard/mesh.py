@@ -10,12 +10,25 @@ middle means nodes need no listen port of their own and see each other through o
 
 from __future__ import annotations
 
+import atexit
+import threading
+import weakref
 from typing import Any
 
 import zenoh
 
 from blackboard.config import build_config, free_port
 from blackboard.core import Blackboard
+
+_MESHES: weakref.WeakSet = weakref.WeakSet()
+
+
+def _close_meshes() -> None:
+    for mesh in list(_MESHES):
+        mesh.close()
+
+
+getattr(threading, "_register_atexit", atexit.register)(_close_meshes)
 
 
 def open_router(listen: str | list[str] | tuple[str, ...] | None = None) -> tuple[Any, list[str]]:
@@ -34,6 +47,7 @@ class Mesh:
         self.router, self.endpoints = open_router(listen)
         self.endpoint = self.endpoints[0]
         self.nodes: dict[str, Blackboard] = {}
+        _MESHES.add(self)
 
     def node(self, name: str, mode: str = "client", **kwargs: Any) -> Blackboard:
         """Open (or return the already open) node ``name`` connected to the mesh router."""
