@@ -11,6 +11,7 @@ load hits both alike.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -108,13 +109,14 @@ def _reader_main(mode: str, endpoint: str, key: str, n: int) -> int:
         session = zenoh.open(conf)
         sub = session.declare_subscriber(key, lambda s: (s.payload.to_bytes(), hit()))
     else:
-        bb = Blackboard.open("bench", "xreader", mode="client", connect=(endpoint,))
-        # seq 1 is the writer's claim record, delivered from its cache: not part of the burst
-        sub = bb.watch(key, lambda r: hit() if r.seq > 1 else None, maxsize=n + 100)
+        bb = Blackboard.open("bench", f"xreader{os.getpid()}", mode="client", connect=(endpoint,))
+        # a late joiner first gets the writer's cached seq 1: it is not part of the burst
+        skip = 1 if mode == "bblate" else 0
+        sub = bb.watch(key, lambda r: hit() if r.seq > skip else None, maxsize=n + 100)
     print("ready", flush=True)
     ok = done.wait(30)
     print(f"{first[1] - first[0] if ok else -1.0:.9f}", flush=True)
-    if mode == "bb":
+    if mode != "raw":
         sub.close()
         bb.close()
     else:
@@ -123,9 +125,8 @@ def _reader_main(mode: str, endpoint: str, key: str, n: int) -> int:
     return 0
 
 
-def _cross_process(mode: str, endpoint: str, send, n: int) -> float:
+def _cross_process(mode: str, endpoint: str, key: str, send, n: int) -> float:
     """Throughput (records/s) seen by a reader in another process (no shared GIL)."""
-    key = "xp" if mode == "bb" else "bench/xraw"  # blackboard keys are mission-relative
     child = subprocess.Popen(
         [sys.executable, "-m", "benchmarks.bench_blackboard", mode, endpoint, key, str(n)],
         stdout=subprocess.PIPE,
@@ -220,16 +221,36 @@ def run(quick: bool) -> list[Row]:
         )
         for label, size in SIZES.items():
             payload = bytes(size)
-            a.write("xp", payload)  # claim first: seq 1 is not part of the burst
             n = n_thr[label]
-            raw_x = _cross_process("raw", ep, lambda p=payload: xpub.put(p), n)
+            raw_x = _cross_process("raw", ep, "bench/xraw", lambda p=payload: xpub.put(p), n)
+            # a fresh slot: the reader subscribes before the first write, as in the rows above
+            slot = f"xp{label}"
             bb_x = _cross_process(
-                "bb", ep, lambda p=payload: a.write("xp", p, channel=Channel.CONTROL), n
+                "bb", ep, slot, lambda p=payload, k=slot: a.write(k, p, channel=Channel.CONTROL), n
             )
             rows.append(
                 Row.compare(
                     f"throughput {label} (BLOCK, reader in another process)",
                     bb_x,
+                    "msg/s",
+                    "raw zenoh put/subscribe",
+                    raw_x,
+                )
+            )
+            # the same, but the reader joins after the writer's first record (late joiner)
+            late = f"xl{label}"
+            a.write(late, payload)
+            bb_l = _cross_process(
+                "bblate",
+                ep,
+                late,
+                lambda p=payload, k=late: a.write(k, p, channel=Channel.CONTROL),
+                n,
+            )
+            rows.append(
+                Row.compare(
+                    f"throughput {label} (BLOCK, other process, reader joined late)",
+                    bb_l,
                     "msg/s",
                     "raw zenoh put/subscribe",
                     raw_x,
