@@ -236,3 +236,30 @@ def test_peer_mode_embedded():
             p1.write("k", "hello")
             assert wait_for(lambda: got)
             assert got[0].value == "hello" and p2.nodes() >= {"p1", "p2"}
+
+
+def test_config_file_overrides_defaults(tmp_path):
+    from blackboard.config import build_config, free_port
+
+    port = free_port()
+    cfg = tmp_path / "z.json5"
+    cfg.write_text(
+        f"{{ mode: 'peer', listen: {{ endpoints: ['tcp/127.0.0.1:{port}'] }},"
+        " transport: { link: { tx: { lease: 5000 } } } }"
+    )
+    conf, listen = build_config("peer", (), (), cfg)
+    assert listen == [f"tcp/127.0.0.1:{port}"]
+    assert conf.get_json("transport/link/tx/lease") == "5000"  # the file wins
+    assert conf.get_json("scouting/multicast/enabled") == "false"  # our default elsewhere
+    assert conf.get_json("timestamping/enabled") == "true"
+
+
+def test_router_mode_blackboard_serves_clients():
+    with Blackboard.open("rm", "hub", mode="router") as hub:
+        ep = hub.listen
+        with Blackboard.open("rm", "c1", mode="client", connect=ep) as c1:
+            got = []
+            hub.watch("x", got.append)
+            c1.write("x", 5)
+            assert wait_for(lambda: got)
+            assert got[0].value == 5 and hub.nodes() >= {"hub", "c1"}
