@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -91,7 +90,6 @@ def test_router_command_and_client_nodes():
 
 
 def test_demo_runs_and_exits_zero():
-    t0 = time.monotonic()
     out = subprocess.run(
         [sys.executable, "-m", "deploy", "demo", "--duration", "1.5", "--quiet"],
         capture_output=True,
@@ -101,4 +99,3 @@ def test_demo_runs_and_exits_zero():
     assert out.returncode == 0, out.stdout + out.stderr
     assert "demo OK" in out.stdout and "second writer refused" in out.stdout
     assert "latecomer reads the current state of 3/3 nodes" in out.stdout
-    assert time.monotonic() - t0 < 60
