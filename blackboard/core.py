@@ -478,8 +478,8 @@ class Blackboard:
             slot.seq = seq
             slot.sent += 1
             slot.data = data
-            self._replica[key] = Record(
-                key, value, self.node, seq, t, slot.channel, self._incarnation, self._born
+            self._replica[key] = _tuple_new(
+                Record, (key, value, self.node, seq, t, slot.channel, self._incarnation, self._born)
             )
         return seq
 
