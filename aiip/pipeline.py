@@ -23,6 +23,9 @@ from comets_core.messages import FireMeasure, Frame, Measures, View
 
 log = logging.getLogger(__name__)
 
+#: Largest slant range (m) of the frames the shipped detectors were characterized on.
+CHARACTERIZED_RANGE_M = 120.0
+
 
 class FrameError(ValueError):
     """A frame could not be processed (corrupt JPEG, size not matching its camera)."""
@@ -59,7 +62,11 @@ class FrameProcessor:
     ----------
     detector : the trained detector of this camera's sensor, with its characterization table.
     dem : the mission's map D (eq. 1).
-    max_range : metres; blobs farther along the ray are not geolocated, and the view's range.
+    max_range : metres; blobs farther along the ray are not geolocated.
+    view_range : metres; the range the detector's P_D / P_F hold at (they were characterized on
+        frames of the mission's slant ranges, 20-120 m, ``uav_sim.imagesets``). The view
+        claims no farther: a fire beyond it may be too few pixels to detect, so a frame that
+        misses it is no negative information (eq. 12).
     max_blobs : at most this many (largest) blobs per frame become measures.
     """
 
@@ -69,11 +76,13 @@ class FrameProcessor:
         dem: DEM,
         *,
         max_range: float = DEFAULT_MAX_RANGE,
+        view_range: float = CHARACTERIZED_RANGE_M,
         max_blobs: int = 8,
     ) -> None:
         self.detector = detector
         self.dem = dem
         self.max_range = float(max_range)
+        self.view_range = float(view_range)
         self.max_blobs = int(max_blobs)
 
     def process(self, frame: Frame, frame_seq: int) -> FrameResult:
@@ -113,7 +122,7 @@ class FrameProcessor:
             camera=frame.camera,
             position=np.asarray(C_world, dtype=np.float64),
             R_world_cam=np.asarray(R_world_cam, dtype=np.float64),
-            max_range=self.max_range,
+            max_range=self.view_range,
             **common,
         )
         return FrameResult(

@@ -1,7 +1,9 @@
 """Randomized variants of a scenario for Monte Carlo evaluation (``comets evaluate``).
 
 A variant moves the fires and distractors, changes the wind, the sun and every random stream,
-and keeps the area, the terrain model and the fleet. Fires are kept inside the area (away from
+and keeps the area, the terrain model and the fleet. The wind stays below the slowest vehicle's
+airspeed (Karma, 3 m/s; Marvin flies at 5 m/s): stronger wind would measure the airship's
+drift and the searcher's stall, not the perception system. Fires are kept inside the area (away from
 its edges, where the sweep sees them only obliquely) and away from the UV distractors, so that
 "one fire is one alarm" is a question for the perception system, not a coin flip of placement.
 """
@@ -23,7 +25,7 @@ def randomized_scenario(
     edge_margin: float = 40.0,
     fire_separation: float = 60.0,
     distractor_jitter: float = 15.0,
-    max_wind: float = 5.0,
+    max_wind: float = 2.5,
     sun_jitter: float = math.radians(30.0),
 ) -> Scenario:
     """A seeded variant of ``base`` (module docstring). Distances in metres, angles in rad."""
