@@ -95,7 +95,11 @@ def test_query(mesh):
 
 def test_second_writer_refused(mesh):
     a, b = mesh.node("a"), mesh.node("b")
+    b.watch("slot", lambda r: None)
     a.write("slot", 1)
+    # once b has heard of a's write (its claim travels ahead of the record on the same link),
+    # b may not write the slot; the race before that is test_second_writer_detected_from_records
+    assert wait_for(lambda: b.read("slot"))
     with pytest.raises(SecondWriterError, match="already written by node 'a'"):
         b.write("slot", 2)
     b.write("other", 1)  # other slots are fine
