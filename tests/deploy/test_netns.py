@@ -36,6 +36,9 @@ def _ours() -> str:
 @pytest.fixture
 def need_netns():
     reason = netns.available()
+    if reason and os.environ.get("CI"):
+        # CI runs as root with iproute2: a missing netns there is a failure, not a skip
+        pytest.fail(f"netns hosts unavailable on CI: {reason}")
     if reason:
         pytest.skip(f"netns hosts unavailable: {reason}")
 
