@@ -78,7 +78,7 @@ def lawnmower(
 class AlarmInfo:
     id: int
     position: np.ndarray
-    status: str  # tentative | confirmed | discarded | ignored
+    status: str  # tentative | confirmed | discarded | ignored | unresolved
 
 
 class ControlCentre:
@@ -101,6 +101,11 @@ class ControlCentre:
         discarded less than this long ago (s) is noted but does not interrupt the search: the
         fire-sensor grid tends to raise the same false alarm again right after the images
         discarded it, and re-sending the confirmer there would waste the mission's time.
+    revisit_after, revisit_turn : a confirmer that has looked at a still-tentative alarm from
+        its viewpoint for this long (s) moves this far (deg) around it and looks again: DACLE
+        counts one camera's frames from one viewpoint as one witness, so a second viewpoint is
+        what can settle an alarm one look left undecided. After ``max_looks`` viewpoints the
+        alarm is left ``unresolved`` (it stays tentative in DACLE) and the mission goes on.
     """
 
     def __init__(
@@ -120,6 +125,9 @@ class ControlCentre:
         rediscover_radius: float = 20.0,
         rediscover_window: float = 300.0,
         sweep_first: bool = False,
+        revisit_after: float = 20.0,
+        revisit_turn: float = 45.0,
+        max_looks: int = 4,
     ) -> None:
         for name, vtype in vehicles.items():
             if vtype not in CAPABILITIES:
@@ -139,6 +147,11 @@ class ControlCentre:
         self.rediscover_radius = rediscover_radius
         self.sweep_first = sweep_first
         self.rediscover_window = rediscover_window
+        self.revisit_after = revisit_after
+        self.revisit_turn = math.radians(revisit_turn)
+        self._view_arrival: tuple[str, int, float] | None = None  # (confirmer, alarm, t)
+        self.max_looks = int(max_looks)
+        self._looks: dict[int, int] = {}  # viewpoints used per alarm
         self.discarded_at: dict[int, float] = {}
         self.stage = "idle"
         self.alarms: dict[int, AlarmInfo] = {}
@@ -213,7 +226,54 @@ class ControlCentre:
                 if self._confirmed():
                     self.log.append((pose.t, "sweep done"))
                     return self._observe(pose.t)
+        if self.stage == "confirmation" and self.confirming is not None:
+            return self._revisit(pose)
         return []
+
+    def _revisit(self, pose: Pose) -> list[Task]:
+        """Send a confirmer that has dwelt at its viewpoint to a new one (``revisit_*``)."""
+        task = self.tasks.get(pose.uav)
+        if task is None or task.kind != "goto_view" or task.alarm != self.confirming:
+            return []
+        if np.linalg.norm(task.waypoints[-1] - pose.position) > 3.0:
+            return []  # still on its way
+        here = (pose.uav, self.confirming)
+        if self._view_arrival is None or self._view_arrival[:2] != here:
+            self._view_arrival = (*here, pose.t)
+            return []
+        if pose.t - self._view_arrival[2] < self.revisit_after:
+            return []
+        aid = self.confirming
+        self._looks[aid] = self._looks.get(aid, 1) + 1
+        if self._looks[aid] > self.max_looks:
+            self.alarms[aid].status = "unresolved"
+            self.confirming = None
+            self._view_arrival = None
+            self.log.append((pose.t, f"alarm {aid} unresolved after {self.max_looks} looks"))
+            if (
+                not self._pending()
+                and self._confirmed()
+                and (self.sweep_done or not self.sweep_first)
+            ):
+                return self._observe(pose.t)
+            return self._plan(pose.t)
+        target = self.alarms[aid].position
+        off = task.waypoints[-1][:2] - target[:2]
+        ang = math.atan2(off[1], off[0]) + self.revisit_turn
+        xy = target[:2] + self.view_distance * np.array([math.cos(ang), math.sin(ang)])
+        view = np.array([xy[0], xy[1], self._z(xy[0], xy[1], self.view_altitude)])
+        self._view_arrival = None
+        self.log.append((pose.t, f"alarm {self.confirming}: a second look from another side"))
+        return [
+            self._task(
+                pose.t,
+                pose.uav,
+                "goto_view",
+                waypoints=view[None],
+                target=target,
+                alarm=self.confirming,
+            )
+        ]
 
     def _confirmed(self) -> list[AlarmInfo]:
         return [a for a in self.alarms.values() if a.status == "confirmed"]
