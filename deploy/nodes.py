@@ -115,15 +115,7 @@ def build_aiip(bb: Any, world: World, topo: Topology, uav: str, cam: str) -> Aii
 
 
 def build_control(bb: Any, world: World, topo: Topology) -> ControlCentreNode:
-    scenario = world.scenario
-    centre = ControlCentre(
-        scenario.area,
-        world.ground_height,
-        {name: v.model.type for name, v in world.vehicles.items()},
-        search_altitude=scenario.search_altitude,
-        search_spacing=scenario.search_spacing,
-        sweep_first=scenario.sweep_first,
-    )
+    centre = ControlCentre.for_scenario(world.scenario, world.ground_height)
     barrier = StepBarrier(
         bb,
         CONTROL,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from comets_core.messages import Event, Pose, Task
-from uav_sim.scenario import Area
+from uav_sim.scenario import Area, Scenario
 
 CAPABILITIES = {
     "marvin": ("firesensor", "photo"),
@@ -163,6 +163,20 @@ class ControlCentre:
         self.observing: int | None = None
         self.tasks: dict[str, Task] = {}
         self.log: list[tuple[float, str]] = []
+
+    @classmethod
+    def for_scenario(
+        cls, scenario: Scenario, ground_height: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    ) -> ControlCentre:
+        """The control centre of a scenario: its area, fleet and search parameters."""
+        return cls(
+            scenario.area,
+            ground_height,
+            {v.name: v.type for v in scenario.vehicles},
+            search_altitude=scenario.search_altitude,
+            search_spacing=scenario.search_spacing,
+            sweep_first=scenario.sweep_first,
+        )
 
     # ------------------------------------------------------------------ helpers
 

@@ -13,13 +13,7 @@ from uav_sim.world import World
 def sweep():
     w = World("lousa", cameras=False)
     s = w.scenario
-    cc = ControlCentre(
-        s.area,
-        w.ground_height,
-        {v.name: v.type for v in s.vehicles},
-        search_altitude=s.search_altitude,
-        search_spacing=s.search_spacing,
-    )
+    cc = ControlCentre.for_scenario(s, w.ground_height)
     for v in w.vehicles.values():
         cc.on_pose(v.pose(0.0))
     for task in cc.start(0.0):
