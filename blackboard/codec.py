@@ -78,6 +78,9 @@ class Limits:
 
 DEFAULT_LIMITS = Limits()
 
+#: msgpack integers: int64 and uint64
+INT_MIN, UINT_MAX = -(1 << 63), (1 << 64) - 1
+
 
 class RecordError(ValueError):
     """A record that cannot be encoded or was rejected on decode.
@@ -181,7 +184,10 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
         if t is float:
             if v - v != 0.0:  # NaN or ±inf, cheaper than math.isfinite on the hot path
                 raise RecordError("not_finite", f"{path}: {v} is not finite")
-        elif t is int or t is bool or v is None:
+        elif t is int:
+            if v < INT_MIN or v > UINT_MAX:
+                raise RecordError("too_large", f"{path}: integer {v} does not fit in 64 bits")
+        elif t is bool or v is None:
             continue
         elif t is str:
             if len(v) > limits.max_str_len:
@@ -316,12 +322,12 @@ def decode(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> Envelop
     return Envelope._make(decode_fields(data, limits))
 
 
-def decode_fields(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> tuple:
-    """:func:`decode` as a plain ``(writer, incarnation, born, seq, t, channel, value)`` tuple."""
+def _unpack(data: bytes | memoryview, limits: Limits) -> Any:
+    """``msgpack.unpackb`` with the limits, its failures mapped to :class:`RecordError`."""
     if len(data) > limits.max_record_bytes:
         raise RecordError("too_large", f"record of {len(data)} bytes")
     try:
-        env = msgpack.unpackb(data, **_unpack_kwargs(limits))
+        return msgpack.unpackb(data, **_unpack_kwargs(limits))
     except RecordError:
         raise
     except msgpack.OutOfData:
@@ -335,6 +341,10 @@ def decode_fields(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> 
         raise RecordError(reason, f"not msgpack ({msg})") from None
     except RecursionError:
         raise RecordError("too_large", "nested too deep") from None
+
+
+def _fields(env: Any, limits: Limits) -> tuple:
+    """Check one decoded envelope; the ``(writer, incarnation, born, seq, t, channel, value)``."""
     if type(env) is not list or len(env) != 8:
         raise RecordError("envelope", "record is not an 8-element msgpack array")
     version, writer, inc, born, seq, ts, ch, value = env
@@ -361,3 +371,98 @@ def decode_fields(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> 
     if tv is not bytes and tv is not str and tv is not int and value is not None:
         validate_value(value, limits)
     return writer, inc, born, seq, ts, ch, value
+
+
+def decode_fields(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> tuple:
+    """:func:`decode` as a plain ``(writer, incarnation, born, seq, t, channel, value)`` tuple."""
+    return _fields(_unpack(data, limits), limits)
+
+
+_NO_ERRORS: tuple[RecordError, ...] = ()
+
+
+def _entry(entry: Any, last_seq: int, limits: Limits) -> tuple[int, float, Any]:
+    """Check one ``[seq, t, value]`` entry of a batch; ``seq`` must follow ``last_seq``."""
+    if type(entry) is not list or len(entry) != 3:
+        raise RecordError("envelope", "batch entry is not a [seq, t, value] array")
+    seq, ts, value = entry
+    if type(seq) is not int or seq <= last_seq:
+        raise RecordError("envelope", f"batch entry seq {seq!r} does not follow {last_seq}")
+    tt = type(ts)
+    if tt is not float:
+        if tt is not int:
+            raise RecordError("envelope", "batch entry timestamp is not a number")
+        ts = float(ts)
+    if ts - ts != 0:
+        raise RecordError("envelope", "batch entry timestamp not finite")
+    tv = type(value)
+    if tv is not bytes and tv is not str and tv is not int and value is not None:
+        validate_value(value, limits)
+    return seq, ts, value
+
+
+def decode_sample(
+    payload: bytes, attachment: bytes | None = None, limits: Limits = DEFAULT_LIMITS
+) -> tuple[str, int, float, int, list[tuple[int, float, Any]], Any]:
+    """Decode one Zenoh sample of a slot.
+
+    Returns ``(writer, incarnation, born, channel, entries, errors)`` with ``entries`` the
+    ``(seq, t, value)`` of its records in write order. A sample holds one record, a batch
+    (``[1, writer, incarnation, born, channel, [[seq, t, value], ...]]``) or a blob record
+    (``attachment`` is the envelope with a nil value, ``payload`` the value's raw bytes). A
+    sample that does not decode raises :class:`RecordError`; a bad entry of a batch is returned
+    in ``errors`` (a sequence of :class:`RecordError`) and the other entries still count.
+    """
+    if attachment is not None:
+        env = _unpack(attachment, limits)
+        if type(env) is not list or len(env) != 8 or env[7] is not None:
+            raise RecordError("envelope", "blob envelope is not an 8-element array with nil value")
+        if len(payload) > limits.max_bin_len:
+            raise RecordError("too_large", f"value: {len(payload)} bytes")
+        env[7] = payload
+        writer, inc, born, seq, ts, ch, value = _fields(env, limits)
+        return writer, inc, born, ch, [(seq, ts, value)], _NO_ERRORS
+    env = _unpack(payload, limits)
+    if type(env) is list and len(env) == 6:
+        version, writer, inc, born, ch, entries = env
+        # the header is checked as the envelope of a record without value
+        writer, inc, born, _, _, ch, _ = _fields(
+            [version, writer, inc, born, 1, 0.0, ch, None], limits
+        )
+        if type(entries) is not list or not entries:
+            raise RecordError("envelope", "batch without entries")
+        out: list[tuple[int, float, Any]] = []
+        errors: list[RecordError] = []
+        last = 0
+        for item in entries:
+            try:
+                entry = _entry(item, last, limits)
+            except RecordError as exc:
+                errors.append(exc)
+                continue
+            out.append(entry)
+            last = entry[0]
+        return writer, inc, born, ch, out, errors or _NO_ERRORS
+    writer, inc, born, seq, ts, ch, value = _fields(env, limits)
+    return writer, inc, born, ch, [(seq, ts, value)], _NO_ERRORS
+
+
+def pack_batch_prefix(
+    writer: str, incarnation: int, born: float, channel: int, packer: msgpack.Packer
+) -> bytes:
+    """The fixed start of a batch of this writer incarnation on one channel (see module doc).
+
+    A batch is this prefix followed by the msgpack array of its ``[seq, t, value]`` entries.
+    """
+    return b"\x96" + b"".join(
+        packer.pack(x) for x in (ENVELOPE_VERSION, writer, incarnation, born, channel)
+    )
+
+
+def array_header(n: int) -> bytes:
+    """The msgpack header of an array of ``n`` items."""
+    if n < 16:
+        return bytes((0x90 | n,))
+    if n < 1 << 16:
+        return b"\xdc" + n.to_bytes(2, "big")
+    return b"\xdd" + n.to_bytes(4, "big")

@@ -34,22 +34,20 @@ import threading
 import time
 import weakref
 from collections.abc import Callable, Iterator
-from typing import Any, NamedTuple
+from typing import Any
 
 import msgpack
 import zenoh
 import zenoh.ext as zext
 
-from blackboard.codec import (
-    DEFAULT_LIMITS,
-    Limits,
-    RecordError,
-    decode_fields,
-    new_packer,
-)
+from blackboard.codec import DEFAULT_LIMITS, Limits, RecordError, decode_sample
 from blackboard.codec import validate_value as _validate_value
 from blackboard.config import build_config
 from blackboard.qos import QOS, Channel
+from blackboard.record import Record
+from blackboard.writer import Batching, Slot, Writer
+
+DEFAULT_BATCHING = Batching()
 
 log = logging.getLogger("blackboard")
 
@@ -58,6 +56,7 @@ _CHANNELS = tuple(Channel)
 _PUT = zenoh.SampleKind.PUT
 _tuple_new = tuple.__new__
 _STOP = object()
+_perf = time.perf_counter
 
 
 _OPEN: weakref.WeakSet = weakref.WeakSet()
@@ -85,27 +84,6 @@ class SecondWriterError(BlackboardError):
     """A write to a slot that another live node owns."""
 
 
-class Record(NamedTuple):
-    """One slot value as held in a replica.
-
-    ``timestamp`` is the writer's HLC time of the write (seconds since the Unix epoch); ``age``
-    is how old that is by the local clock. (A named tuple: cheap to build on the receive path.)
-    """
-
-    key: str
-    value: Any
-    writer: str
-    seq: int
-    timestamp: float
-    channel: Channel
-    incarnation: int
-    born: float
-
-    @property
-    def age(self) -> float:
-        return time.time() - self.timestamp
-
-
 def _check_chunk(name: str, what: str) -> str:
     if not isinstance(name, str) or not name or any(c in name for c in "/*$?#@ "):
         raise ValueError(f"{what} must be a non-empty key chunk without / * $ ? # @, got {name!r}")
@@ -121,23 +99,6 @@ def _check_key(key: str, *, pattern: bool) -> str:
         if not pattern and "*" in chunk:
             raise ValueError(f"a slot key cannot contain wildcards: {key!r}")
     return key
-
-
-# --------------------------------------------------------------------------------- ordering
-_NEW, _RESTART, _DUP, _OLD, _REPLAY = range(5)
-
-
-def _order(prev: Record | None, rec: Record) -> tuple[int, int]:
-    """How ``rec`` relates to the record ``prev`` already held: (verdict, missed records)."""
-    if prev is None or prev.writer != rec.writer:
-        return _NEW, 0
-    if prev.incarnation == rec.incarnation:
-        if rec.seq > prev.seq:
-            return _NEW, rec.seq - prev.seq - 1
-        return (_DUP, 0) if rec.seq == prev.seq else (_OLD, 0)
-    if rec.born > prev.born:
-        return _RESTART, 0
-    return _REPLAY, 0
 
 
 # --------------------------------------------------------------------------------- watchers
@@ -193,44 +154,58 @@ class Watch:
         self._thread.start()
 
     # called on the watch thread (and once, under the lock, for the replica's initial state)
-    def _offer(self, rec: Record) -> None:
-        prev = self._last.get(rec.key)
-        verdict, missed = _order(prev, rec)
-        if verdict != _NEW and verdict != _RESTART:
-            if verdict == _OLD:
-                self.out_of_order += 1
-            elif verdict == _DUP:
-                self.duplicates += 1
-            return
-        self._last[rec.key] = rec
-        if missed:
-            self.gaps += missed
+    def _offer(self, recs: list[Record]) -> None:
+        """Deliver what is new in ``recs``: records of one slot and writer, in increasing seq."""
+        first, last = recs[0], recs[-1]
+        prev = self._last.get(first.key)
+        # the order rules of the replica, applied to this watch's own view
+        if prev is not None and prev.writer == first.writer:
+            if prev.incarnation == first.incarnation:
+                if last.seq <= prev.seq:
+                    if last.seq == prev.seq:
+                        self.duplicates += 1
+                    else:
+                        self.out_of_order += 1
+                    return
+                if first.seq <= prev.seq:
+                    recs = [r for r in recs if r.seq > prev.seq]
+                    first = recs[0]
+                self.gaps += first.seq - prev.seq - 1
+            elif first.born <= prev.born:
+                return  # a replay of an older incarnation
+        self._last[first.key] = last
+        self.gaps += last.seq - first.seq + 1 - len(recs)
         if not self._deliver or self._closed:
             return
+        if len(recs) > self._maxsize:  # a batch bigger than the watch's bound: freshest wins
+            self.overflow += len(recs) - self._maxsize
+            recs = recs[-self._maxsize :]
         q = self._queue
         if q is None:
             cb = self._callback
-            try:
-                cb(rec)
-            except Exception:
-                self._errors += 1
-                if self._errors <= 3:
-                    log.exception("watch callback on %r failed", self.keyexpr)
+            for rec in recs:
+                try:
+                    cb(rec)
+                except Exception:
+                    self._errors += 1
+                    if self._errors <= 3:
+                        log.exception("watch callback on %r failed", self.keyexpr)
             return
-        if q.qsize() >= self._maxsize:
-            try:
-                q.get_nowait()
-                self.overflow += 1
-            except queue.Empty:
-                pass
-        q.put(rec)
+        for rec in recs:
+            if q.qsize() >= self._maxsize:
+                try:
+                    q.get_nowait()
+                    self.overflow += 1
+                except queue.Empty:
+                    pass
+            q.put(rec)
 
     def _run(self, handler: Any) -> None:
         recv = handler.recv
         accept = self._bb._accept
         pending, self._pending = self._pending, []
         for rec in pending:
-            self._offer(rec)
+            self._offer([rec])
         while True:
             try:
                 sample = recv()
@@ -288,39 +263,6 @@ class Watch:
         self.close()
 
 
-class _Slot:
-    """Writer-side state of one slot this node writes."""
-
-    __slots__ = (
-        "key",
-        "full",
-        "channel",
-        "pub",
-        "token",
-        "claim_t",
-        "seq",
-        "lock",
-        "sent",
-        "packer",
-        "ch",
-        "data",
-    )
-
-    def __init__(self, key: str, full: str, channel: Channel) -> None:
-        self.key = key
-        self.full = full
-        self.channel = channel
-        self.pub = None
-        self.token = None
-        self.claim_t = 0
-        self.seq = 0
-        self.lock = threading.Lock()
-        self.sent = 0
-        self.packer = new_packer()
-        self.ch = int(channel)
-        self.data: bytes | None = None
-
-
 # --------------------------------------------------------------------------------- blackboard
 
 
@@ -340,6 +282,7 @@ class Blackboard:
         limits: Limits = DEFAULT_LIMITS,
         announce: bool = True,
         claim_timeout: float = 1.0,
+        batching: Batching = DEFAULT_BATCHING,
     ) -> None:
         self.mission = _check_chunk(mission, "mission")
         self.node = _check_chunk(node, "node")
@@ -358,7 +301,7 @@ class Blackboard:
         self._lock = threading.RLock()
         self._replica: dict[str, Record] = {}
         self._owner: dict[str, str] = {}
-        self._slots: dict[str, _Slot] = {}
+        self._slots: dict[str, Slot] = {}
         self._lost: dict[str, str] = {}
         self._claims: dict[str, dict[str, int]] = {}
         self._watches: list[Watch] = []
@@ -378,6 +321,15 @@ class Blackboard:
         self._incarnation = secrets.randbits(63)
         self._born = self._now()
         self._claim_lock = threading.Lock()
+        self._writer = Writer(
+            self.node,
+            self._incarnation,
+            self._born,
+            self._new_timestamp,
+            self._replica,
+            limits,
+            batching,
+        )
 
         live = self._session.liveliness()
         self._node_sub = live.declare_subscriber(
@@ -448,42 +400,20 @@ class Blackboard:
 
         The first write claims the slot; :class:`SecondWriterError` if another live node owns
         it. :class:`~blackboard.codec.RecordError` (a ``ValueError``) if the value is invalid.
+        The local replica has the record at once. It leaves at once too, unless it is part of a
+        burst: then it travels in a batch that leaves within ``batching.delay`` (see
+        :mod:`blackboard.writer`; :meth:`flush` sends it now).
         """
         slot = self._slots.get(key)
         if slot is None or slot.channel is not channel or self._lost:
             slot = self._write_slot(key, value, channel)
-        tv = type(value)
-        if tv is bytes:
-            if len(value) > self.limits.max_bin_len:
-                raise RecordError("too_large", f"value: {len(value)} bytes")
-        elif tv is not int and tv is not str and value is not None:
-            _validate_value(value, self.limits)
-        with slot.lock:
-            ts = self._new_timestamp()
-            t = ts.get_time_as_ntp64().as_secs_f64()
-            seq = slot.seq + 1
-            try:
-                data = slot.packer.pack(
-                    [1, self.node, self._incarnation, self._born, seq, t, slot.ch, value]
-                )
-            except RecordError:
-                slot.packer.reset()
-                raise
-            except (TypeError, ValueError, OverflowError) as exc:
-                slot.packer.reset()
-                raise RecordError("type", f"value cannot be encoded ({exc})") from None
-            if len(data) > self.limits.max_record_bytes:
-                raise RecordError("too_large", f"record of {len(data)} bytes")
-            slot.pub.put(data, timestamp=ts)
-            slot.seq = seq
-            slot.sent += 1
-            slot.data = data
-            self._replica[key] = _tuple_new(
-                Record, (key, value, self.node, seq, t, slot.channel, self._incarnation, self._born)
-            )
-        return seq
+        return slot.send(value)
 
-    def _write_slot(self, key: str, value: Any, channel: Channel) -> _Slot:
+    def flush(self) -> None:
+        """Send this node's pending batch now (it would leave within ``batching.delay``)."""
+        self._writer.flush()
+
+    def _write_slot(self, key: str, value: Any, channel: Channel) -> Slot:
         """The slow path of :meth:`write`: first write (claim), wrong channel, lost claim."""
         channel = Channel(channel)
         slot = self._slots.get(key)
@@ -499,7 +429,7 @@ class Blackboard:
             raise SecondWriterError(f"slot {key!r} is owned by node {lost_to!r}; write refused")
         return slot
 
-    def _claim(self, key: str, channel: Channel) -> _Slot:
+    def _claim(self, key: str, channel: Channel) -> Slot:
         _check_key(key, pattern=False)
         with self._claim_lock:
             slot = self._slots.get(key)
@@ -529,7 +459,7 @@ class Blackboard:
                     f"slot {key!r} is already written by node {sorted(others)[0]!r}; "
                     f"node {self.node!r} may not write it"
                 )
-            slot = _Slot(key, self.prefix + key, channel)
+            slot = Slot(key, self.prefix + key, channel)
             qos = QOS[channel]
             slot.claim_t = time.time_ns()
             slot.token = self._session.liveliness().declare_token(
@@ -551,6 +481,7 @@ class Blackboard:
                 sample_miss_detection=miss,
                 publisher_detection=True,
             )
+            self._writer.attach(slot)
             with self._lock:
                 self._owner[key] = self.node
             self._slots[key] = slot
@@ -710,75 +641,111 @@ class Blackboard:
             )
 
     def _accept(self, sample: zenoh.Sample, w: Watch | None = None) -> Record | None:
-        """Decode, validate and apply one sample; the record unless rejected or out of date."""
-        full = str(sample.key_expr)
-        key = full[self._plen :]
+        """Decode, validate and apply one sample (a record or a batch of one writer's records).
+
+        The records go to the replica under one lock, then to the watch ``w`` (which applies
+        its own order). Returns the newest record accepted, or ``None``.
+        """
         if sample.kind != _PUT:
             return None
+        key = str(sample.key_expr)[self._plen :]
+        att = sample.attachment
         try:
-            writer, inc, born, seq, ts, ch, value = decode_fields(
-                sample.payload.to_bytes(), self.limits
+            writer, inc, born, ch, entries, bad = decode_sample(
+                sample.payload.to_bytes(), None if att is None else att.to_bytes(), self.limits
             )
         except RecordError as exc:
             self._reject(exc.reason, exc.detail, f"unknown writer ({key})", key)
             return None
-        if ts > time.time() + self.max_future:
-            self._reject(
-                "future_timestamp",
-                f"timestamp {ts - time.time():.3f} s ahead (bound {self.max_future} s)",
-                writer,
-                key,
-            )
+        for exc in bad:
+            self._reject(exc.reason, exc.detail, writer, key)
+        if not entries:
             return None
+        if entries[-1][1] > time.time() + self.max_future:
+            entries = self._drop_future(entries, writer, key)
         validators = self._validator_cache.get(key)
         if validators is None:
             validators = self._validators_for(key)
+        if validators:
+            entries = [e for e in entries if self._validate(validators, e[2], writer, key)]
+        if not entries:
+            return None
+        chan = _CHANNELS[ch]
+        # tuple.__new__ skips the named tuple's Python-level __new__ (hot path)
+        recs = [
+            _tuple_new(Record, (key, value, writer, seq, ts, chan, inc, born))
+            for seq, ts, value in entries
+        ]
+        newest = recs[-1]  # a sample's entries are in increasing seq (checked on decode)
+        refused = None
+        with self._lock:
+            owner = self._owner.get(key)
+            if owner != writer:
+                if owner is None:
+                    self._owner[key] = writer
+                elif self._may_take_over(key, owner, writer):
+                    self._owner[key] = writer
+                    self._counts["takeovers"] += 1
+                else:
+                    refused = f"slot {key!r} is owned by {owner!r}; records from {writer!r} refused"
+            if refused is None:
+                prev = self._replica.get(key)
+                if prev is None or prev.writer != writer:
+                    self._replica[key] = newest
+                elif prev.incarnation == inc:
+                    if newest.seq > prev.seq:
+                        self._replica[key] = newest
+                elif born > prev.born:
+                    self._replica[key] = newest
+                    self._counts["restarts"] += 1
+                else:
+                    refused = ""
+        if refused is not None:
+            if refused:
+                self._reject("second_writer", refused, writer, key)
+            else:
+                self._reject(
+                    "replay",
+                    f"record of an older incarnation of {writer!r} (seq {newest.seq})",
+                    writer,
+                    key,
+                )
+            return None
+        if w is not None:
+            w.received[ch] += len(recs)
+            w._offer(recs)
+        return newest
+
+    def _drop_future(self, entries: list, writer: str, key: str) -> list:
+        """The entries whose timestamps are within ``max_future`` (the others are rejected)."""
+        now = time.time()
+        keep = []
+        for e in entries:
+            if e[1] > now + self.max_future:
+                self._reject(
+                    "future_timestamp",
+                    f"timestamp {e[1] - now:.3f} s ahead (bound {self.max_future} s)",
+                    writer,
+                    key,
+                )
+            else:
+                keep.append(e)
+        return keep
+
+    def _validate(
+        self,
+        validators: tuple[tuple[str, Callable[[Any], Any]], ...],
+        value: Any,
+        writer: str,
+        key: str,
+    ) -> bool:
         for vkey, fn in validators:
             try:
                 fn(value)
             except Exception as exc:
                 self._reject("validator", f"{vkey}: {exc}", writer, key)
-                return None
-        # tuple.__new__ skips the named tuple's Python-level __new__ (hot path)
-        rec = _tuple_new(Record, (key, value, writer, seq, ts, _CHANNELS[ch], inc, born))
-        with self._lock:
-            owner = self._owner.get(key)
-            if owner != rec.writer:
-                if owner is None:
-                    self._owner[key] = rec.writer
-                elif self._may_take_over(key, owner, rec.writer):
-                    self._owner[key] = rec.writer
-                    self._counts["takeovers"] += 1
-                else:
-                    owner_refused = owner
-                    verdict = -1
-            if owner == rec.writer or owner is None or self._owner[key] == rec.writer:
-                verdict, _ = _order(self._replica.get(key), rec)
-                if verdict == _NEW:
-                    self._replica[key] = rec
-                elif verdict == _RESTART:
-                    self._replica[key] = rec
-                    self._counts["restarts"] += 1
-        if verdict == -1:
-            self._reject(
-                "second_writer",
-                f"slot {key!r} is owned by {owner_refused!r}; records from {rec.writer!r} refused",
-                rec.writer,
-                key,
-            )
-            return None
-        if verdict == _REPLAY:
-            self._reject(
-                "replay",
-                f"record of an older incarnation of {rec.writer!r} (seq {rec.seq})",
-                rec.writer,
-                key,
-            )
-            return None
-        if w is not None:
-            w.received[ch] += 1
-            w._offer(rec)
-        return rec if verdict != _OLD else None
+                return False
+        return True
 
     def _may_take_over(self, key: str, owner: str, writer: str) -> bool:
         """Whether ``writer`` may replace ``owner`` on ``key`` (called under the lock)."""
@@ -795,8 +762,10 @@ class Blackboard:
         try:
             ke = query.key_expr
             for slot in list(self._slots.values()):
-                if slot.data is not None and ke.intersects(zenoh.KeyExpr(slot.full)):
-                    query.reply(slot.full, slot.data)
+                if ke.intersects(zenoh.KeyExpr(slot.full)):
+                    current = self._writer.current(slot)
+                    if current is not None:
+                        query.reply(slot.full, current[0], attachment=current[1])
         except Exception:
             log.exception("blackboard %s: query failed", self.node)
 
@@ -917,6 +886,10 @@ class Blackboard:
         """Undeclare everything and close the session (idempotent)."""
         if self._closed:
             return
+        try:
+            self._writer.close()  # a pending batch still leaves
+        except Exception:
+            log.exception("blackboard %s: last flush failed", self.node)
         self._closed = True
         for w in list(self._watches):
             w.close()

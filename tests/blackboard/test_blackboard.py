@@ -213,9 +213,12 @@ def test_slow_watcher_does_not_stall_writer(mesh):
     assert wait_for(lambda: len(fast) == 200)  # the writer and the fast watch went on
     assert [r.value for r in fast] == list(range(200))
     release.set()
-    # the slow watch kept only the freshest of its backlog (its ring holds 4)
+    # the slow watch kept only the freshest of its backlog: its ring holds 4 samples, and of a
+    # batch it keeps the freshest 4 records
     assert wait_for(lambda: slow and slow[-1] == 200)
-    assert len(slow) <= 6 and slow[-4:] == [197, 198, 199, 200]
+    assert len(slow) <= 4 * 4 + 2 and slow[-4:] == [197, 198, 199, 200]
+    stats = b.stats()  # what it lost shows as gaps (samples) or overflow (records of a batch)
+    assert stats["gaps"] + stats["watch_overflow"] > 0
 
 
 def test_write_errors(mesh):

@@ -1,0 +1,35 @@
+"""The record of a slot as a replica holds it."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, NamedTuple
+
+from blackboard.qos import Channel
+
+
+class Record(NamedTuple):
+    """One slot value as held in a replica.
+
+    ``timestamp`` is the writer's HLC time of the write (seconds since the Unix epoch); ``age``
+    is how old that is by the local clock. (A named tuple: cheap to build on the receive path.)
+    """
+
+    key: str
+    value: Any
+    writer: str
+    seq: int
+    timestamp: float
+    channel: Channel
+    incarnation: int
+    born: float
+
+    @property
+    def age(self) -> float:
+        return time.time() - self.timestamp
+
+
+#: ``new_record((key, value, ...))`` builds a Record without the named tuple's Python-level
+#: ``__new__`` (the hot paths build one per record)
+def new_record(fields: tuple) -> Record:
+    return tuple.__new__(Record, fields)

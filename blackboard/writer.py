@@ -1,0 +1,356 @@
+"""The writing side of a node: sequence numbers, envelopes, and batches of bursts.
+
+A record leaves as soon as it is written, unless it comes in a burst. A write within
+``Batching.window`` of the slot's previous write joins a batch: one Zenoh sample that carries
+``[1, writer, incarnation, born, channel, [[seq, t, value], ...]]``. The batch is sent when it
+holds ``records`` records or ``bytes`` bytes, when it is ``delay`` old, before this node writes
+any other slot, and on flush or close. A flusher thread sends a batch that no later write
+closes. At most one slot has a batch pending at a time, so a node's records leave in the order
+they were written, across all its slots.
+
+This is what zenoh does below us (it batches messages on a link), lifted to the level where the
+cost is: Python's per-sample work. A lone record pays no delay. A burst pays one sample per
+batch on both sides instead of one per record. A top-level ``bytes`` value of ``BLOB_MIN``
+bytes or more travels as a *blob record*: the envelope in the sample's attachment, the bytes
+as its payload, so they are never copied into an envelope.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from blackboard.codec import (
+    INT_MIN,
+    UINT_MAX,
+    Limits,
+    RecordError,
+    array_header,
+    new_packer,
+    pack_batch_prefix,
+    validate_value,
+)
+from blackboard.qos import Channel
+from blackboard.record import Record
+
+log = logging.getLogger("blackboard")
+
+#: a ``bytes``/``str`` value up to this length joins a batch without being packed first
+BATCH_VALUE_MAX = 1024
+#: any other value joins a batch if its packed ``[seq, t, value]`` entry is at most this long
+BATCH_ENTRY_MAX = 2048
+#: a top-level ``bytes`` value from this length on travels as a blob record
+BLOB_MIN = 4096
+
+_tuple_new = tuple.__new__
+_perf = time.perf_counter
+
+
+@dataclass(frozen=True)
+class Batching:
+    """When a burst of writes to one slot travels as one sample (times in seconds)."""
+
+    window: float = 50e-6  # a write this soon after the slot's previous one joins a batch
+    delay: float = 200e-6  # a batch leaves at the latest this long after its first record
+    records: int = 128  # ... or when it holds this many records
+    bytes: int = 16384  # ... or this many bytes
+
+    def __post_init__(self) -> None:
+        if not (self.window >= 0 and self.delay > 0 and self.records >= 1 and self.bytes >= 1):
+            raise ValueError(f"bad batching {self}: window >= 0, delay > 0, records/bytes >= 1")
+
+
+#: batching off: every record is its own sample
+NO_BATCHING = Batching(window=0.0)
+
+
+class Slot:
+    """Writer-side state of one slot this node writes."""
+
+    __slots__ = (
+        "key",
+        "full",
+        "channel",
+        "ch",
+        "pub",
+        "token",
+        "claim_t",
+        "seq",
+        "sent",
+        "packer",
+        "prefix",
+        "last_end",
+        "send",
+    )
+
+    def __init__(self, key: str, full: str, channel: Channel) -> None:
+        self.key = key
+        self.full = full
+        self.channel = channel
+        self.ch = int(channel)
+        self.pub: Any = None
+        self.token: Any = None
+        self.claim_t = 0
+        self.seq = 0
+        self.sent = 0
+        self.packer = new_packer()  # used under the writer's lock only
+        self.prefix = b""
+        self.last_end = 0.0  # perf_counter() when the last write returned: is this a burst?
+        self.send: Callable[[Any], int] | None = None
+
+
+class _Batch:
+    __slots__ = ("owner", "entries", "size", "t0", "ts", "packed")
+
+    def __init__(self) -> None:
+        self.owner: Slot | None = None
+        self.entries: list = []  # (seq, t, value) tuples, or packed entries when ``packed``
+        self.size = 0
+        self.t0 = 0.0
+        self.ts: Any = None
+        self.packed = False
+
+
+class Writer:
+    """Sends the records of one node (one incarnation); one lock orders all its writes."""
+
+    def __init__(
+        self,
+        node: str,
+        incarnation: int,
+        born: float,
+        new_timestamp: Callable[[], Any],
+        replica: dict[str, Record],
+        limits: Limits,
+        batching: Batching,
+    ) -> None:
+        self.node = node
+        self.incarnation = incarnation
+        self.born = born
+        self.limits = limits
+        self.batching = batching
+        self._new_timestamp = new_timestamp
+        self._replica = replica
+        self._lock = threading.Lock()
+        self._batch = _Batch()
+        self._flusher: threading.Thread | None = None
+        self._flusher_on = False
+        self._wake = threading.Event()
+        self._closed = False
+
+    # ------------------------------------------------------------------ the hot path
+    def attach(self, slot: Slot) -> None:
+        """Give ``slot`` (claimed, with its publisher) its ``send(value) -> seq`` function."""
+        slot.prefix = pack_batch_prefix(
+            self.node, self.incarnation, self.born, slot.ch, slot.packer
+        )
+        slot.send = self._sender(slot)
+
+    def _sender(self, slot: Slot) -> Callable[[Any], int]:
+        # everything the hot path touches is bound to a local of this closure: attribute
+        # look-ups are most of what a write costs in Python
+        lock, new_ts, perf = self._lock, self._new_timestamp, _perf
+        node, inc, born = self.node, self.incarnation, self.born
+        key, ch, chan = slot.key, slot.ch, slot.channel
+        packer = slot.packer
+        pack, put = packer.pack, slot.pub.put
+        replica, limits = self._replica, self.limits
+        max_bin, max_str, max_rec = limits.max_bin_len, limits.max_str_len, limits.max_record_bytes
+        cfg = self.batching
+        window, delay, max_n, max_bytes = cfg.window, cfg.delay, cfg.records, cfg.bytes
+        batch, flush = self._batch, self._flush_locked
+
+        def packed(obj: list) -> bytes:
+            try:
+                return pack(obj)
+            except RecordError:
+                packer.reset()
+                raise
+            except (TypeError, ValueError, OverflowError) as exc:
+                packer.reset()
+                raise RecordError("type", f"value cannot be encoded ({exc})") from None
+
+        def send(value: Any) -> int:
+            tv = type(value)
+            if tv is bytes:
+                size = len(value)
+                if size > max_bin:
+                    raise RecordError("too_large", f"value: {size} bytes")
+                if size >= BLOB_MIN:
+                    return self._send_blob(slot, value)
+                small = size <= BATCH_VALUE_MAX
+            elif tv is str:
+                size = len(value)
+                if size > max_str:
+                    raise RecordError("too_large", f"value: string of {size} characters")
+                small = size <= BATCH_VALUE_MAX
+            elif tv is int:
+                if value < INT_MIN or value > UINT_MAX:
+                    raise RecordError("too_large", f"value: integer {value} does not fit 64 bits")
+                size, small = 9, True
+            elif tv is float:
+                if value - value != 0.0:
+                    raise RecordError("not_finite", f"value: {value} is not finite")
+                size, small = 9, True
+            elif value is None or tv is bool:
+                size, small = 1, True
+            else:
+                validate_value(value, limits)
+                size, small = 0, False
+            with lock:
+                ts = new_ts()
+                t = ts.get_time_as_ntp64().as_secs_f64()
+                seq = slot.seq + 1
+                now = perf()
+                joining = batch.owner is slot
+                if not joining:
+                    if batch.owner is not None:
+                        flush()  # never let a record overtake an earlier one
+                        now = perf()
+                    joining = now - slot.last_end < window
+                if joining:
+                    if small:
+                        entry: Any = (seq, t, value)
+                        size += 24
+                    else:
+                        entry = packed([seq, t, value])
+                        size = len(entry)
+                        if size > BATCH_ENTRY_MAX:
+                            joining = False
+                            if batch.owner is slot:
+                                flush()
+                if joining:
+                    if batch.owner is slot:
+                        batch.entries.append(entry)
+                        batch.size += size
+                        batch.ts = ts
+                        if not small:
+                            batch.packed = True
+                        if (
+                            len(batch.entries) >= max_n
+                            or batch.size >= max_bytes
+                            or now - batch.t0 >= delay
+                        ):
+                            flush()
+                            now = perf()
+                    else:
+                        batch.owner, batch.entries, batch.size = slot, [entry], size
+                        batch.t0, batch.ts, batch.packed = now, ts, not small
+                        if not self._flusher_on:
+                            self._wake_flusher()
+                else:
+                    data = packed([1, node, inc, born, seq, t, ch, value])
+                    if len(data) > max_rec:
+                        raise RecordError("too_large", f"record of {len(data)} bytes")
+                    put(data, timestamp=ts)
+                    now = perf()
+                slot.last_end = now
+                slot.seq = seq
+                slot.sent += 1
+                replica[key] = _tuple_new(Record, (key, value, node, seq, t, chan, inc, born))
+            return seq
+
+        return send
+
+    def _send_blob(self, slot: Slot, value: bytes) -> int:
+        """A large ``bytes`` value: envelope (nil value) as the attachment, the bytes as payload."""
+        with self._lock:
+            ts = self._new_timestamp()
+            t = ts.get_time_as_ntp64().as_secs_f64()
+            seq = slot.seq + 1
+            head = slot.packer.pack(
+                [1, self.node, self.incarnation, self.born, seq, t, slot.ch, None]
+            )
+            if self._batch.owner is not None:
+                self._flush_locked()
+            slot.pub.put(value, attachment=head, timestamp=ts)
+            slot.last_end = _perf()
+            slot.seq = seq
+            slot.sent += 1
+            self._replica[slot.key] = _tuple_new(
+                Record,
+                (slot.key, value, self.node, seq, t, slot.channel, self.incarnation, self.born),
+            )
+        return seq
+
+    # ------------------------------------------------------------------ batches
+    def _flush_locked(self) -> None:
+        """Send the pending batch (called with the lock held)."""
+        batch = self._batch
+        slot, entries, is_packed = batch.owner, batch.entries, batch.packed
+        batch.owner, batch.entries, batch.size, batch.packed = None, [], 0, False
+        pack = slot.packer.pack
+        if is_packed:
+            body = array_header(len(entries)) + b"".join(
+                e if type(e) is bytes else pack(e) for e in entries
+            )
+        else:
+            body = pack(entries)  # values were checked on write: this cannot fail
+        slot.pub.put(slot.prefix + body, timestamp=batch.ts)
+
+    def flush(self) -> None:
+        """Send the pending batch now."""
+        with self._lock:
+            if self._batch.owner is not None:
+                self._flush_locked()
+
+    def _wake_flusher(self) -> None:
+        """Have the flusher thread watch the pending batch (called with the lock held)."""
+        self._flusher_on = True
+        if self._flusher is None:
+            self._flusher = threading.Thread(
+                target=self._flush_loop, name=f"bb-flush-{self.node}", daemon=True
+            )
+            self._flusher.start()
+        self._wake.set()
+
+    def _flush_loop(self) -> None:
+        """Send batches that waited ``delay``; sleep on an event once the bursts stop."""
+        delay, batch = self.batching.delay, self._batch
+        while not self._closed:
+            self._wake.wait()
+            self._wake.clear()
+            idle = 0
+            while not self._closed:
+                time.sleep(delay / 2)
+                # look before taking the lock: the writer itself sends most batches
+                if batch.owner is not None and _perf() - batch.t0 < delay:
+                    idle = 0
+                    continue
+                with self._lock:
+                    if batch.owner is None:
+                        idle += 1
+                        if idle >= 50:  # no batch for a while: wait for the next burst
+                            self._flusher_on = False
+                            break
+                        continue
+                    idle = 0
+                    if _perf() - batch.t0 >= delay:
+                        try:
+                            self._flush_locked()
+                        except Exception:  # the session is closing under us
+                            log.exception("blackboard %s: batch flush failed", self.node)
+
+    def close(self) -> None:
+        """Send what is pending and stop the flusher."""
+        try:
+            self.flush()
+        finally:
+            self._closed = True
+            self._wake.set()
+
+    # ------------------------------------------------------------------ queries
+    def current(self, slot: Slot) -> tuple[bytes, bytes | None] | None:
+        """``(payload, attachment)`` of a sample with the slot's current record, or ``None``."""
+        rec = self._replica.get(slot.key)
+        if rec is None or rec.writer != self.node or rec.incarnation != self.incarnation:
+            return None
+        packer = new_packer()  # queries run on zenoh's threads: not the slot's packer
+        fields = [1, self.node, self.incarnation, self.born, rec.seq, rec.timestamp, slot.ch]
+        if type(rec.value) is bytes and len(rec.value) >= BLOB_MIN:
+            return rec.value, packer.pack([*fields, None])
+        return packer.pack([*fields, rec.value]), None
