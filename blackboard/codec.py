@@ -32,6 +32,8 @@ from typing import Any, NamedTuple
 import msgpack
 import numpy as np
 
+_unpackb = msgpack.unpackb
+
 ENVELOPE_VERSION = 1
 EXT_NDARRAY = 1
 
@@ -237,27 +239,6 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
 
 # ------------------------------------------------------------------------------ envelope
 
-_UNPACK_KW: dict[int, tuple[Limits, dict[str, Any]]] = {}
-
-
-def _unpack_kwargs(limits: Limits) -> dict[str, Any]:
-    # keyed by identity: hashing a frozen dataclass on every record costs more than decoding
-    hit = _UNPACK_KW.get(id(limits))
-    if hit is not None and hit[0] is limits:
-        return hit[1]
-    kw = dict(
-        raw=False,
-        ext_hook=_ext_hook,
-        strict_map_key=False,
-        max_str_len=limits.max_str_len,
-        max_bin_len=limits.max_bin_len,
-        max_array_len=limits.max_items,
-        max_map_len=limits.max_items,
-        max_ext_len=limits.max_bin_len + 1024,
-    )
-    _UNPACK_KW[id(limits)] = (limits, kw)
-    return kw
-
 
 def new_packer() -> msgpack.Packer:
     """A reusable packer (one per slot: building a packer per record costs more than packing)."""
@@ -323,24 +304,37 @@ def decode(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> Envelop
 
 
 def _unpack(data: bytes | memoryview, limits: Limits) -> Any:
-    """``msgpack.unpackb`` with the limits, its failures mapped to :class:`RecordError`."""
+    """``msgpack.unpackb`` of one sample, its failures mapped to :class:`RecordError`.
+
+    msgpack bounds every length by the input's own (so memory stays bounded by
+    ``max_record_bytes``); the finer limits are checked on the decoded value.
+    """
     if len(data) > limits.max_record_bytes:
         raise RecordError("too_large", f"record of {len(data)} bytes")
     try:
-        return msgpack.unpackb(data, **_unpack_kwargs(limits))
-    except RecordError:
-        raise
-    except msgpack.OutOfData:
-        raise RecordError("truncated", "record ends before its msgpack value does") from None
-    except msgpack.ExtraData:
-        raise RecordError("garbage", "trailing bytes after the record") from None
-    except (ValueError, TypeError, msgpack.UnpackException) as exc:
-        # msgpack raises ValueError for both truncated input and bad bytes; tell them apart
-        msg = str(exc)
-        reason = "truncated" if "incomplete" in msg.lower() else "garbage"
-        raise RecordError(reason, f"not msgpack ({msg})") from None
-    except RecursionError:
-        raise RecordError("too_large", "nested too deep") from None
+        return _unpackb(data, ext_hook=_ext_hook)
+    except Exception as exc:
+        raise _unpack_error(exc) from None
+
+
+def _unpack_error(exc: Exception) -> RecordError:
+    if isinstance(exc, RecordError):
+        return exc
+    if isinstance(exc, msgpack.OutOfData):
+        return RecordError("truncated", "record ends before its msgpack value does")
+    if isinstance(exc, msgpack.ExtraData):
+        return RecordError("garbage", "trailing bytes after the record")
+    if isinstance(exc, RecursionError):
+        return RecordError("too_large", "nested too deep")
+    msg = str(exc)
+    if "map key" in msg:
+        return RecordError("type", f"a map key is not a string ({msg})")
+    # msgpack raises ValueError for both truncated input and bad bytes; tell them apart (a
+    # length that "exceeds max_..." claims more than the input holds: msgpack's bounds are the
+    # input's length)
+    low = msg.lower()
+    reason = "truncated" if "incomplete" in low or "exceeds max_" in low else "garbage"
+    return RecordError(reason, f"not msgpack ({msg})")
 
 
 def _fields(env: Any, limits: Limits) -> tuple:
@@ -367,10 +361,20 @@ def _fields(env: Any, limits: Limits) -> tuple:
         ts = float(ts)
     if ts - ts != 0 or born - born != 0:
         raise RecordError("envelope", "born/timestamp not finite")
-    tv = type(value)
-    if tv is not bytes and tv is not str and tv is not int and value is not None:
-        validate_value(value, limits)
+    _check_value(value, limits)
     return writer, inc, born, seq, ts, ch, value
+
+
+def _check_value(value: Any, limits: Limits) -> None:
+    tv = type(value)
+    if tv is bytes:
+        if len(value) > limits.max_bin_len:
+            raise RecordError("too_large", f"value: {len(value)} bytes")
+    elif tv is str:
+        if len(value) > limits.max_str_len:
+            raise RecordError("too_large", f"value: string of {len(value)} characters")
+    elif tv is not int and value is not None:
+        validate_value(value, limits)
 
 
 def decode_fields(data: bytes | memoryview, limits: Limits = DEFAULT_LIMITS) -> tuple:
@@ -395,9 +399,7 @@ def _entry(entry: Any, last_seq: int, limits: Limits) -> tuple[int, float, Any]:
         ts = float(ts)
     if ts - ts != 0:
         raise RecordError("envelope", "batch entry timestamp not finite")
-    tv = type(value)
-    if tv is not bytes and tv is not str and tv is not int and value is not None:
-        validate_value(value, limits)
+    _check_value(value, limits)
     return seq, ts, value
 
 
@@ -423,7 +425,25 @@ def decode_sample(
         writer, inc, born, seq, ts, ch, value = _fields(env, limits)
         return writer, inc, born, ch, [(seq, ts, value)], _NO_ERRORS
     env = _unpack(payload, limits)
-    if type(env) is list and len(env) == 6:
+    if type(env) is list and len(env) == 8:
+        version, writer, inc, born, seq, ts, ch, value = env
+        if (  # the checks of _fields() for a well-formed record, inline (hot path)
+            version == ENVELOPE_VERSION
+            and type(writer) is str
+            and writer
+            and type(inc) is int
+            and type(seq) is int
+            and seq >= 1
+            and type(ch) is int
+            and 0 <= ch <= 2
+            and type(born) is float
+            and type(ts) is float
+            and ts - ts == 0.0
+            and born - born == 0.0
+        ):
+            _check_value(value, limits)
+            return writer, inc, born, ch, ((seq, ts, value),), _NO_ERRORS
+    elif type(env) is list and len(env) == 6:
         version, writer, inc, born, ch, entries = env
         # the header is checked as the envelope of a record without value
         writer, inc, born, _, _, ch, _ = _fields(

@@ -657,10 +657,11 @@ class Blackboard:
         except RecordError as exc:
             self._reject(exc.reason, exc.detail, f"unknown writer ({key})", key)
             return None
-        for exc in bad:
-            self._reject(exc.reason, exc.detail, writer, key)
-        if not entries:
-            return None
+        if bad:
+            for exc in bad:
+                self._reject(exc.reason, exc.detail, writer, key)
+            if not entries:
+                return None
         if entries[-1][1] > time.time() + self.max_future:
             entries = self._drop_future(entries, writer, key)
         validators = self._validator_cache.get(key)
@@ -668,15 +669,20 @@ class Blackboard:
             validators = self._validators_for(key)
         if validators:
             entries = [e for e in entries if self._validate(validators, e[2], writer, key)]
-        if not entries:
-            return None
+            if not entries:
+                return None
         chan = _CHANNELS[ch]
         # tuple.__new__ skips the named tuple's Python-level __new__ (hot path)
-        recs = [
-            _tuple_new(Record, (key, value, writer, seq, ts, chan, inc, born))
-            for seq, ts, value in entries
-        ]
-        newest = recs[-1]  # a sample's entries are in increasing seq (checked on decode)
+        if len(entries) == 1:
+            seq, ts, value = entries[0]
+            newest = _tuple_new(Record, (key, value, writer, seq, ts, chan, inc, born))
+            recs: Any = (newest,)
+        else:
+            recs = [
+                _tuple_new(Record, (key, value, writer, seq, ts, chan, inc, born))
+                for seq, ts, value in entries
+            ]
+            newest = recs[-1]  # a sample's entries are in increasing seq (checked on decode)
         refused = None
         with self._lock:
             owner = self._owner.get(key)
