@@ -152,6 +152,7 @@ def _cross_process(mode: str, endpoint: str, key: str, send, n: int) -> float:
 
 def run(quick: bool) -> list[Row]:
     n_lat = 300 if quick else 2000
+    reps = 3
     n_thr = {"64B": 5000 if quick else 30000, "64KiB": 1000 if quick else 5000}
     router, endpoints = open_router()
     ep = endpoints[0]
@@ -203,7 +204,7 @@ def run(quick: bool) -> list[Row]:
             )
             n = n_thr[label]
             raw_t, bb_t = [], []
-            for _ in range(2):
+            for _ in range(reps):
                 raw_t.append(_throughput(raw_send, raw_w, n))
                 bb_t.append(_throughput(bb_send, bb_w, n))
             rows.append(
@@ -222,38 +223,38 @@ def run(quick: bool) -> list[Row]:
         for label, size in SIZES.items():
             payload = bytes(size)
             n = n_thr[label]
-            raw_x = _cross_process("raw", ep, "bench/xraw", lambda p=payload: xpub.put(p), n)
-            # a fresh slot: the reader subscribes before the first write, as in the rows above
-            slot = f"xp{label}"
-            bb_x = _cross_process(
-                "bb", ep, slot, lambda p=payload, k=slot: a.write(k, p, channel=Channel.CONTROL), n
-            )
+            raw_x, bb_x, bb_l = [], [], []
+            for rep in range(reps):  # interleaved, best of each: machine load hits all alike
+                raw_x.append(
+                    _cross_process("raw", ep, "bench/xraw", lambda p=payload: xpub.put(p), n)
+                )
+                # a fresh slot: the reader subscribes before the first write, as above
+                slot = f"xp{label}-{rep}"
+                bb_x.append(
+                    _cross_process("bb", ep, slot, lambda p=payload, k=slot: a.write(k, p), n)
+                )
+                # the same, but the reader joins after the writer's first record
+                late = f"xl{label}-{rep}"
+                a.write(late, payload)
+                bb_l.append(
+                    _cross_process("bblate", ep, late, lambda p=payload, k=late: a.write(k, p), n)
+                )
             rows.append(
                 Row.compare(
                     f"throughput {label} (BLOCK, reader in another process)",
-                    bb_x,
+                    max(bb_x),
                     "msg/s",
                     "raw zenoh put/subscribe",
-                    raw_x,
+                    max(raw_x),
                 )
-            )
-            # the same, but the reader joins after the writer's first record (late joiner)
-            late = f"xl{label}"
-            a.write(late, payload)
-            bb_l = _cross_process(
-                "bblate",
-                ep,
-                late,
-                lambda p=payload, k=late: a.write(k, p, channel=Channel.CONTROL),
-                n,
             )
             rows.append(
                 Row.compare(
                     f"throughput {label} (BLOCK, other process, reader joined late)",
-                    bb_l,
+                    max(bb_l),
                     "msg/s",
                     "raw zenoh put/subscribe",
-                    raw_x,
+                    max(raw_x),
                 )
             )
         xpub.undeclare()

@@ -125,6 +125,7 @@ class Watch:
         self._bb = bb
         self.keyexpr = keyexpr
         self._sub_key = bb.prefix + keyexpr
+        self._slot_key = "" if "*" in keyexpr else keyexpr  # the one slot it covers, if so
         self._callback = callback
         self._maxsize = max(1, int(maxsize))
         self._deliver = deliver
@@ -646,13 +647,15 @@ class Blackboard:
         The records go to the replica under one lock, then to the watch ``w`` (which applies
         its own order). Returns the newest record accepted, or ``None``.
         """
-        if sample.kind != _PUT:
+        data = sample.payload.to_bytes()
+        if not data and sample.kind != _PUT:  # a delete has no payload; no record is empty
             return None
-        key = str(sample.key_expr)[self._plen :]
+        # a watch on one slot knows the key without asking (each getter costs on the hot path)
+        key = w._slot_key if w is not None and w._slot_key else str(sample.key_expr)[self._plen :]
         att = sample.attachment
         try:
             writer, inc, born, ch, entries, bad = decode_sample(
-                sample.payload.to_bytes(), None if att is None else att.to_bytes(), self.limits
+                data, None if att is None else att.to_bytes(), self.limits
             )
         except RecordError as exc:
             self._reject(exc.reason, exc.detail, f"unknown writer ({key})", key)
