@@ -265,6 +265,7 @@ class ControlCentreNode:
         self._lock = threading.Lock()
         self._watches: list[Any] = []
         self._pending: list[tuple[float, int, Event]] = []  # lockstep: events of the step
+        self._poses: list[Pose] = []  # lockstep: poses of the step
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.sent: list[Task] = []
@@ -317,6 +318,11 @@ class ControlCentreNode:
             if not self.barrier.wait(k, timeout=0.2):
                 continue
             with self._lock:
+                # the step's poses first, in a fixed order: a sweep that ends plans with every
+                # vehicle's position of this step, whichever vehicle's record came in first
+                poses, self._poses = sorted(self._poses, key=lambda p: (p.t, p.uav)), []
+                for pose in poses:
+                    self._send(self.centre.on_pose(pose))
                 pending, self._pending = sorted(self._pending, key=lambda x: x[:2]), []
                 for _, _, event in pending:
                     try:
@@ -347,7 +353,10 @@ class ControlCentreNode:
         try:
             pose = Pose.from_dict(rec.value)
             with self._lock:
-                self._send(self.centre.on_pose(pose))  # tasks when a sweep_first sweep ends
+                if self.barrier is None:
+                    self._send(self.centre.on_pose(pose))  # tasks when a sweep_first sweep ends
+                else:  # acted on at the end of the step (_ack_loop)
+                    self._poses.append(pose)
         except MessageError:
             self.errors += 1
         finally:

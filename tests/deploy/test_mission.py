@@ -140,9 +140,10 @@ def test_scoring() -> None:
 def test_same_seed_same_summary(small_run: tuple[Path, dict], tmp_path: Path) -> None:
     _, first = small_run
     second = _run(tmp_path, report=False)
+    # lockstep makes a seeded run reproduce to the bit, whatever the threads' timing
     assert [a["status"] for a in first["alarms"]] == [a["status"] for a in second["alarms"]]
     for a, b in zip(first["alarms"], second["alarms"], strict=True):
-        assert np.allclose(a["position"], b["position"], atol=0.01)
+        assert a["position"] == b["position"] and a["p"] == b["p"]
 
 
 @pytest.mark.slow

@@ -1,0 +1,239 @@
+"""Bursts travel as batches, large bytes as blob records: the wire formats and their guarantees."""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+
+import msgpack
+import numpy as np
+import pytest
+import zenoh
+
+from blackboard.codec import RecordError, decode_sample
+from blackboard.config import build_config
+from blackboard.mesh import Mesh
+from blackboard.qos import Channel
+from blackboard.writer import BLOB_MIN, NO_BATCHING, Batching
+
+from .helpers import wait_for
+
+_missions = itertools.count()
+
+
+@pytest.fixture
+def mesh():
+    with Mesh(f"batch{next(_missions)}") as m:
+        yield m
+
+
+@pytest.fixture
+def raw(mesh):
+    conf, _ = build_config("client", (mesh.endpoint,), ())
+    s = zenoh.open(conf)
+    yield s
+    s.close()
+
+
+def _samples(raw: zenoh.Session, keyexpr: str) -> tuple[list, threading.Event]:
+    got: list = []
+    sub = raw.declare_subscriber(
+        keyexpr,
+        lambda s: got.append(
+            (
+                str(s.key_expr),
+                s.payload.to_bytes(),
+                None if s.attachment is None else s.attachment.to_bytes(),
+            )
+        ),
+    )
+    return got, sub
+
+
+def test_burst_travels_in_batches_and_arrives_whole_in_order(mesh, raw):
+    a, b = mesh.node("a"), mesh.node("b")
+    got = []
+    b.watch("burst", got.append, maxsize=5000)
+    samples, sub = _samples(raw, f"{a.prefix}burst")
+    time.sleep(0.2)
+    n = 3000
+    for i in range(n):
+        a.write("burst", {"i": i, "pos": [float(i), 0.0]})
+    assert wait_for(lambda: len(got) == n)
+    assert [r.value["i"] for r in got] == list(range(n))
+    assert [r.seq for r in got] == list(range(1, n + 1))
+    assert b.read("burst").seq == n
+    stats = b.stats()
+    assert stats["gaps"] == 0 and stats["rejected_total"] == 0
+    assert stats["received"]["control"] == n
+    # fewer samples than records on the wire: the burst was batched
+    assert wait_for(lambda: sum(len(decode_sample(p, att)[4]) for _, p, att in samples) == n)
+    assert len(samples) < n / 4
+    sub.undeclare()
+
+
+def test_a_lone_write_leaves_at_once_as_one_record(mesh, raw):
+    a = mesh.node("a")
+    samples, sub = _samples(raw, f"{a.prefix}lone")
+    time.sleep(0.2)
+    a.write("lone", 1)
+    time.sleep(0.01)
+    a.write("lone", 2)  # 10 ms later: not a burst
+    assert wait_for(lambda: len(samples) == 2)
+    # a plain zenoh + msgpack client reads each as one 8-element record
+    for (_, payload, att), value in zip(samples, (1, 2), strict=True):
+        env = msgpack.unpackb(payload)
+        assert att is None and len(env) == 8 and env[7] == value
+    sub.undeclare()
+
+
+def test_batch_format_is_readable_by_a_plain_msgpack_client(mesh, raw):
+    a = mesh.node("a")
+    samples, sub = _samples(raw, f"{a.prefix}fmt")
+    time.sleep(0.2)
+    for i in range(50):
+        a.write("fmt", i)
+    a.flush()
+    values = []
+    assert wait_for(lambda: len(samples) >= 2)
+    time.sleep(0.1)
+    for _, payload, _ in samples:
+        env = msgpack.unpackb(payload)
+        if len(env) == 8:  # [1, writer, incarnation, born, seq, t, channel, value]
+            values.append(env[7])
+        else:  # [1, writer, incarnation, born, channel, [[seq, t, value], ...]]
+            assert len(env) == 6 and env[0] == 1 and env[1] == "a" and env[4] == 0
+            values.extend(v for _, _, v in env[5])
+    assert values == list(range(50))
+    sub.undeclare()
+
+
+def test_records_of_several_slots_leave_in_write_order(mesh):
+    a, b = mesh.node("a"), mesh.node("b")
+    order = []
+    lock = threading.Lock()
+
+    def seen(rec):
+        with lock:
+            order.append((rec.key, rec.value))
+
+    b.watch("o/**", seen, maxsize=5000)
+    time.sleep(0.2)
+    # a burst on o/x, then one record on o/y: o/y must not overtake the end of the burst
+    for i in range(200):
+        a.write("o/x", i)
+    a.write("o/y", "after")
+    assert wait_for(lambda: len(order) == 201)
+    assert order[-1] == ("o/y", "after")
+
+
+def test_the_tail_of_a_burst_leaves_without_another_write(mesh):
+    a, b = mesh.node("a", batching=Batching(delay=0.05)), mesh.node("b")
+    got = []
+    b.watch("tail", got.append)
+    time.sleep(0.2)
+    for i in range(10):
+        a.write("tail", i)
+    # no flush, no further write: the flusher sends the open batch after its delay
+    assert wait_for(lambda: len(got) == 10, timeout=3.0)
+    assert got[-1].value == 9
+
+
+def test_close_sends_the_pending_batch(mesh):
+    b = mesh.node("b")
+    got = []
+    b.watch("closing", got.append)
+    a = mesh.node("a", batching=Batching(delay=30.0))
+    time.sleep(0.2)
+    for i in range(20):
+        a.write("closing", i)
+    a.close()
+    assert wait_for(lambda: len(got) == 20, timeout=3.0)
+
+
+def test_batching_can_be_turned_off(mesh, raw):
+    a = mesh.node("a", batching=NO_BATCHING)
+    samples, sub = _samples(raw, f"{a.prefix}off")
+    time.sleep(0.2)
+    for i in range(100):
+        a.write("off", i)
+    assert wait_for(lambda: len(samples) == 100)
+    sub.undeclare()
+
+
+def test_bad_batching_is_refused():
+    with pytest.raises(ValueError, match="batching"):
+        Batching(delay=0.0)
+
+
+def test_late_joiner_and_query_get_the_newest_record_of_a_batch(mesh):
+    a = mesh.node("a")
+    for i in range(100):
+        a.write("hist", i)
+    a.flush()
+    b = mesh.node("b")
+    got = []
+    b.watch("hist", got.append)
+    assert wait_for(lambda: got and got[-1].value == 99)
+    c = mesh.node("c")
+    (rec,) = c.query("hist")
+    assert rec.value == 99 and rec.seq == 100 and rec.writer == "a"
+
+
+def test_blob_records_carry_bytes_without_an_envelope_copy(mesh, raw):
+    a, b = mesh.node("a"), mesh.node("b")
+    got = []
+    b.watch("img", got.append)
+    samples, sub = _samples(raw, f"{a.prefix}img")
+    time.sleep(0.2)
+    blob = bytes(np.random.default_rng(1).integers(0, 256, 70_000, dtype=np.uint8))
+    a.write("img", blob, channel=Channel.BULK)
+    assert wait_for(lambda: got and samples)
+    rec = got[0]
+    assert rec.value == blob and type(rec.value) is bytes and rec.channel is Channel.BULK
+    _, payload, att = samples[0]
+    assert payload == blob  # the payload is the bytes themselves
+    head = msgpack.unpackb(att)  # the attachment is the envelope with a nil value
+    assert len(head) == 8 and head[1] == "a" and head[4] == 1 and head[7] is None
+    c = mesh.node("c")
+    (queried,) = c.query("img")
+    assert queried.value == blob
+    assert len(blob) >= BLOB_MIN
+    sub.undeclare()
+
+
+def test_a_batch_with_bad_entries_keeps_the_good_ones(mesh, raw):
+    b = mesh.node("b")
+    got = []
+    b.watch("mix", got.append)
+    time.sleep(0.2)
+    now = time.time()
+    entries = [[1, now, 1.0], [2, now, "not", "three"], [3, now, float("nan")], [4, now, 4.0]]
+    raw.put(f"{b.prefix}mix", msgpack.packb([1, "w", 5, now - 1, 0, entries]))
+    assert wait_for(lambda: len(got) == 2)
+    assert [r.value for r in got] == [1.0, 4.0]
+    assert wait_for(lambda: b.stats()["rejected_total"] == 2)
+    rejected = b.stats()["rejected"]
+    assert rejected.get("envelope") == 1 and rejected.get("not_finite") == 1
+
+
+def test_decode_sample_rejects_malformed_batches_and_blobs():
+    now = time.time()
+    with pytest.raises(RecordError) as err:
+        decode_sample(msgpack.packb([1, "w", 5, now, 0, []]))
+    assert err.value.reason == "envelope"
+    with pytest.raises(RecordError) as err:
+        decode_sample(msgpack.packb([1, "", 5, now, 0, [[1, now, 1]]]))  # no writer
+    assert err.value.reason == "envelope"
+    *_, entries, errors = decode_sample(
+        msgpack.packb([1, "w", 5, now, 0, [[2, now, 1], [1, now, 2]]])  # seq goes back
+    )
+    assert [e[0] for e in entries] == [2] and errors[0].reason == "envelope"
+    head = msgpack.packb([1, "w", 5, now, 1, now, 2, "not nil"])
+    with pytest.raises(RecordError) as err:
+        decode_sample(b"payload", head)
+    assert err.value.reason == "envelope"
+    with pytest.raises(RecordError) as err:
+        decode_sample(b"payload", b"\xc1garbage")
+    assert err.value.reason == "garbage"
