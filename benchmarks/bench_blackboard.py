@@ -110,9 +110,9 @@ def _reader_main(mode: str, endpoint: str, key: str, n: int) -> int:
         sub = session.declare_subscriber(key, lambda s: (s.payload.to_bytes(), hit()))
     else:
         bb = Blackboard.open("bench", f"xreader{os.getpid()}", mode="client", connect=(endpoint,))
-        # a late joiner first gets the writer's cached seq 1: it is not part of the burst
-        skip = 1 if mode == "bblate" else 0
-        sub = bb.watch(key, lambda r: hit() if r.seq > skip else None, maxsize=n + 100)
+        # seq 1 is the writer's first record (before the burst; a late joiner gets it from
+        # the writer's cache): it is not part of the burst
+        sub = bb.watch(key, lambda r: hit() if r.seq > 1 else None, maxsize=n + 100)
     print("ready", flush=True)
     ok = done.wait(30)
     print(f"{first[1] - first[0] if ok else -1.0:.9f}", flush=True)
@@ -125,8 +125,12 @@ def _reader_main(mode: str, endpoint: str, key: str, n: int) -> int:
     return 0
 
 
-def _cross_process(mode: str, endpoint: str, key: str, send, n: int) -> float:
-    """Throughput (records/s) seen by a reader in another process (no shared GIL)."""
+def _cross_process(mode: str, endpoint: str, key: str, send, n: int, prime=None) -> float:
+    """Throughput (records/s) seen by a reader in another process (no shared GIL).
+
+    ``prime`` (the blackboard's first write: the slot's claim and publisher) runs once the
+    reader is subscribed, and a moment before the burst, so that the burst alone is timed.
+    """
     child = subprocess.Popen(
         [sys.executable, "-m", "benchmarks.bench_blackboard", mode, endpoint, key, str(n)],
         stdout=subprocess.PIPE,
@@ -136,6 +140,9 @@ def _cross_process(mode: str, endpoint: str, key: str, send, n: int) -> float:
         if child.stdout.readline().strip() != "ready":
             raise RuntimeError("benchmark reader did not start")
         time.sleep(0.5)  # subscriptions reach the writer through the router
+        if prime is not None:
+            prime()
+            time.sleep(0.3)
         for _ in range(n):
             send()
         elapsed = float(child.stdout.readline())
@@ -231,7 +238,14 @@ def run(quick: bool) -> list[Row]:
                 # a fresh slot: the reader subscribes before the first write, as above
                 slot = f"xp{label}-{rep}"
                 bb_x.append(
-                    _cross_process("bb", ep, slot, lambda p=payload, k=slot: a.write(k, p), n)
+                    _cross_process(
+                        "bb",
+                        ep,
+                        slot,
+                        lambda p=payload, k=slot: a.write(k, p),
+                        n,
+                        prime=lambda p=payload, k=slot: a.write(k, p),
+                    )
                 )
                 # the same, but the reader joins after the writer's first record
                 late = f"xl{label}-{rep}"

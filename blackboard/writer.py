@@ -4,8 +4,8 @@ A record leaves as soon as it is written, unless it comes in a burst. A write wi
 ``Batching.window`` of the slot's previous write joins a batch: one Zenoh sample that carries
 ``[1, writer, incarnation, born, channel, [[seq, t, value], ...]]``. The batch is sent when it
 holds ``records`` records or ``bytes`` bytes, when it is ``delay`` old, before this node writes
-any other slot, and on flush or close. A flusher thread sends a batch that no later write
-closes. At most one slot has a batch pending at a time, so a node's records leave in the order
+any other slot, and on flush or close; a flusher thread also sends it once the burst pauses
+for ``idle``. At most one slot has a batch pending at a time, so a node's records leave in the order
 they were written, across all its slots.
 
 This is what zenoh does below us (it batches messages on a link), lifted to the level where the
@@ -55,13 +55,22 @@ class Batching:
     """When a burst of writes to one slot travels as one sample (times in seconds)."""
 
     window: float = 50e-6  # a write this soon after the slot's previous one joins a batch
-    delay: float = 200e-6  # a batch leaves at the latest this long after its first record
-    records: int = 128  # ... or when it holds this many records
-    bytes: int = 16384  # ... or this many bytes
+    delay: float = 1e-3  # a batch leaves at the latest this long after its first record,
+    records: int = 512  # ... or when it holds this many records,
+    bytes: int = 49152  # ... or this many bytes (one zenoh batch holds 64 KiB),
+    idle: float = 200e-6  # ... or once no write came for this long (the burst is over)
 
     def __post_init__(self) -> None:
-        if not (self.window >= 0 and self.delay > 0 and self.records >= 1 and self.bytes >= 1):
-            raise ValueError(f"bad batching {self}: window >= 0, delay > 0, records/bytes >= 1")
+        if not (
+            self.window >= 0
+            and self.delay > 0
+            and self.idle > 0
+            and self.records >= 1
+            and self.bytes >= 1
+        ):
+            raise ValueError(
+                f"bad batching {self}: window >= 0, delay and idle > 0, records/bytes >= 1"
+            )
 
 
 #: batching off: every record is its own sample
@@ -161,7 +170,8 @@ class Writer:
         replica, limits = self._replica, self.limits
         max_bin, max_str, max_rec = limits.max_bin_len, limits.max_str_len, limits.max_record_bytes
         cfg = self.batching
-        window, delay, max_n, max_bytes = cfg.window, cfg.delay, cfg.records, cfg.bytes
+        window, delay, max_n = cfg.window, cfg.delay, cfg.records
+        max_bytes = min(cfg.bytes, max_rec - 64)  # a batch is a record for the reader's limits
         batch, flush = self._batch, self._flush_locked
 
         def packed(obj: list) -> bytes:
@@ -184,10 +194,10 @@ class Writer:
                     return self._send_blob(slot, value)
                 small = size <= BATCH_VALUE_MAX
             elif tv is str:
-                size = len(value)
-                if size > max_str:
-                    raise RecordError("too_large", f"value: string of {size} characters")
-                small = size <= BATCH_VALUE_MAX
+                if len(value) > max_str:
+                    raise RecordError("too_large", f"value: string of {len(value)} characters")
+                small = len(value) <= BATCH_VALUE_MAX
+                size = 4 * len(value)  # at most this many bytes in UTF-8
             elif tv is int:
                 if value < INT_MIN or value > UINT_MAX:
                     raise RecordError("too_large", f"value: integer {value} does not fit 64 bits")
@@ -219,10 +229,11 @@ class Writer:
                     else:
                         entry = packed([seq, t, value])
                         size = len(entry)
-                        if size > BATCH_ENTRY_MAX:
-                            joining = False
-                            if batch.owner is slot:
-                                flush()
+                    if size > BATCH_ENTRY_MAX or size > max_bytes:
+                        joining = False  # too big to gain anything from a batch
+                    if batch.owner is slot and (not joining or batch.size + size > max_bytes):
+                        flush()
+                        now = perf()
                 if joining:
                     if batch.owner is slot:
                         batch.entries.append(entry)
@@ -230,11 +241,7 @@ class Writer:
                         batch.ts = ts
                         if not small:
                             batch.packed = True
-                        if (
-                            len(batch.entries) >= max_n
-                            or batch.size >= max_bytes
-                            or now - batch.t0 >= delay
-                        ):
+                        if len(batch.entries) >= max_n or now - batch.t0 >= delay:
                             flush()
                             now = perf()
                     else:
@@ -309,27 +316,34 @@ class Writer:
         self._wake.set()
 
     def _flush_loop(self) -> None:
-        """Send batches that waited ``delay``; sleep on an event once the bursts stop."""
-        delay, batch = self.batching.delay, self._batch
+        """Send batches that are ``delay`` old or whose burst paused for ``idle``."""
+        cfg, batch = self.batching, self._batch
+        period = min(cfg.delay, cfg.idle) / 2
         while not self._closed:
             self._wake.wait()
             self._wake.clear()
-            idle = 0
+            quiet = 0
             while not self._closed:
-                time.sleep(delay / 2)
+                time.sleep(period)
                 # look before taking the lock: the writer itself sends most batches
-                if batch.owner is not None and _perf() - batch.t0 < delay:
-                    idle = 0
+                owner = batch.owner
+                now = _perf()
+                if owner is not None and (
+                    now - batch.t0 < cfg.delay and now - owner.last_end < cfg.idle
+                ):
+                    quiet = 0
                     continue
                 with self._lock:
-                    if batch.owner is None:
-                        idle += 1
-                        if idle >= 50:  # no batch for a while: wait for the next burst
+                    owner = batch.owner
+                    if owner is None:
+                        quiet += 1
+                        if quiet * period > 0.01:  # no batch for 10 ms: wait for the next burst
                             self._flusher_on = False
                             break
                         continue
-                    idle = 0
-                    if _perf() - batch.t0 >= delay:
+                    quiet = 0
+                    now = _perf()
+                    if now - batch.t0 >= cfg.delay or now - owner.last_end >= cfg.idle:
                         try:
                             self._flush_locked()
                         except Exception:  # the session is closing under us

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from blackboard.codec import RecordError, decode_sample
+from blackboard.codec import Limits, RecordError, decode_sample
 from blackboard.config import build_config
 from blackboard.mesh import Mesh
 from blackboard.qos import Channel
@@ -237,3 +237,15 @@ def test_decode_sample_rejects_malformed_batches_and_blobs():
     with pytest.raises(RecordError) as err:
         decode_sample(b"payload", b"\xc1garbage")
     assert err.value.reason == "garbage"
+
+
+def test_batches_respect_the_record_size_limit(mesh):
+    small = Limits(max_record_bytes=1000)
+    a, b = mesh.node("a", limits=small), mesh.node("b", limits=small)
+    got = []
+    b.watch("lim", got.append, maxsize=1000)
+    time.sleep(0.2)
+    for i in range(300):
+        a.write("lim", {"i": i, "note": "é" * 40})
+    assert wait_for(lambda: len(got) == 300)
+    assert b.stats()["rejected_total"] == 0
