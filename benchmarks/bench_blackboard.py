@@ -159,8 +159,8 @@ def _cross_process(mode: str, endpoint: str, key: str, send, n: int, prime=None)
 
 def run(quick: bool) -> list[Row]:
     n_lat = 300 if quick else 2000
-    reps = 3
-    n_thr = {"64B": 5000 if quick else 30000, "64KiB": 1000 if quick else 5000}
+    reps = 3 if quick else 5  # best of interleaved runs: these machines are noisy
+    n_thr = {"64B": 10000 if quick else 30000, "64KiB": 2000 if quick else 5000}
     router, endpoints = open_router()
     ep = endpoints[0]
     rows: list[Row] = []
