@@ -184,6 +184,22 @@ class Writer:
                 packer.reset()
                 raise RecordError("type", f"value cannot be encoded ({exc})") from None
 
+        def send_blob(value: bytes) -> int:
+            # the envelope (nil value) is the attachment, the bytes are the payload: no copy
+            with lock:
+                ts = new_ts()
+                t = ts.get_time_as_ntp64().as_secs_f64()
+                seq = slot.seq + 1
+                head = pack([1, node, inc, born, seq, t, ch, None])
+                if batch.owner is not None:
+                    flush()
+                put(value, attachment=head, timestamp=ts)
+                slot.last_end = perf()
+                slot.seq = seq
+                slot.sent += 1
+                replica[key] = _tuple_new(Record, (key, value, node, seq, t, chan, inc, born))
+            return seq
+
         def send(value: Any) -> int:
             tv = type(value)
             if tv is bytes:
@@ -191,7 +207,7 @@ class Writer:
                 if size > max_bin:
                     raise RecordError("too_large", f"value: {size} bytes")
                 if size >= BLOB_MIN:
-                    return self._send_blob(slot, value)
+                    return send_blob(value)
                 small = size <= BATCH_VALUE_MAX
             elif tv is str:
                 if len(value) > max_str:
@@ -262,27 +278,6 @@ class Writer:
             return seq
 
         return send
-
-    def _send_blob(self, slot: Slot, value: bytes) -> int:
-        """A large ``bytes`` value: envelope (nil value) as the attachment, the bytes as payload."""
-        with self._lock:
-            ts = self._new_timestamp()
-            t = ts.get_time_as_ntp64().as_secs_f64()
-            seq = slot.seq + 1
-            head = slot.packer.pack(
-                [1, self.node, self.incarnation, self.born, seq, t, slot.ch, None]
-            )
-            if self._batch.owner is not None:
-                self._flush_locked()
-            slot.pub.put(value, attachment=head, timestamp=ts)
-            slot.last_end = _perf()
-            slot.seq = seq
-            slot.sent += 1
-            self._replica[slot.key] = _tuple_new(
-                Record,
-                (slot.key, value, self.node, seq, t, slot.channel, self.incarnation, self.born),
-            )
-        return seq
 
     # ------------------------------------------------------------------ batches
     def _flush_locked(self) -> None:
