@@ -14,9 +14,12 @@ from blackboard.codec import Limits, RecordError
 from blackboard.core import Blackboard, BlackboardError, Record, SecondWriterError, Watch
 from blackboard.mesh import Mesh, open_router
 from blackboard.qos import QOS, Channel
+from blackboard.writer import NO_BATCHING, Batching
 
 __all__ = [
+    "NO_BATCHING",
     "QOS",
+    "Batching",
     "Blackboard",
     "BlackboardError",
     "Channel",

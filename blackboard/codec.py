@@ -12,6 +12,11 @@ array of 8 elements::
      0,            # channel class: 0 control, 1 telemetry, 2 bulk
      <value>]      # nil, bool, int, float, str, bin, array, map (str keys), numpy ext
 
+A burst of records to one slot may travel as one *batch*, a 6-element array
+``[1, writer, incarnation, born, channel, [[seq, t, value], ...]]`` (seq increasing), and a
+top-level ``bytes`` value of 4 KiB or more as a *blob record*: the Zenoh sample's attachment
+is the 8-element envelope with a nil value, its payload the bytes (:func:`decode_sample`).
+
 A numpy array is msgpack ext type 1 whose data is ``msgpack([dtype_str, [shape...], bin])``
 (C order, ``dtype_str`` as numpy writes it, e.g. ``"<f8"``, ``"|u1"``).
 

@@ -27,9 +27,3 @@ class Record(NamedTuple):
     @property
     def age(self) -> float:
         return time.time() - self.timestamp
-
-
-#: ``new_record((key, value, ...))`` builds a Record without the named tuple's Python-level
-#: ``__new__`` (the hot paths build one per record)
-def new_record(fields: tuple) -> Record:
-    return tuple.__new__(Record, fields)
