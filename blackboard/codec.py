@@ -250,6 +250,18 @@ def new_packer() -> msgpack.Packer:
     return msgpack.Packer(default=_default, use_bin_type=True)
 
 
+def pack_checked(packer: msgpack.Packer, obj: Any) -> bytes:
+    """``packer.pack(obj)``; a value msgpack cannot pack raises :class:`RecordError`."""
+    try:
+        return packer.pack(obj)
+    except RecordError:
+        packer.reset()
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:
+        packer.reset()
+        raise RecordError("type", f"value cannot be encoded ({exc})") from None
+
+
 _PACKER = threading.local()
 
 
@@ -276,16 +288,9 @@ def encode(
         packer = getattr(_PACKER, "p", None)
         if packer is None:
             packer = _PACKER.p = new_packer()
-    try:
-        data = packer.pack(
-            [ENVELOPE_VERSION, writer, incarnation, born, seq, timestamp, channel, value]
-        )
-    except RecordError:
-        packer.reset()
-        raise
-    except (TypeError, ValueError, OverflowError) as exc:
-        packer.reset()
-        raise RecordError("type", f"value cannot be encoded ({exc})") from None
+    data = pack_checked(
+        packer, [ENVELOPE_VERSION, writer, incarnation, born, seq, timestamp, channel, value]
+    )
     if len(data) > limits.max_record_bytes:
         raise RecordError("too_large", f"record of {len(data)} bytes")
     return data

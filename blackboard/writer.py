@@ -32,6 +32,7 @@ from blackboard.codec import (
     array_header,
     new_packer,
     pack_batch_prefix,
+    pack_checked,
     validate_value,
 )
 from blackboard.qos import Channel
@@ -175,14 +176,7 @@ class Writer:
         batch, flush = self._batch, self._flush_locked
 
         def packed(obj: list) -> bytes:
-            try:
-                return pack(obj)
-            except RecordError:
-                packer.reset()
-                raise
-            except (TypeError, ValueError, OverflowError) as exc:
-                packer.reset()
-                raise RecordError("type", f"value cannot be encoded ({exc})") from None
+            return pack_checked(packer, obj)
 
         def send_blob(value: bytes) -> int:
             # the envelope (nil value) is the attachment, the bytes are the payload: no copy

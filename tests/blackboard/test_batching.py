@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import threading
 import time
 
@@ -12,31 +11,13 @@ import pytest
 import zenoh
 
 from blackboard.codec import Limits, RecordError, decode_sample
-from blackboard.config import build_config
-from blackboard.mesh import Mesh
 from blackboard.qos import Channel
 from blackboard.writer import BLOB_MIN, NO_BATCHING, Batching
 
 from .helpers import wait_for
 
-_missions = itertools.count()
 
-
-@pytest.fixture
-def mesh():
-    with Mesh(f"batch{next(_missions)}") as m:
-        yield m
-
-
-@pytest.fixture
-def raw(mesh):
-    conf, _ = build_config("client", (mesh.endpoint,), ())
-    s = zenoh.open(conf)
-    yield s
-    s.close()
-
-
-def _samples(raw: zenoh.Session, keyexpr: str) -> tuple[list, threading.Event]:
+def _samples(raw: zenoh.Session, keyexpr: str) -> tuple[list, zenoh.Subscriber]:
     got: list = []
     sub = raw.declare_subscriber(
         keyexpr,

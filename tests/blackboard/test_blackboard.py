@@ -2,38 +2,18 @@
 
 from __future__ import annotations
 
-import itertools
 import threading
 import time
 
 import numpy as np
 import pytest
-import zenoh
 
 # submodule imports: this test package is itself named ``blackboard`` on pytest's path
 from blackboard.config import build_config
 from blackboard.core import Blackboard, BlackboardError, SecondWriterError
-from blackboard.mesh import Mesh
 from blackboard.qos import Channel
 
 from .helpers import raw_record, wait_for
-
-_missions = itertools.count()
-
-
-@pytest.fixture
-def mesh():
-    with Mesh(f"t{next(_missions)}") as m:
-        yield m
-
-
-@pytest.fixture
-def raw(mesh):
-    """A plain zenoh client session on the mesh, for hand-made (bad) records."""
-    conf, _ = build_config("client", (mesh.endpoint,), ())
-    s = zenoh.open(conf)
-    yield s
-    s.close()
 
 
 def test_write_read_watch(mesh):
@@ -246,7 +226,7 @@ def test_peer_mode_embedded():
 
 
 def test_config_file_overrides_defaults(tmp_path):
-    from blackboard.config import build_config, free_port
+    from blackboard.config import free_port
 
     port = free_port()
     cfg = tmp_path / "z.json5"
