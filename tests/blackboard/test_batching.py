@@ -230,3 +230,30 @@ def test_batches_respect_the_record_size_limit(mesh):
         a.write("lim", {"i": i, "note": "é" * 40})
     assert wait_for(lambda: len(got) == 300)
     assert b.stats()["rejected_total"] == 0
+
+
+def test_threads_writing_bursts_to_their_own_slots_lose_nothing(mesh):
+    a, b = mesh.node("a"), mesh.node("b")
+    got: dict[str, list[int]] = {"th/0": [], "th/1": [], "th/2": []}
+    lock = threading.Lock()
+
+    def seen(rec):
+        with lock:
+            got[rec.key].append(rec.seq)
+
+    b.watch("th/*", seen, maxsize=10_000)
+    time.sleep(0.2)
+    n = 2000
+
+    def burst(key: str) -> None:
+        for i in range(n):
+            a.write(key, i)
+
+    threads = [threading.Thread(target=burst, args=(k,)) for k in got]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert wait_for(lambda: all(len(v) == n for v in got.values()))
+    assert all(v == list(range(1, n + 1)) for v in got.values())
+    assert b.stats()["gaps"] == 0
