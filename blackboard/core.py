@@ -878,6 +878,7 @@ class Blackboard:
                 "node": self.node,
                 "mission": self.mission,
                 "sent": dict(zip(names, sent, strict=True)),
+                "batches": self._writer.batches,
                 "received": dict(zip(names, recv, strict=True)),
                 "rejected": rejected,
                 "rejected_total": sum(rejected.values()),

@@ -151,6 +151,7 @@ class Writer:
         self._flusher_on = False
         self._wake = threading.Event()
         self._closed = False
+        self.batches = 0  # batches sent (each one sample carrying several records)
 
     # ------------------------------------------------------------------ the hot path
     def attach(self, slot: Slot) -> None:
@@ -287,6 +288,7 @@ class Writer:
         else:
             body = pack(entries)  # values were checked on write: this cannot fail
         slot.pub.put(slot.prefix + body, timestamp=batch.ts)
+        self.batches += 1
 
     def flush(self) -> None:
         """Send the pending batch now."""

@@ -222,7 +222,8 @@ def cmd_stats(args: argparse.Namespace) -> int:
                 recv = " ".join(f"{k}={v}" for k, v in st["received"].items())
                 rej = ", ".join(f"{k}={v}" for k, v in sorted(st["rejected"].items())) or "none"
                 print(
-                    f"{node}: sent[{sent}] received[{recv}] rejected {st['rejected_total']} "
+                    f"{node}: sent[{sent}] batches={st.get('batches', 0)} received[{recv}] "
+                    f"rejected {st['rejected_total']} "
                     f"({rej}) gaps={st['gaps']} out_of_order={st['out_of_order']} "
                     f"slots={st['slots']}"
                 )

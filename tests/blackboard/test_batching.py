@@ -51,6 +51,8 @@ def test_burst_travels_in_batches_and_arrives_whole_in_order(mesh, raw):
     # fewer samples than records on the wire: the burst was batched
     assert wait_for(lambda: sum(len(decode_sample(p, att)[4]) for _, p, att in samples) == n)
     assert len(samples) < n / 4
+    assert 0 < a.stats()["batches"] < len(samples)
+    assert a.stats()["sent"]["control"] == n  # records, however they travelled
     sub.undeclare()
 
 
