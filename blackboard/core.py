@@ -406,7 +406,7 @@ class Blackboard:
         :mod:`blackboard.writer`; :meth:`flush` sends it now).
         """
         slot = self._slots.get(key)
-        if slot is None or slot.channel is not channel or self._lost:
+        if slot is None or slot.channel is not channel or self._lost or self._closed:
             slot = self._write_slot(key, value, channel)
         return slot.send(value)
 
@@ -416,6 +416,8 @@ class Blackboard:
 
     def _write_slot(self, key: str, value: Any, channel: Channel) -> Slot:
         """The slow path of :meth:`write`: first write (claim), wrong channel, lost claim."""
+        if self._closed:
+            raise BlackboardError(f"blackboard {self.node!r} is closed: cannot write {key!r}")
         channel = Channel(channel)
         slot = self._slots.get(key)
         if slot is None:
@@ -786,6 +788,8 @@ class Blackboard:
 
     # ------------------------------------------------------------------ liveliness
     def _node_event(self, event: str, node: str) -> None:
+        if self._closed:  # membership no longer matters, and callbacks could not write
+            return
         with self._lock:
             if event == "join":
                 if node in self._nodes:
@@ -800,7 +804,10 @@ class Blackboard:
             try:
                 cb(event, node)
             except Exception:
-                log.exception("on_nodes callback failed")
+                if self._closed:  # closed while the callback ran (it could not write)
+                    log.debug("on_nodes callback ended by close", exc_info=True)
+                else:
+                    log.exception("on_nodes callback failed")
 
     def _on_node(self, sample: zenoh.Sample) -> None:
         node = str(sample.key_expr).rsplit("/", 1)[-1]
@@ -896,11 +903,16 @@ class Blackboard:
         """Undeclare everything and close the session (idempotent)."""
         if self._closed:
             return
+        self._closed = True  # from now on write() raises and membership events are dropped
+        for ent in (self._node_sub, self._claim_sub):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
         try:
             self._writer.close()  # a pending batch still leaves
         except Exception:
             log.exception("blackboard %s: last flush failed", self.node)
-        self._closed = True
         for w in list(self._watches):
             w.close()
         for slot in list(self._slots.values()):
@@ -910,7 +922,7 @@ class Blackboard:
                         ent.undeclare()
                 except Exception:
                     pass
-        for ent in (self._token, self._queryable, self._stats_q, self._node_sub, self._claim_sub):
+        for ent in (self._token, self._queryable, self._stats_q):
             try:
                 if ent is not None:
                     ent.undeclare()

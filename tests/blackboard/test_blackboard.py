@@ -250,3 +250,19 @@ def test_router_mode_blackboard_serves_clients():
             c1.write("x", 5)
             assert wait_for(lambda: got)
             assert got[0].value == 5 and hub.nodes() >= {"hub", "c1"}
+
+
+def test_a_closed_blackboard_refuses_writes_and_stops_membership_callbacks(mesh):
+    a, b = mesh.node("a"), mesh.node("b")
+    a.write("c/x", 1)
+    events = []
+    a.on_nodes(lambda event, node: events.append((event, node)))
+    a.close()
+    with pytest.raises(BlackboardError, match="closed"):
+        a.write("c/x", 2)
+    with pytest.raises(BlackboardError, match="closed"):
+        a.write("c/new", 1)
+    seen = len(events)
+    b.close()  # b leaving is no event for a closed node
+    time.sleep(0.3)
+    assert len(events) == seen
