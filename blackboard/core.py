@@ -188,6 +188,9 @@ class Watch:
                 try:
                     cb(rec)
                 except Exception:
+                    if self._bb._closed:  # the node closed while the callback ran
+                        log.debug("watch callback on %r ended by close", self.keyexpr)
+                        return
                     self._errors += 1
                     if self._errors <= 3:
                         log.exception("watch callback on %r failed", self.keyexpr)
