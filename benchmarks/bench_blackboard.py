@@ -191,24 +191,16 @@ def run(quick: bool) -> list[Row]:
                 raw_lat.append(_latency(raw_send, raw_w, n_lat // 4))
                 bb_lat.append(_latency(bb_send, bb_w, n_lat // 4))
             rl, bl = np.concatenate(raw_lat) * 1e6, np.concatenate(bb_lat) * 1e6
-            rows.append(
-                Row.compare(
-                    f"write→remote callback latency p50 {label}",
-                    float(np.percentile(bl, 50)),
-                    "us",
-                    "raw zenoh put/subscribe",
-                    float(np.percentile(rl, 50)),
+            for q in (50, 99):
+                rows.append(
+                    Row.compare(
+                        f"write→remote callback latency p{q} {label}",
+                        float(np.percentile(bl, q)),
+                        "us",
+                        "raw zenoh put/subscribe",
+                        float(np.percentile(rl, q)),
+                    )
                 )
-            )
-            rows.append(
-                Row.compare(
-                    f"write→remote callback latency p99 {label}",
-                    float(np.percentile(bl, 99)),
-                    "us",
-                    "raw zenoh put/subscribe",
-                    float(np.percentile(rl, 99)),
-                )
-            )
             n = n_thr[label]
             raw_t, bb_t = [], []
             for _ in range(reps):

@@ -435,25 +435,7 @@ def decode_sample(
         writer, inc, born, seq, ts, ch, value = _fields(env, limits)
         return writer, inc, born, ch, [(seq, ts, value)], _NO_ERRORS
     env = _unpack(payload, limits)
-    if type(env) is list and len(env) == 8:
-        version, writer, inc, born, seq, ts, ch, value = env
-        if (  # the checks of _fields() for a well-formed record, inline (hot path)
-            version == ENVELOPE_VERSION
-            and type(writer) is str
-            and writer
-            and type(inc) is int
-            and type(seq) is int
-            and seq >= 1
-            and type(ch) is int
-            and 0 <= ch <= 2
-            and type(born) is float
-            and type(ts) is float
-            and ts - ts == 0.0
-            and born - born == 0.0
-        ):
-            _check_value(value, limits)
-            return writer, inc, born, ch, ((seq, ts, value),), _NO_ERRORS
-    elif type(env) is list and len(env) == 6:
+    if type(env) is list and len(env) == 6:
         version, writer, inc, born, ch, entries = env
         # the header is checked as the envelope of a record without value
         writer, inc, born, _, _, ch, _ = _fields(

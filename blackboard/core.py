@@ -377,7 +377,9 @@ class Blackboard:
         given), ``"client"`` (of the router(s) in ``connect``) or ``"router"``. Multicast
         scouting is off; ``config_file`` (Zenoh json5) overrides the defaults. Keyword options:
         ``max_future`` (s, default 1.0), ``limits`` (:class:`~blackboard.codec.Limits`),
-        ``announce`` (hold a node liveliness token, default true), ``claim_timeout`` (s).
+        ``announce`` (hold a node liveliness token, default true), ``claim_timeout`` (s),
+        ``batching`` (:class:`~blackboard.writer.Batching`; ``NO_BATCHING`` sends every
+        record alone).
         """
         return cls(mission, node, mode, connect, listen, config_file, **kwargs)
 

@@ -35,12 +35,11 @@ def _ours() -> str:
 
 @pytest.fixture
 def need_netns():
+    # these tests run only with --full, the CI command, and CI runs as root with iproute2:
+    # missing namespaces are a failure there, never a skip
     reason = netns.available()
-    if reason and os.environ.get("CI"):
-        # CI runs as root with iproute2: a missing netns there is a failure, not a skip
-        pytest.fail(f"netns hosts unavailable on CI: {reason}")
     if reason:
-        pytest.skip(f"netns hosts unavailable: {reason}")
+        pytest.fail(f"netns hosts unavailable: {reason}")
 
 
 def test_namespaces_are_created_and_removed(need_netns):

@@ -58,8 +58,8 @@ def test_folder_with_frame_column(tmp_path):
 def test_video_with_interpolated_poses(tmp_path):
     path = tmp_path / "v.avi"
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
-    if not writer.isOpened():
-        pytest.skip("no MJPG writer in this OpenCV build")
+    # OpenCV's own AVI/MJPG writer needs no codec library: every build has it
+    assert writer.isOpened(), "OpenCV could not open an MJPG writer"
     for img in _images(6):
         writer.write(img)
     writer.release()
