@@ -40,7 +40,7 @@ import msgpack
 import zenoh
 import zenoh.ext as zext
 
-from blackboard.codec import DEFAULT_LIMITS, Limits, RecordError, decode_sample
+from blackboard.codec import DEFAULT_LIMITS, Limits, RecordError, SampleDecoder
 from blackboard.codec import validate_value as _validate_value
 from blackboard.config import build_config
 from blackboard.qos import QOS, Channel
@@ -312,6 +312,7 @@ class Blackboard:
         self._covered: set[str] = set()
         self._validators: list[tuple[zenoh.KeyExpr, str, Callable[[Any], Any]]] = []
         self._validator_cache: dict[str, tuple[tuple[str, Callable[[Any], Any]], ...]] = {}
+        self._decode = SampleDecoder(limits).decode  # knows each slot's writer prefix
         self._rejected: dict[str, int] = {}
         self._counts = {
             "missed": 0,
@@ -661,8 +662,8 @@ class Blackboard:
         key = w._slot_key if w is not None and w._slot_key else str(sample.key_expr)[self._plen :]
         att = sample.attachment
         try:
-            writer, inc, born, ch, entries, bad = decode_sample(
-                data, None if att is None else att.to_bytes(), self.limits
+            writer, inc, born, ch, entries, bad = self._decode(
+                key, data, None if att is None else att.to_bytes()
             )
         except RecordError as exc:
             self._reject(exc.reason, exc.detail, f"unknown writer ({key})", key)

@@ -32,7 +32,10 @@ from blackboard.codec import (
     array_header,
     new_packer,
     pack_batch_prefix,
+    pack_blob_head,
     pack_checked,
+    pack_head,
+    record_prefix,
     validate_value,
 )
 from blackboard.qos import Channel
@@ -93,6 +96,7 @@ class Slot:
         "sent",
         "packer",
         "prefix",
+        "head",
         "last_end",
         "send",
     )
@@ -108,7 +112,8 @@ class Slot:
         self.seq = 0
         self.sent = 0
         self.packer = new_packer()  # used under the writer's lock only
-        self.prefix = b""
+        self.prefix = b""  # of a batch
+        self.head = b""  # of a record (codec.record_prefix)
         self.last_end = 0.0  # perf_counter() when the last write returned: is this a burst?
         self.send: Callable[[Any], int] | None = None
 
@@ -159,6 +164,7 @@ class Writer:
         slot.prefix = pack_batch_prefix(
             self.node, self.incarnation, self.born, slot.ch, slot.packer
         )
+        slot.head = record_prefix(self.node, self.incarnation, self.born)
         slot.send = self._sender(slot)
 
     def _sender(self, slot: Slot) -> Callable[[Any], int]:
@@ -168,13 +174,14 @@ class Writer:
         node, inc, born = self.node, self.incarnation, self.born
         key, ch, chan = slot.key, slot.ch, slot.channel
         packer = slot.packer
-        pack, put = packer.pack, slot.pub.put
+        put = slot.pub.put
         replica, limits = self._replica, self.limits
         max_bin, max_str, max_rec = limits.max_bin_len, limits.max_str_len, limits.max_record_bytes
         cfg = self.batching
         window, delay, max_n = cfg.window, cfg.delay, cfg.records
         max_bytes = min(cfg.bytes, max_rec - 64)  # a batch is a record for the reader's limits
         batch, flush = self._batch, self._flush_locked
+        head = slot.head
 
         def packed(obj: list) -> bytes:
             return pack_checked(packer, obj)
@@ -185,10 +192,9 @@ class Writer:
                 ts = new_ts()
                 t = ts.get_time_as_ntp64().as_secs_f64()
                 seq = slot.seq + 1
-                head = pack([1, node, inc, born, seq, t, ch, None])
                 if batch.owner is not None:
                     flush()
-                put(value, attachment=head, timestamp=ts)
+                put(value, attachment=pack_blob_head(head, seq, t, ch), timestamp=ts)
                 slot.last_end = perf()
                 slot.seq = seq
                 slot.sent += 1
@@ -261,7 +267,7 @@ class Writer:
                         if not self._flusher_on:
                             self._wake_flusher()
                 else:
-                    data = packed([1, node, inc, born, seq, t, ch, value])
+                    data = pack_head(head, seq, t, ch) + packed(value)
                     if len(data) > max_rec:
                         raise RecordError("too_large", f"record of {len(data)} bytes")
                     put(data, timestamp=ts)

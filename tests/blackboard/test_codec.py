@@ -10,7 +10,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blackboard.codec import Limits, RecordError, decode, encode, validate_value
+from blackboard.codec import (
+    Limits,
+    RecordError,
+    SampleDecoder,
+    decode,
+    decode_sample,
+    encode,
+    new_packer,
+    pack_blob_head,
+    pack_head,
+    record_prefix,
+    validate_value,
+)
 
 
 def _enc(value, **kw):
@@ -158,3 +170,100 @@ def test_random_bytes_never_crash(data):
         decode(data)
     except RecordError as exc:
         assert exc.reason
+
+
+# ------------------------------------------------------------------ fixed layout, SampleDecoder
+
+_PREFIX = record_prefix("heliv", 123456789012, 1.7e9)
+
+
+def _fixed(seq, t, ch, value):
+    return pack_head(_PREFIX, seq, t, ch) + new_packer().pack(value)
+
+
+def test_fixed_layout_is_plain_msgpack():
+    rec = decode(_fixed(7, 1.8e9, 1, {"x": 1.5}))
+    assert rec == ("heliv", 123456789012, 1.7e9, 7, 1.8e9, 1, {"x": 1.5})
+    head = pack_blob_head(_PREFIX, 8, 1.8e9, 2)
+    assert msgpack.unpackb(head) == [1, "heliv", 123456789012, 1.7e9, 8, 1.8e9, 2, None]
+    with pytest.raises(ValueError):
+        record_prefix("heliv", -1, 1.7e9)
+
+
+def test_sample_decoder_fast_path_decodes_like_the_general_one():
+    dec = SampleDecoder()
+    first = _fixed(1, 1.8e9, 0, b"a")  # teaches the decoder the prefix
+    assert dec.decode("k", first, None) == decode_sample(first, None)
+    for value in (b"x" * 64, "text", 3, None, [1.0, 2.0], {"cov": np.eye(2)}):
+        data = _fixed(2, 1.8e9 + 1, 0, value)
+        got, want = dec.decode("k", data, None), decode_sample(data, None)
+        assert got[:4] == want[:4] and len(got[4]) == 1
+        assert got[4][0][:2] == want[4][0][:2]
+        np.testing.assert_equal(got[4][0][2], want[4][0][2])
+    blob = bytes(range(256)) * 20
+    head = pack_blob_head(_PREFIX, 3, 1.8e9 + 2, 2)
+    assert dec.decode("k", blob, head) == decode_sample(blob, head)
+    assert dec.decode("k", blob, head)[4][0][2] is blob  # the payload, not a copy
+
+
+@pytest.mark.parametrize(
+    "data, attachment",
+    [
+        (pack_head(_PREFIX, 2, math.nan, 0) + b"\xc0", None),  # NaN time
+        (pack_head(_PREFIX, 0, 1.8e9, 0) + b"\xc0", None),  # seq 0
+        (pack_head(_PREFIX, 2, 1.8e9, 5) + b"\xc0", None),  # unknown channel
+        (pack_head(_PREFIX, 2, 1.8e9, 0) + msgpack.packb(math.inf), None),  # infinite value
+        (pack_head(_PREFIX, 2, 1.8e9, 0) + b"\xc4\x05ab", None),  # truncated bin
+        (pack_head(_PREFIX, 2, 1.8e9, 0) + b"\xc0\xc0", None),  # trailing bytes
+        (pack_head(_PREFIX, 2, 1.8e9, 0)[:-3], None),  # cut inside the head
+        (b"blob", pack_blob_head(_PREFIX, 2, 1.8e9, 0)[:-1] + b"\x01"),  # value not nil
+        (b"blob", pack_blob_head(_PREFIX, 2, math.inf, 0)),
+    ],
+)
+def test_sample_decoder_rejects_what_the_general_path_rejects(data, attachment):
+    dec = SampleDecoder()
+    dec.decode("k", _fixed(1, 1.8e9, 0, 1), None)
+    with pytest.raises(RecordError) as general:
+        decode_sample(data, attachment)
+    with pytest.raises(RecordError) as fast:
+        dec.decode("k", data, attachment)
+    assert fast.value.reason == general.value.reason
+
+
+def test_sample_decoder_follows_a_new_writer():
+    dec = SampleDecoder()
+    dec.decode("k", _fixed(1, 1.8e9, 0, 1), None)
+    other = record_prefix("marvin", 5, 1.75e9)
+    data = pack_head(other, 1, 1.8e9, 0) + msgpack.packb(2)
+    assert dec.decode("k", data, None)[:3] == ("marvin", 5, 1.75e9)
+    assert dec.decode("k", pack_head(other, 2, 1.8e9, 0) + msgpack.packb(3), None)[4] == [
+        (2, 1.8e9, 3)
+    ]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 60), st.integers(0, 255), st.integers(-3, 3), st.booleans())
+def test_sample_decoder_agrees_with_general_path_on_damaged_records(at, byte, cut, blob):
+    """Flip one byte and/or cut or extend a fixed-layout record: both paths say the same."""
+    if blob:
+        payload, att = b"p" * 100, bytearray(pack_blob_head(_PREFIX, 2, 1.8e9, 1))
+        target = att
+    else:
+        payload, att = bytearray(_fixed(2, 1.8e9, 1, b"x" * 20)), None
+        target = payload
+    target[at % len(target)] = byte
+    if cut < 0:
+        del target[cut:]
+    else:
+        target.extend(b"\x00" * cut)
+    payload, att = bytes(payload), None if att is None else bytes(att)
+    dec = SampleDecoder()
+    dec.decode("k", _fixed(1, 1.8e9, 1, 1), None)
+    try:
+        want = decode_sample(payload, att)
+    except RecordError as exc:
+        with pytest.raises(RecordError) as got:
+            dec.decode("k", payload, att)
+        assert got.value.reason == exc.reason
+    else:
+        assert dec.decode("k", payload, att) == want
