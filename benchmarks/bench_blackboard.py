@@ -159,7 +159,7 @@ def _cross_process(mode: str, endpoint: str, key: str, send, n: int, prime=None)
 
 def run(quick: bool) -> list[Row]:
     n_lat = 300 if quick else 2000
-    reps = 3 if quick else 5  # best of interleaved runs: these machines are noisy
+    reps = 4 if quick else 9  # best of interleaved runs: these machines are noisy
     n_thr = {"64B": 10000 if quick else 30000, "64KiB": 2000 if quick else 5000}
     router, endpoints = open_router()
     ep = endpoints[0]
