@@ -119,14 +119,14 @@ class Slot:
 
 
 class _Batch:
-    __slots__ = ("owner", "entries", "size", "t0", "ts", "packed")
+    __slots__ = ("owner", "entries", "size", "t0", "hlc0", "packed")
 
     def __init__(self) -> None:
         self.owner: Slot | None = None
         self.entries: list = []  # (seq, t, value) tuples, or packed entries when ``packed``
         self.size = 0
-        self.t0 = 0.0
-        self.ts: Any = None
+        self.t0 = 0.0  # perf_counter() of the first record
+        self.hlc0 = 0.0  # HLC time of the first record
         self.packed = False
 
 
@@ -229,12 +229,18 @@ class Writer:
                 validate_value(value, limits)
                 size, small = 0, False
             with lock:
-                ts = new_ts()
-                t = ts.get_time_as_ntp64().as_secs_f64()
                 seq = slot.seq + 1
-                now = perf()
                 joining = batch.owner is slot
-                if not joining:
+                if joining:
+                    # a record joining a batch takes the batch's HLC time plus the monotonic
+                    # time since: one HLC stamp per batch (three Zenoh calls fewer per record)
+                    ts = None
+                    now = perf()
+                    t = batch.hlc0 + (now - batch.t0)
+                else:
+                    ts = new_ts()
+                    t = ts.get_time_as_ntp64().as_secs_f64()
+                    now = perf()
                     if batch.owner is not None:
                         flush()  # never let a record overtake an earlier one
                         now = perf()
@@ -255,7 +261,6 @@ class Writer:
                     if batch.owner is slot:
                         batch.entries.append(entry)
                         batch.size += size
-                        batch.ts = ts
                         if not small:
                             batch.packed = True
                         if len(batch.entries) >= max_n or now - batch.t0 >= delay:
@@ -263,7 +268,7 @@ class Writer:
                             now = perf()
                     else:
                         batch.owner, batch.entries, batch.size = slot, [entry], size
-                        batch.t0, batch.ts, batch.packed = now, ts, not small
+                        batch.t0, batch.hlc0, batch.packed = now, t, not small
                         if not self._flusher_on:
                             self._wake_flusher()
                 else:
@@ -293,7 +298,7 @@ class Writer:
             )
         else:
             body = pack(entries)  # values were checked on write: this cannot fail
-        slot.pub.put(slot.prefix + body, timestamp=batch.ts)
+        slot.pub.put(slot.prefix + body)  # the session stamps it with its HLC
         self.batches += 1
 
     def flush(self) -> None:

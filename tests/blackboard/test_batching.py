@@ -39,12 +39,18 @@ def test_burst_travels_in_batches_and_arrives_whole_in_order(mesh, raw):
     samples, sub = _samples(raw, f"{a.prefix}burst")
     time.sleep(0.2)
     n = 3000
+    t_start = time.time()
     for i in range(n):
         a.write("burst", {"i": i, "pos": [float(i), 0.0]})
     assert wait_for(lambda: len(got) == n)
     assert [r.value["i"] for r in got] == list(range(n))
     assert [r.seq for r in got] == list(range(1, n + 1))
     assert b.read("burst").seq == n
+    # records inside a batch take its HLC time plus the monotonic time since: never backwards,
+    # and on the writer's clock
+    times = [r.timestamp for r in got]
+    assert all(t1 <= t2 for t1, t2 in zip(times, times[1:], strict=False))
+    assert t_start - 1.0 < times[0] and times[-1] < time.time() + 1.0
     stats = b.stats()
     assert stats["gaps"] == 0 and stats["rejected_total"] == 0
     assert stats["received"]["control"] == n
