@@ -297,8 +297,12 @@ def track_windows(
         criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03),
     )
     dst = p1.reshape(-1, 2).astype(np.float64)
-    e = err.ravel().astype(np.float64)
-    good = (status.ravel() == 1) & (e < params.lk_max_error)
+    tracked = status.ravel() == 1
+    # OpenCV leaves the error of a lost point unset (it may hold a signalling NaN): read only
+    # the tracked ones
+    e = np.full(tracked.shape, np.inf)
+    e[tracked] = err.ravel()[tracked]
+    good = tracked & (e < params.lk_max_error)
     cand = np.where(good[:, None], dst, np.nan)[:, None, :]
     cost = np.where(good, e, np.inf)[:, None]
     choice, _ = cluster_filter(np.asarray(src, dtype=np.float64), cand, cost, params, neighbours)
