@@ -185,6 +185,9 @@ def cmd_nodes(args: argparse.Namespace) -> int:
         else:
             for node in nodes:
                 print(node)
+            if not nodes:
+                # command-line tools observe without announcing themselves (unless --node)
+                print(f"(no live nodes in mission {args.mission!r})", file=sys.stderr)
     return 0
 
 

@@ -66,6 +66,12 @@ def test_nodes_stats_watch(mesh, capsys):
     assert line["key"] == "cli/s" and line["value"] == 1
 
 
+def test_nodes_says_when_there_are_none(mesh, capsys):
+    assert main(["bb", "nodes", "--wait", "0.1", "--mission", "empty", *_args(mesh)[:2]]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and "no live nodes in mission 'empty'" in captured.err
+
+
 def test_router_command_and_client_nodes():
     port = free_port()
     proc = subprocess.Popen(
