@@ -447,7 +447,29 @@ def decode_sample(
         out: list[tuple[int, float, Any]] = []
         errors: list[RecordError] = []
         last = 0
+        max_bin, max_str = limits.max_bin_len, limits.max_str_len
         for item in entries:
+            # the common entry is checked inline (a burst is hundreds of them); any other goes
+            # through _entry, which says what is wrong
+            if type(item) is list and len(item) == 3:
+                seq, ts, value = item
+                tv = type(value)
+                if (
+                    type(seq) is int
+                    and seq > last
+                    and type(ts) is float
+                    and ts - ts == 0.0
+                    and (
+                        (tv is bytes and len(value) <= max_bin)
+                        or tv is int
+                        or value is None
+                        or (tv is float and value - value == 0.0)
+                        or (tv is str and len(value) <= max_str)
+                    )
+                ):
+                    out.append((seq, ts, value))
+                    last = seq
+                    continue
             try:
                 entry = _entry(item, last, limits)
             except RecordError as exc:
