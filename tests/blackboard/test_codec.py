@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from blackboard import codec
 from blackboard.codec import (
     Limits,
     RecordError,
@@ -267,3 +268,41 @@ def test_sample_decoder_agrees_with_general_path_on_damaged_records(at, byte, cu
         assert got.value.reason == exc.reason
     else:
         assert dec.decode("k", payload, att) == want
+
+
+_entry_values = st.one_of(
+    st.binary(max_size=40),
+    st.text(max_size=10),
+    st.integers(-(2**63), 2**64 - 1),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.none(),
+    st.booleans(),
+    st.lists(st.floats(allow_nan=True), max_size=3),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(-2, 40), st.one_of(st.floats(), st.integers(0, 5)), _entry_values),
+        min_size=1,
+        max_size=12,
+    )
+)
+def test_batch_entries_checked_inline_as_by_the_full_check(entries):
+    """decode_sample's inline check of common entries agrees with _entry on every entry."""
+    small = Limits(max_bin_len=32, max_str_len=8)
+    batch = msgpack.packb([1, "w", 5, 1.7e9, 0, [list(e) for e in entries]], use_bin_type=True)
+    *_, out, errors = decode_sample(batch, None, small)
+    want, reasons, last = [], [], 0
+    for item in msgpack.unpackb(batch)[5]:
+        try:
+            entry = codec._entry(item, last, small)
+        except RecordError as exc:
+            reasons.append(exc.reason)
+            continue
+        want.append(entry)
+        last = entry[0]
+    assert [e[:2] for e in out] == [e[:2] for e in want]
+    np.testing.assert_equal([e[2] for e in out], [e[2] for e in want])
+    assert [e.reason for e in errors] == reasons
