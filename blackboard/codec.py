@@ -37,6 +37,7 @@ from typing import Any, NamedTuple
 
 import msgpack
 import numpy as np
+from scipy.linalg.lapack import dpotrf as _potrf
 
 _unpackb = msgpack.unpackb
 
@@ -152,38 +153,70 @@ def _ext_hook(code: int, data: bytes) -> Any:
 # ------------------------------------------------------------------------------ validation
 
 
-def _check_cov(arr: Any, path: str) -> None:
+def _path_str(path: Any) -> str:
+    """The field name of a lazy ``path``: ``"value"`` or ``(parent, key)`` pairs, built only
+    when a check fails (formatting a name for every element would cost more than the checks)."""
+    parts = []
+    while type(path) is tuple:
+        path, key = path
+        parts.append(f"[{key}]" if type(key) is int else f".{key}")
+    return path + "".join(reversed(parts))
+
+
+def _check_cov(arr: Any, path: Any) -> None:
+    """A covariance: square, finite, symmetric (to 1e-9 of its largest entry) and positive-
+    definite (Cholesky)."""
     if not isinstance(arr, np.ndarray):
         try:
             arr = np.asarray(arr, dtype=np.float64)
         except (TypeError, ValueError):
-            raise RecordError("covariance", f"{path}: covariance is not numeric") from None
+            raise RecordError(
+                "covariance", f"{_path_str(path)}: covariance is not numeric"
+            ) from None
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] == 0:
-        raise RecordError("covariance", f"{path}: covariance must be square, got {arr.shape}")
+        raise RecordError(
+            "covariance", f"{_path_str(path)}: covariance must be square, got {arr.shape}"
+        )
     if arr.dtype.kind not in "fiu":
-        raise RecordError("covariance", f"{path}: covariance dtype {arr.dtype} is not numeric")
+        raise RecordError(
+            "covariance", f"{_path_str(path)}: covariance dtype {arr.dtype} is not numeric"
+        )
     a = arr.astype(np.float64, copy=False)
     if not np.isfinite(a).all():
-        raise RecordError("not_finite", f"{path}: covariance contains NaN or infinity")
-    scale = max(float(np.abs(a).max()), 1e-300)
-    if not np.allclose(a, a.T, rtol=0.0, atol=1e-9 * scale):
-        raise RecordError("covariance", f"{path}: covariance not symmetric")
-    try:
-        np.linalg.cholesky(a)
-    except np.linalg.LinAlgError:
-        raise RecordError("covariance", f"{path}: covariance not positive-definite") from None
+        raise RecordError("not_finite", f"{_path_str(path)}: covariance contains NaN or infinity")
+    # |a - a^T| <= 1e-9 * max|a|, as np.allclose(a, a.T, rtol=0, atol=...) at a fraction of
+    # its cost on the small matrices that travel
+    if np.abs(a - a.T).max() > 1e-9 * max(float(np.abs(a).max()), 1e-300):
+        raise RecordError("covariance", f"{_path_str(path)}: covariance not symmetric")
+    # Cholesky straight from LAPACK (np.linalg.cholesky costs 4x more on a 3x3): info > 0
+    # when the matrix is not positive-definite
+    if _potrf(a, lower=1, clean=0)[1] != 0:
+        raise RecordError("covariance", f"{_path_str(path)}: covariance not positive-definite")
 
 
-def _is_cov_name(name: str) -> bool:
-    return name == "cov" or name.endswith("_cov")
+_NUMBER_TYPES = (frozenset((float,)), frozenset((int,)), frozenset((int, float)))
+
+
+def _plain_numbers_ok(v: list | tuple) -> bool:
+    """Whether ``v`` holds only finite floats and 64-bit ints (checked at C speed); ``False``
+    also when it holds anything else, which the element-wise walk then looks at."""
+    types = frozenset(map(type, v))
+    if types not in _NUMBER_TYPES:
+        return False
+    if int in types:
+        ints = [x for x in v if type(x) is int] if float in types else v
+        if min(ints) < INT_MIN or max(ints) > UINT_MAX:
+            return False
+    return all(map(math.isfinite, v))
 
 
 def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
     """Check a value against the generic rules; raise :class:`RecordError` naming the field.
 
-    The walk is iterative (no recursion limit games) and touches each container once.
+    The walk is iterative (no recursion limit games) and touches each container once; a list
+    of plain numbers (a position, a row of a matrix) is checked in one go.
     """
-    stack: list[tuple[Any, str, int]] = [(value, "value", 0)]
+    stack: list[tuple[Any, Any, int]] = [(value, "value", 0)]
     pop = stack.pop
     push = stack.append
     while stack:
@@ -191,56 +224,67 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
         t = type(v)
         if t is float:
             if v - v != 0.0:  # NaN or ±inf, cheaper than math.isfinite on the hot path
-                raise RecordError("not_finite", f"{path}: {v} is not finite")
+                raise RecordError("not_finite", f"{_path_str(path)}: {v} is not finite")
         elif t is int:
             if v < INT_MIN or v > UINT_MAX:
-                raise RecordError("too_large", f"{path}: integer {v} does not fit in 64 bits")
+                raise RecordError(
+                    "too_large", f"{_path_str(path)}: integer {v} does not fit in 64 bits"
+                )
         elif t is bool or v is None:
             continue
         elif t is str:
             if len(v) > limits.max_str_len:
-                raise RecordError("too_large", f"{path}: string of {len(v)} characters")
+                raise RecordError("too_large", f"{_path_str(path)}: string of {len(v)} characters")
         elif t is bytes or t is bytearray or t is memoryview:
             if len(v) > limits.max_bin_len:
-                raise RecordError("too_large", f"{path}: {len(v)} bytes")
+                raise RecordError("too_large", f"{_path_str(path)}: {len(v)} bytes")
         elif t is dict:
             if depth >= limits.max_depth:
-                raise RecordError("too_large", f"{path}: nested deeper than {limits.max_depth}")
+                raise RecordError(
+                    "too_large", f"{_path_str(path)}: nested deeper than {limits.max_depth}"
+                )
             if len(v) > limits.max_items:
-                raise RecordError("too_large", f"{path}: map of {len(v)} items")
+                raise RecordError("too_large", f"{_path_str(path)}: map of {len(v)} items")
             for k, item in v.items():
                 if type(k) is not str:
-                    raise RecordError("type", f"{path}: map key {k!r} is not a string")
-                sub = f"{path}.{k}"
-                if _is_cov_name(k):
-                    _check_cov(item, sub)
-                push((item, sub, depth + 1))
+                    raise RecordError("type", f"{_path_str(path)}: map key {k!r} is not a string")
+                if k == "cov" or k.endswith("_cov"):
+                    _check_cov(item, (path, k))
+                push((item, (path, k), depth + 1))
         elif t is list or t is tuple:
             if depth >= limits.max_depth:
-                raise RecordError("too_large", f"{path}: nested deeper than {limits.max_depth}")
+                raise RecordError(
+                    "too_large", f"{_path_str(path)}: nested deeper than {limits.max_depth}"
+                )
             if len(v) > limits.max_items:
-                raise RecordError("too_large", f"{path}: list of {len(v)} items")
+                raise RecordError("too_large", f"{_path_str(path)}: list of {len(v)} items")
+            if v and _plain_numbers_ok(v):
+                continue
             for n, item in enumerate(v):
-                push((item, f"{path}[{n}]", depth + 1))
+                push((item, (path, n), depth + 1))
         elif isinstance(v, np.ndarray):
             if v.dtype.str not in ALLOWED_DTYPES:
-                raise RecordError("array", f"{path}: dtype {v.dtype} cannot travel")
+                raise RecordError("array", f"{_path_str(path)}: dtype {v.dtype} cannot travel")
             if v.ndim > limits.max_ndim:
-                raise RecordError("array", f"{path}: {v.ndim} dimensions")
+                raise RecordError("array", f"{_path_str(path)}: {v.ndim} dimensions")
             if v.nbytes > limits.max_bin_len:
-                raise RecordError("too_large", f"{path}: array of {v.nbytes} bytes")
+                raise RecordError("too_large", f"{_path_str(path)}: array of {v.nbytes} bytes")
             if v.dtype.kind == "f" and v.size and not np.isfinite(v).all():
-                raise RecordError("not_finite", f"{path}: array contains NaN or infinity")
+                raise RecordError(
+                    "not_finite", f"{_path_str(path)}: array contains NaN or infinity"
+                )
         elif isinstance(v, float):  # float subclasses (numpy float64 is one)
             if not math.isfinite(v):
-                raise RecordError("not_finite", f"{path}: {v} is not finite")
+                raise RecordError("not_finite", f"{_path_str(path)}: {v} is not finite")
         elif isinstance(v, (int, np.integer, np.bool_)):
             continue
         elif isinstance(v, np.floating):
             if not math.isfinite(float(v)):
-                raise RecordError("not_finite", f"{path}: {v} is not finite")
+                raise RecordError("not_finite", f"{_path_str(path)}: {v} is not finite")
         else:
-            raise RecordError("type", f"{path}: {type(v).__name__} is not a blackboard value")
+            raise RecordError(
+                "type", f"{_path_str(path)}: {type(v).__name__} is not a blackboard value"
+            )
 
 
 # ------------------------------------------------------------------------------ envelope

@@ -77,6 +77,40 @@ def test_bad_values_rejected_on_encode(value, reason):
     assert isinstance(err.value, ValueError)
 
 
+@pytest.mark.parametrize(
+    "value, reason, field",
+    [
+        ({"a": [{"b": math.nan}]}, "not_finite", "value.a[0].b"),
+        ({"pos": [1.0, math.inf, 2.0]}, "not_finite", "value.pos[1]"),  # a list of numbers
+        ({"ids": [1, 2, 2**64]}, "too_large", "value.ids[2]"),
+        ({"mix": [1, 2.5, "s", math.nan]}, "not_finite", "value.mix[3]"),
+        ([[1.0, 2.0], [3.0, -math.inf]], "not_finite", "value[1][1]"),
+        ({"track": {"pos_cov": [[1.0, 0.0], [0.0, -1.0]]}}, "covariance", "value.track.pos_cov"),
+        ({"k": {3: 1}}, "type", "value.k"),
+    ],
+)
+def test_rejections_name_the_field(value, reason, field):
+    with pytest.raises(RecordError) as err:
+        validate_value(value)
+    assert err.value.reason == reason
+    assert err.value.detail.startswith(f"{field}: ")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(st.floats(), st.integers(-(2**70), 2**70), st.booleans()), max_size=6))
+def test_a_list_of_numbers_is_checked_like_its_elements(items):
+    """The one-go check of a list of numbers agrees with checking each element alone."""
+
+    def ok(v):
+        try:
+            validate_value(v)
+        except RecordError:
+            return False
+        return True
+
+    assert ok(items) == all(ok(x) for x in items)
+
+
 def test_bad_values_rejected_on_decode():
     # bypass encode-side validation to craft what a faulty remote writer would send
     data = _enc({"x": math.nan, "cov": np.eye(2)}, validate=False)
