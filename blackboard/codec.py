@@ -163,6 +163,11 @@ def _path_str(path: Any) -> str:
     return path + "".join(reversed(parts))
 
 
+def _bad(reason: str, path: Any, what: str) -> RecordError:
+    """A :class:`RecordError` whose message starts with the field's name."""
+    return RecordError(reason, f"{_path_str(path)}: {what}")
+
+
 def _check_cov(arr: Any, path: Any) -> None:
     """A covariance: square, finite, symmetric (to 1e-9 of its largest entry) and positive-
     definite (Cholesky)."""
@@ -170,28 +175,22 @@ def _check_cov(arr: Any, path: Any) -> None:
         try:
             arr = np.asarray(arr, dtype=np.float64)
         except (TypeError, ValueError):
-            raise RecordError(
-                "covariance", f"{_path_str(path)}: covariance is not numeric"
-            ) from None
+            raise _bad("covariance", path, "covariance is not numeric") from None
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] == 0:
-        raise RecordError(
-            "covariance", f"{_path_str(path)}: covariance must be square, got {arr.shape}"
-        )
+        raise _bad("covariance", path, f"covariance must be square, got {arr.shape}")
     if arr.dtype.kind not in "fiu":
-        raise RecordError(
-            "covariance", f"{_path_str(path)}: covariance dtype {arr.dtype} is not numeric"
-        )
+        raise _bad("covariance", path, f"covariance dtype {arr.dtype} is not numeric")
     a = arr.astype(np.float64, copy=False)
     if not np.isfinite(a).all():
-        raise RecordError("not_finite", f"{_path_str(path)}: covariance contains NaN or infinity")
+        raise _bad("not_finite", path, "covariance contains NaN or infinity")
     # |a - a^T| <= 1e-9 * max|a|, as np.allclose(a, a.T, rtol=0, atol=...) at a fraction of
     # its cost on the small matrices that travel
     if np.abs(a - a.T).max() > 1e-9 * max(float(np.abs(a).max()), 1e-300):
-        raise RecordError("covariance", f"{_path_str(path)}: covariance not symmetric")
+        raise _bad("covariance", path, "covariance not symmetric")
     # Cholesky straight from LAPACK (np.linalg.cholesky costs 4x more on a 3x3): info > 0
     # when the matrix is not positive-definite
     if _potrf(a, lower=1, clean=0)[1] != 0:
-        raise RecordError("covariance", f"{_path_str(path)}: covariance not positive-definite")
+        raise _bad("covariance", path, "covariance not positive-definite")
 
 
 _NUMBER_TYPES = (frozenset((float,)), frozenset((int,)), frozenset((int, float)))
@@ -224,67 +223,57 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
         t = type(v)
         if t is float:
             if v - v != 0.0:  # NaN or ±inf, cheaper than math.isfinite on the hot path
-                raise RecordError("not_finite", f"{_path_str(path)}: {v} is not finite")
+                raise _bad("not_finite", path, f"{v} is not finite")
         elif t is int:
             if v < INT_MIN or v > UINT_MAX:
-                raise RecordError(
-                    "too_large", f"{_path_str(path)}: integer {v} does not fit in 64 bits"
-                )
+                raise _bad("too_large", path, f"integer {v} does not fit in 64 bits")
         elif t is bool or v is None:
             continue
         elif t is str:
             if len(v) > limits.max_str_len:
-                raise RecordError("too_large", f"{_path_str(path)}: string of {len(v)} characters")
+                raise _bad("too_large", path, f"string of {len(v)} characters")
         elif t is bytes or t is bytearray or t is memoryview:
             if len(v) > limits.max_bin_len:
-                raise RecordError("too_large", f"{_path_str(path)}: {len(v)} bytes")
+                raise _bad("too_large", path, f"{len(v)} bytes")
         elif t is dict:
             if depth >= limits.max_depth:
-                raise RecordError(
-                    "too_large", f"{_path_str(path)}: nested deeper than {limits.max_depth}"
-                )
+                raise _bad("too_large", path, f"nested deeper than {limits.max_depth}")
             if len(v) > limits.max_items:
-                raise RecordError("too_large", f"{_path_str(path)}: map of {len(v)} items")
+                raise _bad("too_large", path, f"map of {len(v)} items")
             for k, item in v.items():
                 if type(k) is not str:
-                    raise RecordError("type", f"{_path_str(path)}: map key {k!r} is not a string")
+                    raise _bad("type", path, f"map key {k!r} is not a string")
                 if k == "cov" or k.endswith("_cov"):
                     _check_cov(item, (path, k))
                 push((item, (path, k), depth + 1))
         elif t is list or t is tuple:
             if depth >= limits.max_depth:
-                raise RecordError(
-                    "too_large", f"{_path_str(path)}: nested deeper than {limits.max_depth}"
-                )
+                raise _bad("too_large", path, f"nested deeper than {limits.max_depth}")
             if len(v) > limits.max_items:
-                raise RecordError("too_large", f"{_path_str(path)}: list of {len(v)} items")
+                raise _bad("too_large", path, f"list of {len(v)} items")
             if v and _plain_numbers_ok(v):
                 continue
             for n, item in enumerate(v):
                 push((item, (path, n), depth + 1))
         elif isinstance(v, np.ndarray):
             if v.dtype.str not in ALLOWED_DTYPES:
-                raise RecordError("array", f"{_path_str(path)}: dtype {v.dtype} cannot travel")
+                raise _bad("array", path, f"dtype {v.dtype} cannot travel")
             if v.ndim > limits.max_ndim:
-                raise RecordError("array", f"{_path_str(path)}: {v.ndim} dimensions")
+                raise _bad("array", path, f"{v.ndim} dimensions")
             if v.nbytes > limits.max_bin_len:
-                raise RecordError("too_large", f"{_path_str(path)}: array of {v.nbytes} bytes")
+                raise _bad("too_large", path, f"array of {v.nbytes} bytes")
             if v.dtype.kind == "f" and v.size and not np.isfinite(v).all():
-                raise RecordError(
-                    "not_finite", f"{_path_str(path)}: array contains NaN or infinity"
-                )
+                raise _bad("not_finite", path, "array contains NaN or infinity")
         elif isinstance(v, float):  # float subclasses (numpy float64 is one)
             if not math.isfinite(v):
-                raise RecordError("not_finite", f"{_path_str(path)}: {v} is not finite")
+                raise _bad("not_finite", path, f"{v} is not finite")
         elif isinstance(v, (int, np.integer, np.bool_)):
             continue
         elif isinstance(v, np.floating):
             if not math.isfinite(float(v)):
-                raise RecordError("not_finite", f"{_path_str(path)}: {v} is not finite")
+                raise _bad("not_finite", path, f"{v} is not finite")
         else:
-            raise RecordError(
-                "type", f"{_path_str(path)}: {type(v).__name__} is not a blackboard value"
-            )
+            raise _bad("type", path, f"{type(v).__name__} is not a blackboard value")
 
 
 # ------------------------------------------------------------------------------ envelope
@@ -616,10 +605,6 @@ class SampleDecoder:
             if 0 <= inc < 1 << 64 and len(self._known) < 1 << 16:
                 self._known[key] = (record_prefix(writer, inc, born), writer, inc, born)
         return out
-
-    def forget(self, key: str) -> None:
-        """Drop what is known of ``key`` (its writer changed)."""
-        self._known.pop(key, None)
 
 
 _UNKNOWN = object()

@@ -96,7 +96,6 @@ class Slot:
         "sent",
         "packer",
         "prefix",
-        "head",
         "last_end",
         "send",
     )
@@ -113,7 +112,6 @@ class Slot:
         self.sent = 0
         self.packer = new_packer()  # used under the writer's lock only
         self.prefix = b""  # of a batch
-        self.head = b""  # of a record (codec.record_prefix)
         self.last_end = 0.0  # perf_counter() when the last write returned: is this a burst?
         self.send: Callable[[Any], int] | None = None
 
@@ -146,6 +144,7 @@ class Writer:
         self.node = node
         self.incarnation = incarnation
         self.born = born
+        self._head = record_prefix(node, incarnation, born)  # of every record it writes
         self.limits = limits
         self.batching = batching
         self._new_timestamp = new_timestamp
@@ -164,7 +163,6 @@ class Writer:
         slot.prefix = pack_batch_prefix(
             self.node, self.incarnation, self.born, slot.ch, slot.packer
         )
-        slot.head = record_prefix(self.node, self.incarnation, self.born)
         slot.send = self._sender(slot)
 
     def _sender(self, slot: Slot) -> Callable[[Any], int]:
@@ -181,7 +179,7 @@ class Writer:
         window, delay, max_n = cfg.window, cfg.delay, cfg.records
         max_bytes = min(cfg.bytes, max_rec - 64)  # a batch is a record for the reader's limits
         batch, flush = self._batch, self._flush_locked
-        head = slot.head
+        head = self._head
 
         def packed(obj: list) -> bytes:
             return pack_checked(packer, obj)
