@@ -16,6 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from deploy import commands
+from deploy.errors import CommandError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,6 +25,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="COMETS-PS: cooperative multi-UAV perception for forest-fire detection.",
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an expected failure"
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         if info.name.startswith("_"):
@@ -45,6 +49,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except CommandError as exc:
+        if args.debug:
+            raise
+        print(f"comets {args.command}: {exc}", file=sys.stderr)
+        return exc.exit_code
 
 
 if __name__ == "__main__":
