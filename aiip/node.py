@@ -42,6 +42,9 @@ class AiipNode:
     barrier : optional lockstep with the simulator (``upstream`` = the vehicle node).
     on_result : optional callback ``(FrameResult) -> None`` (the mission collects frames for its
         report with it).
+    frame_queue : frames kept waiting while one is processed (default: the blackboard's
+        bound). Free-running missions use 1: a frame nobody read yet is replaced by a fresher
+        one, so a slow AIIP works on the newest image instead of a growing backlog.
     """
 
     def __init__(
@@ -55,6 +58,7 @@ class AiipNode:
         on_result: Any = None,
         stabilize_quality: int = 80,
         lost_frame_timeout: float = 5.0,
+        frame_queue: int | None = None,
     ) -> None:
         from blackboard import Channel
 
@@ -75,6 +79,7 @@ class AiipNode:
         self.view_key = keys.aiip_view(uav, cam)
         self.stabilized_key = keys.aiip_stabilized(uav, cam)
         self.task_key = keys.uav_task(uav)
+        self.frame_queue = frame_queue
         self.frames_processed = 0
         self.frames_failed = 0
         self._lock = threading.Lock()
@@ -85,7 +90,7 @@ class AiipNode:
 
     def start(self) -> AiipNode:
         self._task_watch = self.bb.watch(self.task_key, self._on_task)
-        self._watch = self.bb.watch(self.frame_key, self._on_frame)
+        self._watch = self.bb.watch(self.frame_key, self._on_frame, maxsize=self.frame_queue)
         if self.barrier is not None:
             self._acker = threading.Thread(
                 target=self._ack_loop, name=f"aiip-{self.uav}-{self.cam}-ack", daemon=True

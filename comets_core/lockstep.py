@@ -16,6 +16,13 @@ replaced by a fresher one) is covered by the newer one it did process.
 The simulator is the source: it waits for the last node of the loop (the control centre) to
 acknowledge step ``k`` before it computes step ``k + 1``, so the tasks it obeys at ``k + 1``
 are exactly those decided from everything sensed up to ``k``.
+
+**Free-running mode** (``comets mission --realtime``, docs/deploy.md): nobody waits. The
+simulator advances on the wall clock; each node acts on records as they come (DACLE orders them
+by sensing time through its reorder window, paper §4.2, and still fuses later ones). The nodes
+then only *report* how far they are, on the same ``progress/<node>`` slots, with a
+:class:`ProgressReporter`, so the monitor can follow the mission time and settle at the end
+without taking part in any barrier.
 """
 
 from __future__ import annotations
@@ -138,3 +145,55 @@ class StepBarrier:
             w.close()
         with self._cond:
             self._cond.notify_all()
+
+
+class ProgressReporter:
+    """Free-running mode: publish ``progress/<node>`` without waiting for anyone.
+
+    It has the part of :class:`StepBarrier`'s interface a source or a free-running node uses
+    (``wait`` returns at once, ``processed``/``wrote`` only record), so the simulator's loop
+    runs unchanged; ``report(t)`` publishes a new step only when the time moved on.
+    """
+
+    upstream: tuple[str, ...] = ()
+
+    def __init__(self, bb: Any, node: str) -> None:
+        from blackboard import Channel
+
+        self._channel = Channel.CONTROL
+        self.bb = bb
+        self.node = node
+        self.step = -1
+        self._t = float("-inf")
+        self._lock = threading.Lock()
+
+    def processed(self, key: str, seq: int) -> None:
+        """Nothing to wait for: kept for the nodes' common code path."""
+
+    def wrote(self, key: str, seq: int) -> None:
+        """Nothing downstream waits for outputs: kept for the nodes' common code path."""
+
+    def wait(self, k: int, timeout: float | None = None) -> bool:
+        return True
+
+    def upstream_step(self) -> int:
+        return 1 << 62
+
+    def upstream_time(self) -> float | None:
+        return None
+
+    def ack(self, k: int, t: float) -> None:
+        self.report(t, step=k)
+
+    def report(self, t: float, step: int | None = None) -> None:
+        """Say that everything sensed up to ``t`` has been handled (published if ``t`` grew)."""
+        with self._lock:
+            if not t > self._t:
+                return
+            self._t = float(t)
+            self.step = self.step + 1 if step is None else int(step)
+            value = {"step": self.step, "t": self._t, "outputs": {}}
+        self.bb.write(progress_key(self.node), value, channel=self._channel)
+
+    def close(self) -> None:
+        """Nothing to release."""

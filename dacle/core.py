@@ -185,6 +185,11 @@ class DacleCore:
         return []
 
     @property
+    def fused_until(self) -> float:
+        """Latest sensing time fused (−inf before any): what free-running progress reports."""
+        return self._released
+
+    @property
     def rejected(self) -> int:
         return sum(v for k, v in self.counts.items() if k.startswith("rejected:"))
 

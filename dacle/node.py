@@ -13,6 +13,10 @@ off: when every upstream node has completed step ``k`` and DACLE has processed t
 everything up to that step's sensing time has arrived, so the reorder window is released then,
 the outputs are written and step ``k`` is acknowledged. The run is then reproducible.
 
+Free-running (``progress``, a :class:`comets_core.lockstep.ProgressReporter`): the records are
+fused as they come, through the reorder window, and ``progress/dacle`` says up to which sensing
+time everything received has been fused, so the mission can settle at its end.
+
 In-process use (the mission runs several nodes in one process)::
 
     node = DacleNode(bb, DacleConfig(), state_dir=path).start()
@@ -68,9 +72,11 @@ class DacleNode:
         snapshot_every: int = 500,
         fsync: bool = True,
         barrier: Any = None,
+        progress: Any = None,
     ) -> None:
         self.bb = bb
         self.barrier = barrier
+        self.progress = progress
         self.config = config
         self.dem = dem
         self.state_dir = state_dir
@@ -177,6 +183,10 @@ class DacleNode:
         while not self._stop.wait(min(self.idle_drain, 0.25)):
             if time.monotonic() - self._last_input >= self.idle_drain:
                 self._drain()
+            if self.progress is not None:
+                with self._lock:
+                    released = self.durable.core.fused_until
+                self.progress.report(released)
 
     def _ack_loop(self) -> None:
         """Lockstep: release each completed step, publish, acknowledge (module docstring)."""

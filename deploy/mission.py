@@ -11,6 +11,10 @@ simulated step is complete only when every consumer has processed it, so the out
 the seed alone, and the simulation goes as fast as the consumers keep up (or at ``speed`` × real
 time). A passive monitor node (:mod:`deploy.monitor`) records every record to
 ``recording.mcap`` and collects what the summary and the report need.
+
+``realtime=True`` runs it free instead (docs/deploy.md, "Free-running mode"): the world keeps
+``speed`` × real time whether or not the consumers keep up, and the outcome may then depend on
+timing (that is the point: links and nodes that fall behind change what the fleet sees).
 """
 
 from __future__ import annotations
@@ -42,7 +46,8 @@ class MissionOptions:
     scenario: str | Scenario = "lousa"  # built-in name, TOML file, or a Scenario
     seed: int | None = None
     out: Path | None = None
-    speed: float | None = None  # None: as fast as the consumers keep up
+    speed: float | None = None  # None: as fast as the consumers keep up (realtime: 1.0)
+    realtime: bool = False  # free-running: the world keeps the wall clock, nobody waits
     step: float = 1.0
     max_sim_time: float = 1800.0
     observe_time: float = 60.0
@@ -90,6 +95,7 @@ class Mission:
         wall0 = time.monotonic()
         world = nodes.make_world(self.scenario, self.seed)
         topo = nodes.Topology.embedded(world)
+        lockstep = not self.opts.realtime
         monitor = self.monitor = MissionMonitor(self.scenario, topo.sims)
         mesh = Mesh(mission_name(self.seed))
         stoppers: list[Callable[[], None]] = []
@@ -102,17 +108,26 @@ class Mission:
                 recorder.attach(mon_bb, "**")
             monitor.attach(mon_bb)
             dacle = nodes.build_dacle(
-                mesh.node(nodes.DACLE), world, topo, self.out / "dacle_state"
+                mesh.node(nodes.DACLE), world, topo, self.out / "dacle_state", lockstep=lockstep
             ).start()
             stoppers.append(dacle.stop)
             for uav, cam in topo.cameras:
                 bb = mesh.node(nodes.aiip_name(uav, cam))
-                stoppers.append(nodes.build_aiip(bb, world, topo, uav, cam).start().stop)
-            control = nodes.build_control(mesh.node(nodes.CONTROL), world, topo).start()
+                aiip = nodes.build_aiip(bb, world, topo, uav, cam, lockstep=lockstep)
+                stoppers.append(aiip.start().stop)
+            control = nodes.build_control(
+                mesh.node(nodes.CONTROL), world, topo, lockstep=lockstep
+            ).start()
             stoppers.append(control.stop)
             boards = {name: mesh.node(name) for name in world.vehicles}
             sim = nodes.build_simulation(
-                world, boards, mesh.node("sim"), "sim", speed=self.opts.speed, step=self.opts.step
+                world,
+                boards,
+                mesh.node("sim"),
+                "sim",
+                speed=self.opts.speed,
+                step=self.opts.step,
+                lockstep=lockstep,
             ).start()
             stoppers.insert(0, sim.stop)
             end = monitor.supervise(
@@ -122,7 +137,7 @@ class Mission:
                 say=self.opts.progress,
             )
             sim.stop()  # no new step; let the last one run through DACLE and the control centre
-            if not monitor.settle([nodes.DACLE, nodes.CONTROL], until=world.t):
+            if not monitor.settle(nodes.settling_nodes(lockstep), until=world.t):
                 log.warning("the last step did not complete within 10 s")
         finally:
             for stop in stoppers:

@@ -10,6 +10,12 @@ Lockstep topology (:mod:`comets_core.lockstep`)::
 
 Embedded, one simulator node ``sim`` steps every vehicle; launched, each vehicle is its own
 simulator node ``sim-<uav>``. Each consumer waits for all of its upstream nodes.
+
+With ``lockstep=False`` (free-running, ``--realtime``) nobody waits: the simulator keeps the
+wall clock (``speed`` × real time) and only reports its steps, each AIIP takes the freshest
+frame (one waiting at most: frames nobody read are replaced), DACLE fuses as records come
+through its reorder window and reports how far it fused, the control centre acts on each event
+as it arrives. Control records still queue and are never dropped (their QoS, blackboard/qos.py).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from aiip.detector import FireDetector
 from aiip.node import AiipNode
 from aiip.pipeline import FrameProcessor
 from comets_core import keys
-from comets_core.lockstep import StepBarrier
+from comets_core.lockstep import ProgressReporter, StepBarrier
 from dacle.core import DacleConfig
 from dacle.node import DacleNode
 from uav_sim.control_centre import ControlCentre
@@ -71,6 +77,12 @@ def _cameras(world: World) -> tuple[tuple[str, str], ...]:
     return tuple((u, c) for u, c in FIRE_CAMERAS if u in world.vehicles)
 
 
+def settling_nodes(lockstep: bool) -> list[str]:
+    """Nodes whose progress must reach the last step before a mission's outputs are final
+    (free-running, the control centre reports no progress: it acts on each event at once)."""
+    return [DACLE, CONTROL] if lockstep else [DACLE]
+
+
 def dacle_config(scenario: Scenario) -> DacleConfig:
     """DACLE's configuration for a scenario: the grid covers the search area at 1 m²."""
     area = scenario.area
@@ -87,7 +99,22 @@ def make_world(scenario: Scenario, seed: int, vehicles: set[str] | None = None) 
     return world
 
 
-def build_dacle(bb: Any, world: World, topo: Topology, state_dir: Path | None) -> DacleNode:
+#: Free-running: frames a slow AIIP keeps waiting (the freshest; older ones are replaced).
+FREE_FRAME_QUEUE = 1
+
+
+def build_dacle(
+    bb: Any, world: World, topo: Topology, state_dir: Path | None, *, lockstep: bool = True
+) -> DacleNode:
+    if not lockstep:
+        return DacleNode(
+            bb,
+            dacle_config(world.scenario),
+            dem=world.dem,
+            state_dir=state_dir,
+            fsync=False,
+            progress=ProgressReporter(bb, DACLE),
+        )
     barrier = StepBarrier(
         bb,
         DACLE,
@@ -104,18 +131,27 @@ def build_dacle(bb: Any, world: World, topo: Topology, state_dir: Path | None) -
     )
 
 
-def build_aiip(bb: Any, world: World, topo: Topology, uav: str, cam: str) -> AiipNode:
+def build_aiip(
+    bb: Any, world: World, topo: Topology, uav: str, cam: str, *, lockstep: bool = True
+) -> AiipNode:
     kind = world.vehicles[uav].model.camera(cam).info.kind
     detector = FireDetector.load("ir" if kind == "ir" else "visual")
+    processor = FrameProcessor(detector, world.dem)
+    if not lockstep:
+        return AiipNode(bb, uav, cam, processor, frame_queue=FREE_FRAME_QUEUE)
     frame_key = keys.uav_frame(uav, cam)
     barrier = StepBarrier(
         bb, aiip_name(uav, cam), [topo.sim_of[uav]], consumes=lambda k: k == frame_key
     )
-    return AiipNode(bb, uav, cam, FrameProcessor(detector, world.dem), barrier=barrier)
+    return AiipNode(bb, uav, cam, processor, barrier=barrier)
 
 
-def build_control(bb: Any, world: World, topo: Topology) -> ControlCentreNode:
+def build_control(
+    bb: Any, world: World, topo: Topology, *, lockstep: bool = True
+) -> ControlCentreNode:
     centre = ControlCentre.for_scenario(world.scenario, world.ground_height)
+    if not lockstep:
+        return ControlCentreNode(bb, centre, start_after=0.0)
     barrier = StepBarrier(
         bb,
         CONTROL,
@@ -134,9 +170,21 @@ def build_simulation(
     speed: float | None,
     step: float,
     write_clock: bool = True,
+    lockstep: bool = True,
 ) -> SimulationNode:
     """The simulator node ``name`` publishing the vehicles in ``boards`` (each on its own
-    blackboard node, the writer of that vehicle's slots)."""
+    blackboard node, the writer of that vehicle's slots). Free-running (``lockstep=False``)
+    it keeps ``speed`` × real time (1 when None) and only reports its steps."""
+    if not lockstep:
+        return SimulationNode(
+            world,
+            boards,
+            sim_bb,
+            speed=speed or 1.0,
+            step=step,
+            barrier=ProgressReporter(sim_bb, name),
+            write_clock=write_clock,
+        )
     # only the tasks of its own vehicles: a per-vehicle simulator never sees the others'
     tasks = {keys.uav_task(uav) for uav in boards}
     barrier = StepBarrier(sim_bb, name, [CONTROL], consumes=tasks.__contains__)

@@ -24,6 +24,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="real-time multiple (default: as fast as the consumers keep up)",
     )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="free-running: the world keeps --speed x real time (default 1) whether or not "
+        "the consumers keep up; default: lockstep (deterministic)",
+    )
     p.add_argument("--max-time", type=float, default=1800.0, help="mission time limit (s)")
     p.add_argument("--observe", type=float, default=60.0, help="observation stage length (s)")
     p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
@@ -43,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         out=args.out,
         speed=args.speed,
+        realtime=args.realtime,
         max_sim_time=args.max_time,
         observe_time=args.observe,
         report=not args.no_report,
