@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 POSE_STATE = ("E", "N", "U", "roll", "pitch", "yaw", "pan", "tilt")
-ALARM_STATUSES = ("tentative", "confirmed", "discarded")
-EVENT_TYPES = ("detected", "confirmed", "discarded", "relocated")
+ALARM_STATUSES = ("tentative", "confirmed", "discarded", "merged")
+EVENT_TYPES = ("detected", "confirmed", "discarded", "relocated", "merged")
 TASK_KINDS = ("idle", "search", "hold", "goto_view", "observe", "overview")
 CAMERA_KINDS = ("visual", "ir", "photo")
 
@@ -427,6 +427,7 @@ class Alarm:
     status: str
     sources: tuple[str, ...]  # e.g. "marvin/firesensor", "heliv/ir"
     n_measures: int
+    merged_into: int | None = None  # status "merged": the alarm that absorbed this one
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -441,15 +442,24 @@ class Alarm:
         sources = _get(d, "sources")
         if not isinstance(sources, (list, tuple)) or not all(isinstance(s, str) for s in sources):
             raise MessageError("sources: expected a list of strings")
+        merged_into = d.get("merged_into")
+        if merged_into is not None and (
+            isinstance(merged_into, bool) or not isinstance(merged_into, int)
+        ):
+            raise MessageError("merged_into: expected an integer alarm id or nil")
+        status = text(_get(d, "status"), "status", ALARM_STATUSES)
+        if (status == "merged") != (merged_into is not None):
+            raise MessageError("merged_into: given exactly when status is 'merged'")
         return cls(
             id=alarm_id,
             t=finite_float(_get(d, "t"), "t"),
             position=vector(_get(d, "position"), 3, "position"),
             cov=covariance(_get(d, "cov"), 3, "cov"),
             p=probability(_get(d, "p"), "p"),
-            status=text(_get(d, "status"), "status", ALARM_STATUSES),
+            status=status,
             sources=tuple(sources),
             n_measures=n,
+            merged_into=merged_into,
         )
 
 

@@ -196,7 +196,7 @@ class Track:
 
     @property
     def active(self) -> bool:
-        return self.status != "discarded"
+        return self.status not in ("discarded", "merged")
 
     def to_alarm(self) -> Alarm:
         return Alarm(
@@ -208,6 +208,7 @@ class Track:
             status=self.status,
             sources=tuple(sorted(self.sources)),
             n_measures=self.n_measures,
+            merged_into=self.merged_into,
         )
 
 
@@ -490,11 +491,15 @@ class AlarmTracker:
         # a discarded track takes the region only while its own region is still there (a split
         # or a relabelling of the same hot cells); once the grid had cleared it, a region that
         # forms again is new fire-sensor evidence and a new alarm
+        # Tracks born in this same call are other regions of the same extraction (the grid
+        # already separates them); they also hold no estimate yet (placeholder 0, I).
+        born = set(new_ids)
         cands = [
             tr
             for tr in self.tracks.values()
             if tr.merged_into is None
             and tr.id not in self.hidden
+            and tr.id not in born
             and (tr.active or (tr.grid is not None and tr.grid.live))
         ]
         if cands:
@@ -506,6 +511,8 @@ class AlarmTracker:
                 self._grid_tracks[ga.id] = cands[k].id
                 return cands[k].id
         track = self._new_track(t)
+        track.grid = GridComponent(ga.id, ga.position.copy(), ga.cov.copy(), self._clamp(ga.p))
+        track.refresh()
         new_ids.append(track.id)
         self._grid_tracks[ga.id] = track.id
         return track.id
@@ -543,14 +550,14 @@ class AlarmTracker:
             b = others[k]
             keep, gone = (a, b) if a.id < b.id else (b, a)
             self._absorb(keep, gone)
-            gone.status = "discarded"
+            gone.status = "merged"  # published with the id it went into; not a "no fire"
             gone.merged_into = keep.id
             gone.t = max(gone.t, t)
             keep.t = max(keep.t, t)
             keep.refresh()
             self.counts["merged"] += 1
             changed |= {keep.id, gone.id}
-            events.append(Event(t, "discarded", gone.id, gone.position.copy(), self._p(gone)))
+            events.append(Event(t, "merged", gone.id, keep.position.copy(), self._p(keep)))
             queue.append(keep.id)  # the merged track may now reach a third one
         return changed, events
 

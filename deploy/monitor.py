@@ -234,6 +234,7 @@ class MissionMonitor:
                     "cov": [[float(x) for x in row] for row in a.cov],
                     "error_m": err,
                     "sources": list(a.sources),
+                    "merged_into": a.merged_into,
                 }
             )
         messages = {

@@ -55,7 +55,12 @@ class MissionHistory:
         self.trajectories.setdefault(uav, []).append(np.asarray(position, dtype=float))
 
 
-_STATUS_COLOURS = {"confirmed": "tab:red", "discarded": "tab:gray", "tentative": "tab:orange"}
+_STATUS_COLOURS = {
+    "confirmed": "tab:red",
+    "discarded": "tab:gray",
+    "merged": "tab:gray",
+    "tentative": "tab:orange",
+}
 
 
 def _ellipse(ax: plt.Axes, mean: np.ndarray, cov: np.ndarray, colour: str, n_std: float = 3.0):

@@ -78,7 +78,7 @@ def lawnmower(
 class AlarmInfo:
     id: int
     position: np.ndarray
-    status: str  # tentative | confirmed | discarded | ignored | unresolved
+    status: str  # tentative | confirmed | discarded | merged | ignored | unresolved
 
 
 class ControlCentre:
@@ -310,7 +310,7 @@ class ControlCentre:
         return self._plan(t)
 
     def on_event(self, event: Event) -> list[Task]:
-        """React to one DACLE event (``detected``/``confirmed``/``discarded``/``relocated``)."""
+        """React to one DACLE event (detected, confirmed, discarded, merged, relocated)."""
         t, aid = event.t, event.alarm
         pos = np.asarray(event.position, np.float64)
         if event.type == "detected":
@@ -337,9 +337,12 @@ class ControlCentre:
             if aid in (self.confirming, self.observing):
                 return self._plan(t)
             return []
-        if event.type == "discarded":
-            alarm.status = "discarded"
-            self.discarded_at[aid] = t
+        if event.type in ("discarded", "merged"):
+            # a merged alarm lives on in the one that absorbed it: it is no evidence of "no
+            # fire here", so it does not mute a rediscovery nearby
+            alarm.status = event.type
+            if event.type == "discarded":
+                self.discarded_at[aid] = t
             if self.stage == "confirmation":
                 if aid == self.confirming:
                     self.confirming = None

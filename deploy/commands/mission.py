@@ -62,5 +62,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"comets mission: {exc}", file=sys.stderr)
         return 2
     print(format_table(summary))
-    print(f"outputs in {mission.out}/ (report.html, summary.json, recording.mcap)")
+    written = ["summary.json", "alarms.geojson", "recording.mcap"]
+    if not args.no_report:
+        written.insert(0, "report.html")
+    print(f"outputs in {mission.out}/ ({', '.join(written)})")
     return 0

@@ -124,6 +124,14 @@ def test_duplicates_from_the_3d_gate_are_merged() -> None:
     active = [t for t in merged.tracks.values() if t.active]
     assert len(active) == 1 and active[0].n_measures == 400  # every measure in one alarm
     assert merged.counts["merged"] > 0
+    gone = [t for t in merged.tracks.values() if t.status == "merged"]
+    assert len(gone) == merged.counts["merged"]
+    assert all(t.merged_into is not None and t.merged_into in merged.tracks for t in gone)
+    published = {a.id: a for a in merged.alarms()}
+    for t in gone:  # a merged alarm says where it went, it is no "discarded" at a high p
+        if t.id in published:
+            assert published[t.id].status == "merged"
+            assert published[t.id].merged_into == t.merged_into
     # one look per 10° of viewpoint, each worth one measure (correlated frames, see docs), and
     # a fraction rho of the error shared by all looks of the UAV
     n_looks = len(active[0].looks["heliv/ir"])
@@ -277,3 +285,43 @@ def test_shared_navigation_error_keeps_the_covariance_honest() -> None:
             nees[shared].append(float(e @ np.linalg.solve(track.cov, e)))
     assert 1.5 < np.mean(nees[rho]) < 5.0  # χ²₃ has mean 3
     assert np.mean(nees[0.0]) > 10.0  # ignoring the shared error: over-confident
+
+
+def test_two_new_grid_alarms_of_one_extraction_are_two_tracks() -> None:
+    """Regression: the second new grid alarm of a call was gated against the first one's
+    just-created track, still at the placeholder (0, 0, 0) with an identity covariance."""
+    tr = AlarmTracker()
+    cov = np.diag([25.0, 25.0, 1.0])
+    events = tr.update_grid(
+        10.0,
+        [
+            GridAlarm(1, 10.0, np.array([100.0, 80.0, 0.0]), cov, 0.8, 30),
+            GridAlarm(2, 10.0, np.array([3.0, -2.0, 0.0]), cov, 0.8, 30),
+        ],
+    )
+    assert len(tr.tracks) == 2
+    assert [e.type for e in events] == ["detected", "detected"]
+    positions = sorted(tuple(t.position[:2]) for t in tr.tracks.values())
+    np.testing.assert_allclose(positions, [(3.0, -2.0), (100.0, 80.0)])
+    # and two new regions of one extraction close together stay two alarms (the grid
+    # separates its regions; a split keeps the old id on the larger part)
+    tr = AlarmTracker()
+    tr.update_grid(
+        0.0,
+        [
+            GridAlarm(1, 0.0, FIRE.copy(), cov, 0.8, 30),
+            GridAlarm(2, 0.0, FIRE + [6.0, 0.0, 0.0], cov, 0.8, 30),
+        ],
+    )
+    assert len(tr.tracks) == 2
+
+
+def test_merged_alarm_message_round_trip() -> None:
+    from comets_core.messages import Alarm, MessageError
+
+    a = Alarm(3, 1.0, FIRE.copy(), C_M.copy(), 0.9, "merged", ("heliv/ir",), 2, merged_into=1)
+    back = Alarm.from_dict(a.to_dict())
+    assert (back.status, back.merged_into) == ("merged", 1)
+    bad = a.to_dict() | {"merged_into": None}
+    with pytest.raises(MessageError, match="merged_into"):
+        Alarm.from_dict(bad)

@@ -67,7 +67,7 @@ def test_summary_layout(small_run: tuple[Path, dict]) -> None:
         assert key in on_disk, key
     for alarm in on_disk["alarms"]:
         assert set(alarm) >= {"id", "status", "p", "position", "std", "error_m", "sources"}
-        assert alarm["status"] in ("confirmed", "discarded", "tentative")
+        assert alarm["status"] in ("confirmed", "discarded", "tentative", "merged")
         assert len(alarm["position"]) == 3 and len(alarm["std"]) == 3
     for ch in ("control", "telemetry", "bulk"):
         m = on_disk["messages"][ch]
@@ -186,3 +186,16 @@ def test_evaluate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
         assert key in metrics, key
     assert metrics["runs"] == 1 and metrics["detection_rate"] == 1.0
     assert main(["evaluate", "--runs", "0"]) == 2
+
+
+def test_no_report_prints_no_report_path(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from deploy.cli import main
+
+    out = tmp_path / "run"
+    args = ["mission", "--scenario", str(SMALL), "--out", str(out), "--max-time", "15"]
+    assert main([*args, "--observe", "5", "--no-report", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "outputs in" in printed and "report.html" not in printed
+    assert not (out / "report.html").exists() and (out / "summary.json").exists()
