@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deploy.launch import NodeOptions, run_node
+    from deploy.node_process import NodeOptions, run_node
     from uav_sim.scenario import ScenarioError
 
     if args.speed is not None and not args.speed > 0:

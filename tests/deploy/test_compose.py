@@ -9,16 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from deploy.launch import (
-    GROUND,
-    ROUTER,
-    Launcher,
-    LaunchOptions,
-    hosts_of,
-    load_mission_file,
-    plan,
-    role_command,
-)
+from deploy.launch import Launcher, LaunchOptions
+from deploy.mission_file import load_mission_file
+from deploy.node_commands import role_command
+from deploy.plan import GROUND, ROUTER, hosts_of, plan
 from uav_sim.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[2]

@@ -11,8 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from deploy import launch
-from deploy.launch import GROUND, MissionFileError, load_mission_file, node_command, plan
+from deploy import node_commands
+from deploy.mission_file import MissionFileError, load_mission_file
+from deploy.node_commands import node_command
+from deploy.node_process import open_board
+from deploy.plan import GROUND, hosts_of, plan
 from uav_sim.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
@@ -47,7 +50,7 @@ def test_lousa_mission_file_plans_every_node():
     assert hosts["aiip-heliv-ir"] == GROUND and hosts["dacle"] == GROUND
     assert all(hosts[f"sim-{v}"] == v for v in vehicles)
     assert sum(s.clock for s in specs) == 1  # exactly one vehicle writes the clock
-    assert launch.hosts_of(specs) == [GROUND, *vehicles]
+    assert hosts_of(specs) == [GROUND, *vehicles]
 
 
 def test_relative_scenario_path_and_defaults(tmp_path):
@@ -110,7 +113,7 @@ def test_zenoh_configs_are_accepted_by_the_blackboard():
     from blackboard.config import build_config
 
     for name, mode in (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client")):
-        path = launch.ZENOH_DIR / f"{name}.json5"
+        path = node_commands.ZENOH_DIR / f"{name}.json5"
         conf, listen = build_config(mode, ("tcp/127.0.0.1:7447",), (), path)
         assert conf.get_json("mode") == f'"{mode}"'
         assert conf.get_json("scouting/multicast/enabled") == "false"
@@ -123,12 +126,16 @@ def test_node_opens_in_the_mode_of_its_config(tmp_path):
 
     router, endpoints = open_router()
     try:
-        bb = launch.open_board(
-            "t", "g", connect=endpoints[0], listen="tcp/127.0.0.1:0", config=launch.GROUND_CONFIG
+        bb = open_board(
+            "t",
+            "g",
+            connect=endpoints[0],
+            listen="tcp/127.0.0.1:0",
+            config=node_commands.GROUND_CONFIG,
         )
         assert bb.mode == "peer"
         bb.close()
-        bb = launch.open_board("t", "u", connect=endpoints[0], config=launch.UAV_CONFIG)
+        bb = open_board("t", "u", connect=endpoints[0], config=node_commands.UAV_CONFIG)
         assert bb.mode == "client"
         bb.close()
     finally:

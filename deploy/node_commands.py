@@ -1,0 +1,68 @@
+"""The command line of each node process (``comets node ...``) and of each host's part of a
+multi-host deployment (``comets launch ... --role ...``), with the Zenoh configuration each
+kind of host uses (``deploy/zenoh/``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from deploy.plan import GROUND, ROUTER, NodeSpec
+
+ZENOH_DIR = Path(__file__).resolve().parent / "zenoh"
+ROUTER_CONFIG = ZENOH_DIR / "router.json5"
+GROUND_CONFIG = ZENOH_DIR / "ground-peer.json5"
+UAV_CONFIG = ZENOH_DIR / "uav-client.json5"
+DEFAULT_PORT = 7447
+
+
+def config_for(spec: NodeSpec) -> Path:
+    """The Zenoh configuration of a node: vehicles are clients, the ground station peers."""
+    return GROUND_CONFIG if spec.host == GROUND else UAV_CONFIG
+
+
+def node_command(
+    spec: NodeSpec,
+    *,
+    scenario: str,
+    seed: int,
+    mission: str,
+    connect: str,
+    out: str | Path | None = None,
+    speed: float | None = None,
+    step: float = 1.0,
+    listen: str | None = None,
+    config: str | Path | None = None,
+) -> list[str]:
+    """``comets node ...`` for one node (what the launcher runs)."""
+    cmd = ["comets", "node", spec.name, "--scenario", str(scenario), "--seed", str(seed)]
+    cmd += ["--mission", mission, "--connect", connect]
+    cmd += ["--config", str(config if config is not None else config_for(spec))]
+    if listen:
+        cmd += ["--listen", listen]
+    if out is not None and spec.name == "dacle":
+        cmd += ["--out", str(out)]
+    if spec.is_vehicle:
+        if speed is not None:
+            cmd += ["--speed", repr(float(speed))]
+        cmd += ["--step", repr(float(step))]
+        if spec.clock:
+            cmd.append("--clock")
+    return cmd
+
+
+def role_command(
+    mission_path: str,
+    role: str,
+    *,
+    mission: str,
+    seed: int,
+    connect: str = f"tcp/router:{DEFAULT_PORT}",
+    listen: str = f"tcp/0.0.0.0:{DEFAULT_PORT}",
+    out: str = "/runs",
+) -> list[str]:
+    """``comets launch MISSION --role ROLE ...``: one host's part of a multi-host deployment
+    (the command of its compose service, docs/deploy.md)."""
+    cmd = ["comets", "launch", mission_path, "--role", role, "--mission", mission]
+    cmd += ["--seed", str(seed), "--out", out]
+    cmd += ["--listen", listen] if role == ROUTER else ["--connect", connect]
+    return cmd
