@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from comets_core.pairs import check_pairs
 from uav_sim.appearance import (
     COVER_CONCRETE,
     COVER_GRASS,
@@ -34,6 +35,7 @@ from uav_sim.appearance import (
 )
 
 __all__ = [
+    "agc_jitter",
     "MISSION_HFOV_RAD",
     "MISSION_IMAGE_SIZE",
     "MISSION_RANGE_M",
@@ -174,19 +176,39 @@ def random_scene(
     )
 
 
+def agc_jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """An 8-bit infrared frame as a camera's automatic gain control (AGC) might have scaled it.
+
+    The frame's range (its 1st percentile to its maximum) is mapped linearly to a random
+    ``[lo, hi]`` with ``lo`` in 0..160 and ``hi`` from ``lo + 60`` up to 330, clipped to 0..255:
+    dark and bright, compressed and stretched frames, a quarter of them saturating their top
+    (a real AGC's gain depends on what is in view, so the fire is nowhere near a fixed level).
+    """
+    g = np.asarray(img, np.float32)
+    src_lo, src_hi = float(np.percentile(g, 1.0)), float(g.max())
+    lo = rng.uniform(0.0, 160.0)
+    hi = rng.uniform(lo + 60.0, 330.0)
+    gain = (hi - lo) / max(src_hi - src_lo, 1.0)
+    return np.clip(np.round(lo + gain * (g - src_lo)), 0, 255).astype(np.uint8)
+
+
 def render_set(
     scenes: Sequence[SceneLayers],
     sensor: str,
     *,
     seed: int | np.random.Generator,
     jpeg_quality: int | Sequence[int] | None = JPEG_QUALITY_FLOOR,
+    agc: bool = False,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Render scenes for ``sensor`` ("visual" or "ir") and pass them through the channel's JPEG.
 
     ``jpeg_quality`` is one quality, a sequence to draw from per frame (training on the qualities
     the link adapts between), or ``None`` for uncompressed frames. Returns the images (RGB uint8
-    or grey uint8) and the ground-truth masks (bool, ``fire > 0``).
+    or grey uint8) and the ground-truth masks (bool, ``fire > 0``), checked pair by pair
+    (:func:`comets_core.pairs.check_pairs`). ``agc`` (infrared only) rescales each frame by
+    :func:`agc_jitter` before the JPEG.
     """
+
     if sensor not in ("visual", "ir"):
         raise ValueError(f"sensor: expected 'visual' or 'ir', got {sensor!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -195,10 +217,13 @@ def render_set(
     images, masks = [], []
     for scene in scenes:
         img = render(scene, rng)
+        if agc and sensor == "ir":
+            img = agc_jitter(img, rng)
         if qualities is not None:
             img = jpeg_roundtrip(img, int(rng.choice(qualities)))
         images.append(img)
         masks.append(scene.fire_mask)
+    check_pairs(images, masks)
     return images, masks
 
 
@@ -208,11 +233,13 @@ def make_set(
     *,
     seed: int,
     jpeg_quality: int | Sequence[int] | None = JPEG_QUALITY_FLOOR,
+    agc: bool = False,
     **scene_kwargs: object,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """``n`` seeded mission frames for ``sensor`` with masks (see :func:`random_scene`)."""
+    """``n`` seeded mission frames for ``sensor`` with masks (see :func:`random_scene`);
+    ``agc``: infrared frames rescaled by :func:`agc_jitter`."""
     if n < 1:
         raise ValueError(f"n: expected at least 1 image, got {n}")
     rng = np.random.default_rng(seed)
     scenes = [random_scene(rng, **scene_kwargs) for _ in range(n)]  # type: ignore[arg-type]
-    return render_set(scenes, sensor, seed=rng, jpeg_quality=jpeg_quality)
+    return render_set(scenes, sensor, seed=rng, jpeg_quality=jpeg_quality, agc=agc)

@@ -21,6 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from aiip.labelled import LabelledImage, check_pairs, with_jpeg_copies
+from deploy.errors import UsageError
+
 #: Qualities of the stored P_D / P_F curve (paper §6: 10 ... 95).
 CURVE_QUALITIES = (10, 20, 30, 40, 50, 60, 70, 80, 90, 95)
 SIM_TRAIN_IMAGES = 1200
@@ -38,9 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sim",
         type=int,
-        default=SIM_TRAIN_IMAGES,
+        default=None,
         metavar="N",
-        help=f"simulated training frames without --images (default {SIM_TRAIN_IMAGES})",
+        help=f"simulated training frames (default {SIM_TRAIN_IMAGES} without --images, 0 with it)",
     )
     p.add_argument("--seed", type=int, default=1, help="seed of the simulated set and splits")
     p.add_argument(
@@ -58,38 +61,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def load_pairs(folder: Path, sensor: str) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
-    """Read ``folder/images/NAME.png|jpg`` with ``folder/masks/NAME.png`` (non-zero = fire).
+def load_pairs(folder: Path, sensor: str) -> list[LabelledImage]:
+    """The labelled images of ``folder`` (see :mod:`deploy.labelled_folder`), as ``UsageError``
+    with one line naming the file when something is missing or malformed."""
+    from deploy.labelled_folder import load_labelled
 
-    Visual images come back RGB uint8 HxWx3, infrared ones grey uint8 HxW; masks bool HxW.
-    Raises ``ValueError`` naming the file for a missing mask, unreadable file or size mismatch.
+    try:
+        return load_labelled(folder, sensor)
+    except (OSError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def training_pairs(
+    items: list[LabelledImage], qualities: list[int], sensor: str
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Images and masks to train on: each item as given and recompressed at each quality.
+
+    Copies are made per item (:func:`aiip.labelled.with_jpeg_copies`), so every copy keeps its
+    own source's mask whatever the image sizes; the lists are then read off the same objects.
     """
-    import cv2
+    from uav_sim.appearance import jpeg_roundtrip
 
-    img_dir, mask_dir = folder / "images", folder / "masks"
-    if not img_dir.is_dir() or not mask_dir.is_dir():
-        raise ValueError(f"{folder}: expected sub-folders images/ and masks/")
-    files = sorted(f for f in img_dir.iterdir() if f.suffix.lower() in (".png", ".jpg", ".jpeg"))
-    if not files:
-        raise ValueError(f"{img_dir}: no .png/.jpg images")
-    images, masks, names = [], [], []
-    flag = cv2.IMREAD_COLOR if sensor == "visual" else cv2.IMREAD_GRAYSCALE
-    for f in files:
-        mpath = mask_dir / (f.stem + ".png")
-        if not mpath.is_file():
-            raise ValueError(f"{f.name}: no mask {mpath}")
-        img = cv2.imread(str(f), flag)
-        if img is None:
-            raise ValueError(f"{f}: not a readable image")
-        mask = cv2.imread(str(mpath), cv2.IMREAD_GRAYSCALE)
-        if mask is None:
-            raise ValueError(f"{mpath}: not a readable mask image")
-        if mask.shape != img.shape[:2]:
-            raise ValueError(f"{mpath}: mask size {mask.shape} differs from image {img.shape[:2]}")
-        images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if sensor == "visual" else img)
-        masks.append(mask > 0)
-        names.append(f.stem)
-    return images, masks, names
+    pairs = with_jpeg_copies(items, qualities, jpeg_roundtrip)
+    images = [p.image for p in pairs]
+    masks = [training_truth(p, sensor) for p in pairs]
+    check_pairs(images, masks, [f"{p.name} ({p.variant})" for p in pairs])
+    return images, masks
+
+
+def training_truth(item: LabelledImage, sensor: str) -> np.ndarray:
+    """Pixel ground truth of one item: its mask, or the fire pixels inside its fire boxes."""
+    if item.mask is not None:
+        return item.mask
+    from aiip.box_truth import fire_pixels_in_boxes
+
+    return fire_pixels_in_boxes(item.image, item.boxes, sensor)
 
 
 def _qualities(args: argparse.Namespace) -> list[int]:
@@ -135,35 +141,68 @@ def characterization_table(model, images: list, masks: list):
     )
 
 
+def _provenance(items: list[LabelledImage], folder: Path) -> list[dict]:
+    """Where every training image came from: file, size, SHA-256 (recorded in the model)."""
+    import hashlib
+
+    out = []
+    for it in items:
+        path = Path(it.meta.get("path", ""))
+        digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+        h, w = it.shape
+        out.append(
+            {
+                "name": it.name,
+                "file": str(path.relative_to(folder.parent)) if digest else it.name,
+                "size": [w, h],
+                "sha256": digest,
+            }
+        )
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from uav_sim.appearance import jpeg_roundtrip
     from uav_sim.imagesets import make_set
 
     try:
         qs = _qualities(args)
-        rng = np.random.default_rng(args.seed)
-        if args.images:
-            images, masks, _ = load_pairs(args.images, args.sensor)
-            # originals plus each channel quality: the table must hold compressed colours too
-            t_images = list(images) + [jpeg_roundtrip(i, q) for i in images for q in qs]
-            t_masks = list(masks) * (1 + len(qs))
-            meta = {"trained_on": "folder", "pairs": len(images), "jpeg_qualities": qs}
-        else:
-            if args.sim < 10:
-                raise ValueError(f"--sim: need at least 10 frames, got {args.sim}")
-            t_images, t_masks = make_set(args.sim, args.sensor, seed=args.seed, jpeg_quality=qs)
-            meta = {"trained_on": "simulated", "frames": args.sim, "jpeg_qualities": qs}
-        meta["command"] = (
-            "comets " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("comets") else ""
-        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    rng = np.random.default_rng(args.seed)
+    n_sim = args.sim if args.sim is not None else (0 if args.images else SIM_TRAIN_IMAGES)
+    if not args.images and n_sim < 10:
+        raise UsageError(f"--sim: need at least 10 frames, got {n_sim}")
+    if n_sim < 0:
+        raise UsageError(f"--sim: expected >= 0, got {n_sim}")
+    t_images: list[np.ndarray] = []
+    t_masks: list[np.ndarray] = []
+    meta: dict = {"jpeg_qualities": qs}
+    items: list[LabelledImage] = []
+    if args.images:
+        items = load_pairs(args.images, args.sensor)
+        # originals plus each channel quality: the table must hold compressed colours too
+        t_images, t_masks = training_pairs(items, qs, args.sensor)
+        meta["real_images"] = _provenance(items, args.images)
+        meta["real_pairs"] = len(t_images)
+    if n_sim:
+        s_images, s_masks = make_set(n_sim, args.sensor, seed=args.seed, jpeg_quality=qs)
+        t_images += s_images
+        t_masks += s_masks
+        meta["simulated"] = {"frames": n_sim, "seed": args.seed, "generator": "uav_sim.imagesets"}
+    meta["trained_on"] = "+".join(
+        k for k, on in (("folder", bool(items)), ("simulated", bool(n_sim))) if on
+    )
+    meta["command"] = "comets " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("comets") else ""
+    try:
         model = train_model(
             args.sensor, t_images, t_masks, seed=int(rng.integers(2**31)), meta=meta
         )
         if not args.no_characterize:
-            if args.images:
-                c_images, c_masks = images, masks
+            if items:
+                c_images = [it.image for it in items]
+                c_masks = [training_truth(it, args.sensor) for it in items]
                 model.meta["characterized_on"] = "training pairs (optimistic)"
             else:
                 c_seed = args.seed + SIM_CHAR_SEED_OFFSET
@@ -177,8 +216,7 @@ def run(args: argparse.Namespace) -> int:
                 model, characterization=characterization_table(model, c_images, c_masks)
             )
     except ValueError as exc:
-        print(f"comets train: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from None
     model.save(args.out)
     print(f"wrote {args.out}: {args.sensor} model; {_summary(model)}")
     pr = getattr(model, "pr", None)

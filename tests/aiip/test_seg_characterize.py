@@ -44,7 +44,7 @@ def test_pd_counts_objects_pf_counts_images() -> None:
     fn = (16 + 25 + 16) - tp
     assert c.pixel_precision == pytest.approx(tp / (tp + fp))
     assert c.pixel_recall == pytest.approx(tp / (tp + fn))
-    assert frame_outcome(truths[3], detections[3]) == (0, 0, False, 0, 0, 0)
+    assert frame_outcome(truths[3], detections[3]) == (0, 0, False, 0, 0, 0, 0)
     table = format_table_i([c, replace(c, sensor="ir")])
     assert "P_D" in table and "66.7%" in table and "IR" in table
 
@@ -158,3 +158,22 @@ def test_ignore_mask_drops_burned_in_graphics() -> None:
         FireDetector.load("visual", ignore=np.zeros((3, 3), bool)).mask(
             np.zeros((5, 5, 3), np.uint8)
         )
+
+
+def test_box_outcome_counts_inside_fire_outside_and_distractor_flags() -> None:
+    from aiip.characterize import box_outcome, characterize_boxes
+
+    shape = (100, 200)
+    # fire box (class 0) around x 20-60, y 20-60; distractor box (class 2) around x 120-160
+    boxes = np.array([[0, 0.2, 0.4, 0.2, 0.4], [2, 0.7, 0.4, 0.2, 0.4], [1, 0.9, 0.9, 0.1, 0.1]])
+    det = _mask(shape, (35, 45, 35, 45), (35, 45, 130, 140), (80, 90, 60, 70), (87, 93, 175, 185))
+    # blobs: in the fire box; in the distractor box; outside all; in a non-fire, non-distractor box
+    assert box_outcome(boxes, det, (0,), (2,)) == (1, 1, 2, 1)
+    # default distractors: every non-fire class, so the class-1 blob is flagged too
+    assert box_outcome(boxes, det, (0,)) == (1, 1, 3, 2)
+    assert box_outcome(boxes, _mask(shape), (0,)) == (1, 0, 0, 0)
+    c = characterize_boxes(
+        [det, _mask(shape)], [boxes, boxes[1:]], lambda m: m, sensor="ir", fire_classes=(0,)
+    )
+    assert (c.fire_objects, c.detected_objects, c.false_images, c.false_blobs) == (1, 1, 1, 3)
+    assert c.truth == "boxes" and c.distractor_flags == 2

@@ -45,7 +45,7 @@ def test_train_then_characterize_a_folder(tmp_path: Path, sensor: str, capsys) -
         == 0
     )
     assert model.is_file()
-    out = tmp_path / "c.json"
+    capsys.readouterr()
     assert (
         main(
             [
@@ -60,14 +60,13 @@ def test_train_then_characterize_a_folder(tmp_path: Path, sensor: str, capsys) -
                 "30",
                 "90",
                 "--json",
-                str(out),
             ]
         )
         == 0
     )
-    text = capsys.readouterr().out
-    assert "P_D" in text and "P_F" in text and "JPEG quality" in text
-    doc = json.loads(out.read_text())
+    cap = capsys.readouterr()
+    assert "P_D" in cap.err and "P_F" in cap.err and "JPEG quality" in cap.err
+    doc = json.loads(cap.out)  # stdout holds only the JSON document
     for key in ("sensor", "images", "pd", "pf", "pixel_precision", "pixel_recall", "pixel_f1"):
         assert key in doc
     assert doc["sensor"] == sensor and doc["images"] == 24
@@ -76,11 +75,16 @@ def test_train_then_characterize_a_folder(tmp_path: Path, sensor: str, capsys) -
 
 
 def test_characterize_simulated_default(tmp_path: Path, capsys) -> None:
-    out = tmp_path / "c.json"
-    assert main(["characterize", "--sim", "12", "--jpeg-quality", "50", "--json", str(out)]) == 0
-    doc = json.loads(out.read_text())
+    assert main(["characterize", "--sim", "12", "--jpeg-quality", "50", "--json"]) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)
     assert [d["sensor"] for d in doc] == ["visual", "ir"]
-    assert "CHARACTERIZATION" in capsys.readouterr().out
+    assert "Chen et al. 2004 colour rule" in doc[0]["baselines"]
+    assert set(doc[1]["baselines"]) == {"Otsu threshold", "hottest 0.5 % of pixels"}
+    assert "CHARACTERIZATION" in cap.err
+    assert main(["characterize", "--sim", "6", "--sensor", "visual", "--jpeg-quality", "50"]) == 0
+    text = capsys.readouterr().out
+    assert "CHARACTERIZATION" in text and "Chen et al. 2004" in text
 
 
 def test_cli_errors_are_clear(tmp_path: Path, capsys) -> None:
