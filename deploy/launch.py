@@ -61,6 +61,7 @@ class LaunchOptions:
     seed: int | None = None
     out: Path | None = None
     speed: float | None = None
+    realtime: bool = False  # free-running (docs/deploy.md): the world keeps the wall clock
     mission: str | None = None  # blackboard mission name (default: unique per run)
     connect: str | None = None  # role ground/vehicle: the router
     listen: str | None = None  # the router's endpoint
@@ -137,6 +138,7 @@ class Launcher:
             speed=self.speed,
             step=self.mission_file.step,
             listen=listen,
+            realtime=self.opts.realtime,
         )
 
     # -- the whole mission -----------------------------------------------------------------
@@ -256,7 +258,7 @@ class Launcher:
                     mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
                     until = self._wait_vehicles_stopped()
                     if until is None or not monitor.settle(
-                        [nodes.DACLE, nodes.CONTROL], until=until, timeout=15.0
+                        nodes.settling_nodes(not opts.realtime), until=until, timeout=15.0
                     ):
                         log.warning("the last step did not complete within 15 s")
                 mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)

@@ -32,8 +32,10 @@ def node_command(
     step: float = 1.0,
     listen: str | None = None,
     config: str | Path | None = None,
+    realtime: bool = False,
 ) -> list[str]:
-    """``comets node ...`` for one node (what the launcher runs)."""
+    """``comets node ...`` for one node (what the launcher runs; ``realtime``: free-running,
+    every node gets ``--realtime``)."""
     cmd = ["comets", "node", spec.name, "--scenario", str(scenario), "--seed", str(seed)]
     cmd += ["--mission", mission, "--connect", connect]
     cmd += ["--config", str(config if config is not None else config_for(spec))]
@@ -41,6 +43,8 @@ def node_command(
         cmd += ["--listen", listen]
     if out is not None and spec.name == "dacle":
         cmd += ["--out", str(out)]
+    if realtime:
+        cmd.append("--realtime")
     if spec.is_vehicle:
         if speed is not None:
             cmd += ["--speed", repr(float(speed))]

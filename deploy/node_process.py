@@ -92,6 +92,7 @@ class NodeOptions:
     speed: float | None = None
     step: float = 1.0
     clock: bool = False
+    realtime: bool = False  # free-running (deploy.nodes): nobody waits for the lockstep
 
 
 class NodeProcess:
@@ -159,15 +160,20 @@ class NodeProcess:
                 speed=o.speed,
                 step=o.step,
                 write_clock=o.clock,
+                lockstep=not o.realtime,
             )
         elif kind == nodes.DACLE:
             state = None if o.out is None else Path(o.out) / "dacle_state"
-            self._node = nodes.build_dacle(self._open(kind), world, topo, state)
+            self._node = nodes.build_dacle(
+                self._open(kind), world, topo, state, lockstep=not o.realtime
+            )
         elif kind == nodes.CONTROL:
-            self._node = nodes.build_control(self._open(kind), world, topo)
+            self._node = nodes.build_control(self._open(kind), world, topo, lockstep=not o.realtime)
         else:
             uav, cam = next((u, c) for u, c in topo.cameras if nodes.aiip_name(u, c) == kind)
-            self._node = nodes.build_aiip(self._open(kind), world, topo, uav, cam)
+            self._node = nodes.build_aiip(
+                self._open(kind), world, topo, uav, cam, lockstep=not o.realtime
+            )
         first = next(iter(self.boards.values()))
         first.watch(STOP_KEY, self._on_stop)
         self._node.start()

@@ -30,6 +30,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="output folder")
     p.add_argument("--speed", type=float, default=None, help="real-time multiple")
     p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="free-running: the world keeps --speed x real time (default 1) whether or not "
+        "the nodes keep up; default: lockstep (deterministic)",
+    )
+    p.add_argument(
         "--role",
         default=None,
         help="run only one host's part: router (router + monitor, writes the outputs), "
@@ -70,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         out=args.out,
         speed=args.speed,
+        realtime=args.realtime,
         mission=args.mission,
         connect=args.connect,
         listen=args.listen,

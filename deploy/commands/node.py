@@ -30,6 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="run folder (DACLE state goes here)")
     p.add_argument("--speed", type=float, default=None, help="vehicles: real-time multiple")
     p.add_argument("--step", type=float, default=1.0, help="vehicles: simulated s per step")
+    p.add_argument(
+        "--realtime", action="store_true", help="free-running: no lockstep (docs/deploy.md)"
+    )
     p.add_argument("--clock", action="store_true", help="vehicles: this one writes the clock")
     p.set_defaults(func=run)
 
@@ -58,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         speed=args.speed,
         step=args.step,
         clock=args.clock,
+        realtime=args.realtime,
     )
     try:
         return run_node(opts)
