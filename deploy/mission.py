@@ -23,7 +23,7 @@ import logging
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -51,6 +51,8 @@ class MissionOptions:
     step: float = 1.0
     max_sim_time: float = 1800.0
     observe_time: float = 60.0
+    patrol_budget: float | None = None  # s; None: the scenario's ([search] patrol_budget)
+    revisit_period: float | None = None  # s; None: the scenario's
     record: bool = True
     report: bool = True
     progress: Callable[[str], None] | None = print
@@ -83,6 +85,16 @@ class Mission:
         self.opts = options
         given = options.scenario
         self.scenario: Scenario = given if isinstance(given, Scenario) else load_scenario(given)
+        patrol = {
+            k: float(v)
+            for k, v in (
+                ("patrol_budget", options.patrol_budget),
+                ("revisit_period", options.revisit_period),
+            )
+            if v is not None
+        }
+        if patrol:
+            self.scenario = replace(self.scenario, **patrol)
         self.label = given if isinstance(given, str) else self.scenario.name
         self.seed = self.scenario.seed if options.seed is None else int(options.seed)
         self.out = Path(options.out) if options.out else default_out_dir(self.label, self.seed)

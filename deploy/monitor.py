@@ -50,6 +50,7 @@ class MissionMonitor:
     sample_frames: list[dict[str, Any]] = field(default_factory=list)
     observing_since: float | None = None
     rejected: int = 0
+    _searched: bool = False  # a search task was seen (all-idle after it: the patrol is done)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def attach(self, bb: Any) -> MissionMonitor:
@@ -104,6 +105,7 @@ class MissionMonitor:
         if task is not None:
             with self.lock:
                 self.tasks[task.uav] = task
+                self._searched |= task.kind == "search"
 
     def _on_progress(self, rec: Any) -> None:
         node = rec.key.rsplit("/", 1)[-1]
@@ -159,6 +161,8 @@ class MissionMonitor:
             return "observation"
         if "goto_view" in kinds:
             return "confirmation"
+        if kinds == {"idle"}:
+            return "done" if self._searched else "idle"
         return "search" if kinds else "idle"
 
     def supervise(
@@ -204,6 +208,10 @@ class MissionMonitor:
                 say(f"t={t:6.0f} s  stage={stage:<12} alarms: {alarms or '-'}")
             if t >= end - 1e-9:
                 return "observation done" if self.observing_since is not None else "time limit"
+            if stage == "done":  # the control centre's patrol is over, nothing pending
+                if stop_at is not None:
+                    stop_at(t)
+                return "patrol done"
             if not alive():
                 return "a node stopped"
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -106,6 +106,14 @@ class ControlCentre:
         counts one camera's frames from one viewpoint as one witness, so a second viewpoint is
         what can settle an alarm one look left undecided. After ``max_looks`` viewpoints the
         alarm is left ``unresolved`` (it stays tentative in DACLE) and the mission goes on.
+    patrol_budget, revisit_period, priority_areas : continuous surveillance. After a sweep, while
+        the mission time is below ``patrol_budget`` (s), the searcher sweeps the area again, a
+        pass starting ``revisit_period`` s after the previous one started (or as soon as it
+        ends, if later); every pass sweeps the ``priority_areas`` rectangles
+        ``(e_min, e_max, n_min, n_max)`` first. With a budget, observation waits until the
+        patrol is over (a fire starting late is still found) and a mission with no confirmed
+        fire ends (stage ``done``, every vehicle idle) once the last pass is over and nothing
+        is pending. ``patrol_budget = 0``: one sweep, the paper's mission.
     """
 
     def __init__(
@@ -128,6 +136,9 @@ class ControlCentre:
         revisit_after: float = 20.0,
         revisit_turn: float = 45.0,
         max_looks: int = 4,
+        patrol_budget: float = 0.0,
+        revisit_period: float = 0.0,
+        priority_areas: tuple[tuple[float, float, float, float], ...] = (),
     ) -> None:
         for name, vtype in vehicles.items():
             if vtype not in CAPABILITIES:
@@ -163,6 +174,13 @@ class ControlCentre:
         self.observing: int | None = None
         self.tasks: dict[str, Task] = {}
         self.log: list[tuple[float, str]] = []
+        self.patrol_budget = float(patrol_budget)
+        self.revisit_period = float(revisit_period)
+        self.priority_areas = tuple(priority_areas)
+        self.passes = 0  # sweeps started
+        self._pass_t0 = 0.0
+        self._pass_over = False
+        self._next_pass_at: float | None = None
 
     @classmethod
     def for_scenario(
@@ -176,6 +194,9 @@ class ControlCentre:
             search_altitude=scenario.search_altitude,
             search_spacing=scenario.search_spacing,
             sweep_first=scenario.sweep_first,
+            patrol_budget=scenario.patrol_budget,
+            revisit_period=scenario.revisit_period,
+            priority_areas=scenario.priority_areas,
         )
 
     # ------------------------------------------------------------------ helpers
@@ -232,14 +253,17 @@ class ControlCentre:
             while k < len(path) and np.linalg.norm(path[k] - pose.position) < 8.0:
                 k += 1
             self.search_progress = k
-            if self.sweep_first and k >= len(path):
-                if self._pending():
-                    self.stage = "confirmation"
-                    self.log.append((pose.t, "sweep done: confirmation"))
-                    return self._plan(pose.t)
-                if self._confirmed():
-                    self.log.append((pose.t, "sweep done"))
-                    return self._observe(pose.t)
+            if k >= len(path) and not self._pass_over:
+                self._pass_over = True
+                self.log.append((pose.t, f"sweep {self.passes} done"))
+                return self._after_sweep(pose.t)
+        if (
+            self.stage == "search"
+            and self._next_pass_at is not None
+            and pose.t >= self._next_pass_at
+            and not self._pending()
+        ):
+            return self._new_pass(pose.t)
         if self.stage == "confirmation" and self.confirming is not None:
             return self._revisit(pose)
         return []
@@ -264,13 +288,7 @@ class ControlCentre:
             self.confirming = None
             self._view_arrival = None
             self.log.append((pose.t, f"alarm {aid} unresolved after {self.max_looks} looks"))
-            if (
-                not self._pending()
-                and self._confirmed()
-                and (self.sweep_done or not self.sweep_first)
-            ):
-                return self._observe(pose.t)
-            return self._plan(pose.t)
+            return self._resume(pose.t)
         target = self.alarms[aid].position
         off = task.waypoints[-1][:2] - target[:2]
         ang = math.atan2(off[1], off[0]) + self.revisit_turn
@@ -303,10 +321,91 @@ class ControlCentre:
     def sweep_done(self) -> bool:
         return self.search_path is not None and self.search_progress >= len(self.search_path)
 
+    def _deferring(self, t: float) -> bool:
+        """Whether a confirmed fire waits for its observation (sweep_first, or the patrol)."""
+        if self.sweep_first and not self.sweep_done:
+            return True
+        if self.patrol_budget <= 0:
+            return False
+        return not self.sweep_done or self._next_pass_time(t) < self.patrol_budget
+
+    def _next_pass_time(self, t: float) -> float:
+        return max(t, self._pass_t0 + self.revisit_period)
+
+    def _resume(self, t: float) -> list[Task]:
+        """What follows once the alarm in hand is settled."""
+        if self._pending():
+            self.stage = "confirmation"
+            return self._plan_confirmation(t)
+        if self._confirmed() and not self._deferring(t):
+            return self._observe(t)
+        if self.sweep_done:
+            return self._after_sweep(t)
+        self.stage = "search"
+        self.log.append((t, "search resumed"))
+        return self._plan_search(t)
+
+    def _after_sweep(self, t: float) -> list[Task]:
+        """A sweep is over: confirm what it queued, patrol again, observe, or end."""
+        if self._pending():
+            self.stage = "confirmation"
+            self.log.append((t, "sweep done: confirmation"))
+            return self._plan_confirmation(t)
+        if self._confirmed() and not self._deferring(t):
+            return self._observe(t)
+        next_pass = self._next_pass_time(t)
+        if self.patrol_budget > 0 and next_pass < self.patrol_budget:
+            self.stage = "search"
+            self._next_pass_at = next_pass
+            if t >= self._next_pass_at:
+                return self._new_pass(t)
+            self.log.append((t, f"next patrol at t={self._next_pass_at:.0f} s"))
+            return self._plan_search(t)  # the searcher waits at the end of its path
+        self.stage = "done"
+        self.log.append((t, "patrol done"))
+        return self._plan_idle(t)
+
+    def _new_pass(self, t: float) -> list[Task]:
+        """Start another patrol sweep (priority areas first) from where the searcher is."""
+        searcher = self._pick(SEARCH_PREFERENCE)
+        start = self._pos(searcher) if searcher else None
+        parts = []
+        for e0, e1, n0, n1 in self.priority_areas:
+            sub = replace(self.area, e_min=e0, e_max=e1, n_min=n0, n_max=n1)
+            parts.append(
+                lawnmower(
+                    sub, self.search_spacing, self.search_altitude, self.ground_height, start=start
+                )
+            )
+            start = parts[-1][-1]
+        parts.append(
+            lawnmower(
+                self.area,
+                self.search_spacing,
+                self.search_altitude,
+                self.ground_height,
+                start=start,
+            )
+        )
+        self.search_path = np.concatenate(parts)
+        self.search_progress = 0
+        self.searcher = searcher
+        self.passes += 1
+        self._pass_t0 = t
+        self._pass_over = False
+        self._next_pass_at = None
+        self.stage = "search"
+        self.log.append((t, f"patrol sweep {self.passes}"))
+        return self._plan_search(t)
+
     def start(self, t: float) -> list[Task]:
-        """Begin the mission: the search stage."""
+        """Begin the mission: the search stage (the first sweep, priority areas first)."""
         self.stage = "search"
         self.log.append((t, "search"))
+        if self.priority_areas:
+            return self._new_pass(t)
+        self.passes = 1
+        self._pass_t0 = t
         return self._plan(t)
 
     def on_event(self, event: Event) -> list[Task]:
@@ -324,7 +423,7 @@ class ControlCentre:
             if self.stage == "search" and self.sweep_first and not self.sweep_done:
                 self.log.append((t, f"alarm {aid} queued until the sweep ends"))
                 return []
-            if self.stage == "search":
+            if self.stage in ("search", "done"):
                 self.stage = "confirmation"
                 self.log.append((t, f"confirmation of alarm {aid}"))
                 return self._plan(t)
@@ -346,20 +445,16 @@ class ControlCentre:
             if self.stage == "confirmation":
                 if aid == self.confirming:
                     self.confirming = None
-                if not self._pending():
-                    if self.sweep_first and self.sweep_done and self._confirmed():
-                        return self._observe(t)  # a fire confirmed during the sweep
-                    self.stage = "search"
-                    self.log.append((t, "search resumed"))
-                return self._plan(t)
+                return self._resume(t)
             return []
         if event.type == "confirmed":
             alarm.status = "confirmed"
             alarm.position = pos
-            if self.sweep_first and (not self.sweep_done or self._pending()):
+            if (self.sweep_first and self._pending()) or self._deferring(t):
                 # Figure 15's story: every alarm of the sweep is resolved before observation
+                # (and, on patrol, observation waits until the patrol is over)
                 self.log.append((t, f"fire {aid} confirmed; observation after the other alarms"))
-                return self._plan(t) if self.stage == "confirmation" else []
+                return self._resume(t) if self.stage == "confirmation" else []
             if self.stage != "observation":
                 self.stage = "observation"
                 self.observing = aid
@@ -400,7 +495,18 @@ class ControlCentre:
             return self._plan_confirmation(t)
         if self.stage == "observation":
             return self._plan_observation(t)
+        if self.stage == "done":
+            return self._plan_idle(t)
         return []
+
+    def _plan_idle(self, t: float) -> list[Task]:
+        """Every vehicle holds where it is (between patrol passes, and when done)."""
+        out = []
+        for name in sorted(self.present):
+            p = self._pos(name)
+            wp = np.zeros((0, 3)) if p is None else p[None, :]
+            out.append(self._task(t, name, "idle", waypoints=wp))
+        return out
 
     def _plan_search(self, t: float) -> list[Task]:
         out = []
@@ -429,10 +535,7 @@ class ControlCentre:
     def _plan_confirmation(self, t: float) -> list[Task]:
         pending = self._pending()
         if not pending:
-            if self.sweep_first and self.sweep_done and self._confirmed():
-                return self._observe(t)
-            self.stage = "search"
-            return self._plan_search(t)
+            return self._resume(t)
         searcher = self.searcher if self.searcher in self.present else self._pick(SEARCH_PREFERENCE)
         confirmer = self._pick(CONFIRM_PREFERENCE, exclude={searcher} if searcher else set())
         if confirmer is None:  # alone: the searcher confirms itself with its camera

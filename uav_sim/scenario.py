@@ -158,6 +158,9 @@ class Scenario:
     search_altitude: float = 40.0  # m AGL for the fire-sensor sweep
     search_spacing: float = 40.0  # m between lawnmower legs
     sweep_first: bool = False  # confirm alarms only after the whole sweep (ControlCentre)
+    patrol_budget: float = 0.0  # s of mission time during which new patrol sweeps start
+    revisit_period: float = 0.0  # s between the starts of two patrol sweeps (0: back to back)
+    priority_areas: tuple[tuple[float, float, float, float], ...] = ()  # (e0, e1, n0, n1) first
     source: str = ""
 
     @property
@@ -228,6 +231,24 @@ def _polygon(value: Any, where: str) -> np.ndarray:
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 3 or not np.all(np.isfinite(arr)):
         raise ScenarioError(f"{where}.polygon: expected at least 3 finite [E, N] pairs")
     return arr
+
+
+def _priority_areas(value: Any, area: Area) -> tuple[tuple[float, float, float, float], ...]:
+    """``[search] priority_areas = [[e_min, e_max, n_min, n_max], ...]`` inside the area."""
+    out = []
+    if not isinstance(value, list):
+        raise ScenarioError(
+            "search.priority_areas: expected a list of [e_min, e_max, n_min, n_max]"
+        )
+    for i, r in enumerate(value):
+        try:
+            e0, e1, n0, n1 = (float(x) for x in r)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"search.priority_areas[{i}]: expected 4 numbers") from None
+        if not (area.e_min <= e0 < e1 <= area.e_max and area.n_min <= n0 < n1 <= area.n_max):
+            raise ScenarioError(f"search.priority_areas[{i}]: not a rectangle inside the area")
+        out.append((e0, e1, n0, n1))
+    return tuple(out)
 
 
 def _table(doc: dict[str, Any], key: str) -> dict[str, Any]:
@@ -401,6 +422,9 @@ def parse_scenario(
         search_altitude=_positive(search, "altitude", "search", 40.0),
         search_spacing=_positive(search, "spacing", "search", 40.0),
         sweep_first=_flag(search, "sweep_first", "search"),
+        patrol_budget=_nonneg(search, "patrol_budget", "search", 0.0),
+        revisit_period=_nonneg(search, "revisit_period", "search", 0.0),
+        priority_areas=_priority_areas(search.get("priority_areas", []), area),
         source=source,
     )
 

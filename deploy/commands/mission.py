@@ -32,6 +32,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--max-time", type=float, default=1800.0, help="mission time limit (s)")
     p.add_argument("--observe", type=float, default=60.0, help="observation stage length (s)")
+    p.add_argument(
+        "--patrol",
+        type=float,
+        default=None,
+        help="patrol budget (s): new sweeps start until then (default: the scenario's, 0 = one)",
+    )
+    p.add_argument(
+        "--revisit",
+        type=float,
+        default=None,
+        help="revisit period (s) between patrol sweeps (default: the scenario's, 0 = at once)",
+    )
     p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
@@ -52,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         max_sim_time=args.max_time,
         observe_time=args.observe,
+        patrol_budget=args.patrol,
+        revisit_period=args.revisit,
         report=not args.no_report,
         progress=None if args.quiet else print,
     )

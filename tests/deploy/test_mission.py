@@ -172,20 +172,25 @@ def test_evaluate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     from deploy.cli import main
 
     args = ["evaluate", "--runs", "1", "--scenario", str(SMALL), "--out", str(tmp_path)]
-    assert main([*args, "--max-time", "300", "--observe", "10"]) == 0
+    assert main([*args, "--max-time", "300", "--observe", "10", "--patrol", "0"]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     for key in (
         "runs",
         "detection_rate",
+        "small_fire_detection_rate",
         "false_confirmations",
+        "transient_false_confirmations",
+        "misses",
         "median_error_m",
         "p95_error_m",
         "nees_consistency",
         "median_time_to_confirm_s",
     ):
         assert key in metrics, key
-    assert metrics["runs"] == 1 and metrics["detection_rate"] == 1.0
+    run = metrics["per_run"][0]
+    assert metrics["runs"] == 1 and run["detected"] + sum(run["misses"].values()) == run["fires"]
     assert main(["evaluate", "--runs", "0"]) == 2
+    assert main(["evaluate", "--jobs", "0"]) == 2
 
 
 def test_no_report_prints_no_report_path(

@@ -1,0 +1,101 @@
+"""Continuous surveillance: patrol sweeps after the first, observation after the patrol, and
+a mission with nothing confirmed ending when its patrol budget is spent."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from comets_core.messages import Event, Pose
+from uav_sim.control_centre import ControlCentre, lawnmower
+from uav_sim.scenario import Area
+
+AREA = Area(29, True, 0.0, 0.0, 0.0, 100.0, 0.0, 100.0)
+
+
+def _centre(**kw) -> ControlCentre:
+    return ControlCentre(
+        AREA,
+        lambda e, n: np.zeros_like(np.asarray(e, float)),
+        {"marvin": "marvin", "heliv": "heliv"},
+        **kw,
+    )
+
+
+def _pose(uav: str, p: np.ndarray, t: float) -> Pose:
+    return Pose(t, uav, np.asarray(p, float), np.zeros(3), 0.0, 0.0, np.eye(8))
+
+
+def _fly(cc: ControlCentre, t: float) -> float:
+    """Fly the searcher along its whole current path, one waypoint per second."""
+    for wp in cc.search_path:
+        cc.on_pose(_pose("marvin", wp, t))
+        t += 1.0
+    return t
+
+
+def _event(kind: str, alarm: int, pos, t: float) -> Event:
+    return Event(t, kind, alarm, np.array([*pos, 0.0]), 0.5)
+
+
+def test_no_patrol_budget_one_sweep_then_done() -> None:
+    cc = _centre()
+    cc.start(0.0)
+    _fly(cc, 1.0)
+    assert cc.stage == "done" and {t.kind for t in cc.tasks.values()} == {"idle"}
+    assert cc.passes == 1
+
+
+def test_patrol_sweeps_again_after_the_revisit_period_until_the_budget() -> None:
+    cc = _centre(patrol_budget=100.0, revisit_period=40.0)
+    cc.start(0.0)
+    t = _fly(cc, 1.0)  # the first sweep takes ~ len(path) s < 40 s
+    assert cc.stage == "search" and cc.passes == 1 and cc.sweep_done
+    cc.on_pose(_pose("marvin", cc.search_path[-1], 39.0))
+    assert cc.passes == 1  # waits for the revisit period
+    cc.on_pose(_pose("marvin", cc.search_path[-1], 40.0))
+    assert cc.passes == 2 and not cc.sweep_done and cc.tasks["marvin"].kind == "search"
+    t = 40.0
+    while cc.stage == "search" and t < 400:
+        t = _fly(cc, t + 1.0)
+        if cc.stage == "search" and cc._next_pass_at is not None:
+            t = max(t, cc._next_pass_at)
+            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+    assert cc.stage == "done" and cc.passes == 3  # passes started at 0, 40 and 80 s
+    assert any("patrol done" in m for _, m in cc.log)
+
+
+def test_a_fire_confirmed_on_patrol_is_observed_after_the_patrol() -> None:
+    cc = _centre(patrol_budget=60.0, revisit_period=30.0)
+    cc.start(0.0)
+    cc.on_event(_event("detected", 1, (50, 50), 5.0))
+    assert cc.stage == "confirmation"
+    cc.on_event(_event("confirmed", 1, (50, 50), 10.0))
+    assert cc.stage == "search"  # the patrol goes on: another fire may start
+    t = 11.0
+    while cc.stage == "search" and t < 600:
+        t = _fly(cc, t)
+        if cc.stage == "search" and cc._next_pass_at is not None:
+            t = max(t, cc._next_pass_at)
+            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+    # passes start at 0 and 30 s; one at 60 s would be past the budget
+    assert cc.stage == "observation" and cc.observing == 1 and cc.passes == 2
+
+
+def test_priority_areas_are_swept_first_in_every_pass() -> None:
+    cc = _centre(priority_areas=((60.0, 100.0, 60.0, 100.0),))
+    cc.start(0.0)
+    path = cc.search_path
+    sub = Area(29, True, 0.0, 0.0, 60.0, 100.0, 60.0, 100.0)
+    first = lawnmower(sub, cc.search_spacing, cc.search_altitude, cc.ground_height)
+    np.testing.assert_allclose(path[: len(first)], first)  # the priority rectangle first
+    assert np.all(first[:, :2] >= 60.0)
+    assert path[:, 0].min() < 30.0 and len(path) > len(first)  # then the whole area
+
+
+def test_detection_after_done_is_still_confirmed() -> None:
+    cc = _centre()
+    cc.start(0.0)
+    _fly(cc, 1.0)
+    assert cc.stage == "done"
+    tasks = cc.on_event(_event("detected", 4, (20, 20), 200.0))
+    assert cc.stage == "confirmation" and any(t.kind == "goto_view" for t in tasks)
