@@ -204,6 +204,7 @@ def find_homography(
     fair_c: float = FAIR_C,
     seed: int = 0,
     lmeds_samples: int = 100,
+    refine_rounds: int = 4,
 ) -> HomographyResult:
     """Robust homography from matches ``src`` → ``dst`` (N, 2 each, pixels).
 
@@ -217,6 +218,8 @@ def find_homography(
     seed : RNG seed (LMedS and RANSAC sample at random).
     lmeds_samples : random 4-point samples of :func:`lmeds_homography` (fewer suffice when the
         cluster constraint has already removed most outliers).
+    refine_rounds : at most this many rounds of Fair refinement on the inliers, each round
+        re-selecting the inliers of the refined H (stops when they no longer change).
 
     Returns
     -------
@@ -246,9 +249,16 @@ def find_homography(
         inl = mask.ravel().astype(bool) if mask is not None else r < threshold
         return HomographyResult(H, inl, sigma)
     inl = r <= inlier_sigmas * max(sigma, 1e-6)
-    if inl.sum() >= 4:
+    # Fair on the inliers, then the inliers of the refined H, until the set stops changing:
+    # one round leaves the result depending on which LMedS sample won (±0.2 px on graffiti)
+    for _ in range(refine_rounds):
+        if inl.sum() < 4:
+            break
         H = fair_refine(H, a[inl], b[inl], sigma, c=fair_c)
         r = transfer_errors(H, a, b)
+        new = r <= inlier_sigmas * max(robust_sigma(r), 1e-6)
         sigma = robust_sigma(r[inl])
-        inl = r <= inlier_sigmas * max(robust_sigma(r), 1e-6)
+        if np.array_equal(new, inl):
+            break
+        inl = new
     return HomographyResult(H, inl, sigma)

@@ -1,10 +1,10 @@
 """Mosaics of overview images (paper §3.3.2, Figure 9: the Karma blimp's mosaic of Lousã).
 
-Consecutive images are matched (:func:`aiip.matching.match_windows`), related by LMedS + Fair
-homographies (:mod:`aiip.homography`) and chained to a reference image (the middle one, which
-halves the longest chain and so its accumulated error). Every image is warped onto one canvas
-and blended with feathering weights (distance to the image border), so seams fade instead of
-showing exposure steps.
+Consecutive images are registered (:func:`aiip.registration.register_pair`: cluster-constrained
+corners, SIFT as fallback, LMedS + Fair, the estimate checked) and chained to a reference image
+(the middle one, which halves the longest chain and so its accumulated error). Every image is
+warped onto one canvas and blended with feathering weights (distance to the image border), so
+seams fade instead of showing exposure steps.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from aiip.homography import apply_h, find_homography
-from aiip.matching import MatchParams, match_windows
+from aiip.homography import apply_h
+from aiip.matching import MatchParams
+from aiip.registration import Checks, Registration, register_pair
 
 MAX_CANVAS = 12_000  # px per side: beyond this a homography has gone wrong
 
@@ -25,26 +26,32 @@ class Mosaic(NamedTuple):
     coverage: np.ndarray  # bool mask of canvas pixels covered by at least one image
     transforms: list[np.ndarray]  # image i pixels -> canvas pixels
     inliers: list[int]  # inlier matches of each consecutive pair (len = n - 1)
+    registrations: list[Registration] = []  # each consecutive pair's checked estimate
+
+
+class PairRejected(ValueError):
+    """Consecutive images whose homography did not pass the checks (one-line message)."""
 
 
 def pairwise_homographies(
-    images: list[np.ndarray], params: MatchParams | None = None, min_inliers: int = 12
-) -> tuple[list[np.ndarray], list[int]]:
-    """``H_i`` mapping image ``i + 1`` pixels to image ``i`` pixels, for each consecutive pair."""
-    params = params or MatchParams()
-    Hs, counts = [], []
+    images: list[np.ndarray], params: MatchParams | None = None, checks: Checks | None = None
+) -> tuple[list[np.ndarray], list[Registration]]:
+    """``H_i`` mapping image ``i + 1`` pixels to image ``i`` pixels, for each consecutive pair,
+    each checked by :func:`aiip.registration.register_pair` (the same checks as
+    ``comets match``). Raises :class:`PairRejected` naming how many pairs failed, and why."""
+    Hs, regs, bad = [], [], []
     for i in range(len(images) - 1):  # loop over image pairs
-        m = match_windows(images[i + 1], images[i], params)
-        res = find_homography(m.src, m.dst)
-        n_in = int(res.inliers.sum()) if res.H is not None else 0
-        if res.H is None or n_in < min_inliers:
-            raise ValueError(
-                f"images {i} and {i + 1}: only {n_in} inlier matches (need {min_inliers}); "
-                "do they overlap?"
-            )
-        Hs.append(res.H)
-        counts.append(n_in)
-    return Hs, counts
+        reg = register_pair(images[i + 1], images[i], params=params, checks=checks or Checks())
+        regs.append(reg)
+        if not reg.ok:
+            bad.append(f"images {i} and {i + 1}: {reg.reason}")
+        Hs.append(reg.H)
+    if bad:
+        raise PairRejected(
+            f"{len(bad)} of {len(regs)} consecutive pairs rejected ({'; '.join(bad)}); "
+            "do they overlap?"
+        )
+    return Hs, regs
 
 
 def build_mosaic(
@@ -53,6 +60,7 @@ def build_mosaic(
     reference: int | None = None,
     params: MatchParams | None = None,
     transforms: list[np.ndarray] | None = None,
+    checks: Checks | None = None,
 ) -> Mosaic:
     """Warp ``images`` (RGB or grey ``uint8``, same channels) onto one canvas.
 
@@ -69,8 +77,10 @@ def build_mosaic(
     if not 0 <= ref < n:
         raise ValueError(f"reference: {ref} outside 0..{n - 1}")
     inliers: list[int] = []
+    regs: list[Registration] = []
     if transforms is None:
-        pair, inliers = pairwise_homographies(images, params)
+        pair, regs = pairwise_homographies(images, params, checks)
+        inliers = [r.assessment.inliers for r in regs]
         to_ref = [np.eye(3) for _ in range(n)]
         for i in range(ref + 1, n):  # image i -> i-1 -> ... -> ref
             to_ref[i] = to_ref[i - 1] @ pair[i - 1]
@@ -116,4 +126,4 @@ def build_mosaic(
     image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     if c == 1:
         image = image[..., 0]
-    return Mosaic(image, coverage, transforms_out, inliers)
+    return Mosaic(image, coverage, transforms_out, inliers, regs)

@@ -38,6 +38,7 @@ from aiip.matching import (
     to_gray,
     track_windows,
 )
+from aiip.registration import Checks, assess
 
 ANCHORS = ("hybrid", "keyframe", "previous")
 
@@ -60,6 +61,9 @@ class StabilizeParams:
     key_every: int = 10  # "hybrid": frames between keyframe measurements
     pull: float = 0.1  # "hybrid": share of the pending keyframe correction applied per frame
     use_clusters: bool = True
+    #: the same minimums as ``comets match`` / mosaics (:class:`aiip.registration.Checks`); a
+    #: frame whose estimate fails them is not registered (counted in ``Stabilizer.rejected``)
+    checks: Checks = field(default_factory=Checks)
 
 
 class StepInfo(NamedTuple):
@@ -106,6 +110,9 @@ class Stabilizer:
         self._pending = np.eye(3)  # keyframe correction not yet applied ("hybrid")
         self._age = 0
         self.reanchors = 0
+        #: frames whose estimate failed the checks (kept at the last transform)
+        self.rejected = 0
+        self.last_reason = ""
 
     # ------------------------------------------------------------------ helpers
     def _windows(self, gray: np.ndarray) -> _Windows:
@@ -124,13 +131,20 @@ class Stabilizer:
             inlier_sigmas=p.inlier_sigmas,
             lmeds_samples=p.lmeds_samples,
         )
-        return res, int(ok.sum())
+        a = assess(
+            res.H, w.pts[ok], dst[ok], res.inliers, res.sigma, self._shape, self._shape, p.checks
+        )
+        self.last_reason = a.reason
+        return (res if a.ok else HomographyResult(None, res.inliers, res.sigma)), int(ok.sum())
 
     def _usable(self, res: HomographyResult) -> bool:
-        if res.H is None or int(res.inliers.sum()) < 8:
+        if res.H is None:
             return False
         h, w = self._shape
-        return overlap_fraction(np.linalg.inv(res.H), w, h) > 0.2
+        if overlap_fraction(np.linalg.inv(res.H), w, h) <= 0.2:
+            self.last_reason = "overlap with the previous frame below 20 %"
+            return False
+        return True
 
     def _set_key(self, windows: _Windows, H_ref_t: np.ndarray) -> None:
         self._key = windows
@@ -157,6 +171,7 @@ class Stabilizer:
 
     def _fail(self, gray: np.ndarray, H_ref_t: np.ndarray, tracked: int) -> StepInfo:
         # keep the last transform and start over from this frame
+        self.rejected += 1
         win = self._windows(gray)
         self._set_key(win, H_ref_t)
         self._prev, self._H_ref_prev = win, H_ref_t

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
+
+from deploy.errors import RunFailure, UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,25 +18,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import cv2
 
-    from aiip.mosaic import build_mosaic
-    from deploy.commands.match import read_rgb
+    from aiip.mosaic import PairRejected, build_mosaic
+    from deploy.commands.match import read_images
 
-    images = []
-    for path in args.images:
-        img = read_rgb(path)
-        if img is None:
-            print(f"comets mosaic: cannot read {path}", file=sys.stderr)
-            return 2
-        images.append(img)
+    images = read_images(args.images)
+    if args.reference is not None and not 0 <= args.reference < len(images):
+        raise UsageError(f"--reference: {args.reference} outside 0..{len(images) - 1}")
     try:
         mos = build_mosaic(images, reference=args.reference)
-    except ValueError as exc:
-        print(f"comets mosaic: {exc}", file=sys.stderr)
-        return 1
+    except PairRejected as exc:
+        raise RunFailure(str(exc)) from None
+    except ValueError as exc:  # e.g. a canvas that would be absurdly large
+        raise RunFailure(str(exc)) from None
     if not cv2.imwrite(args.out, cv2.cvtColor(mos.image, cv2.COLOR_RGB2BGR)):
-        print(f"comets mosaic: cannot write {args.out}", file=sys.stderr)
-        return 2
+        raise UsageError(f"cannot write {args.out}")
     h, w = mos.image.shape[:2]
-    print(f"mosaic {w}x{h} px from {len(images)} images, inliers per pair: {mos.inliers}")
+    for i, r in enumerate(mos.registrations):
+        a = r.assessment
+        print(
+            f"pair {i}-{i + 1}: {r.path} path, {a.inliers}/{a.matches} inliers, "
+            f"sigma {a.sigma_px:.2f} px"
+        )
+    print(f"mosaic {w}x{h} px from {len(images)} images, 0 of {len(images) - 1} pairs rejected")
     print(f"coverage {100 * mos.coverage.mean():.1f} % of the canvas; wrote {args.out}")
     return 0

@@ -108,6 +108,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"frames: {len(frames)} ({w}x{h}), {per_frame * 1e3:.2f} ms per frame (incl. warp)")
     print(f"mean interframe PSNR before: {before:.2f} dB")
     print(f"mean interframe PSNR after:  {after:.2f} dB")
-    print(f"keyframe re-anchors: {stab.reanchors}, unregistered frames: {failed}")
+    print(
+        f"keyframe re-anchors: {stab.reanchors}, frames rejected by the checks (kept at the last "
+        f"transform): {failed} of {len(frames) - 1}"
+    )
     print(f"wrote {args.out}")
     return 0
