@@ -70,6 +70,8 @@ class LaunchOptions:
     link_rate_mbit: float | None = None  # netns: air-link rate
     report: bool = True
     progress: Callable[[str], None] | None = print
+    secure: bool = False  # the secure profile (deploy/secure.py): TLS, mTLS, passwords, ACL
+    certs: Path | None = None  # its certificate folder (default: a fresh CA in OUT/certs)
 
 
 class Launcher:
@@ -93,6 +95,11 @@ class Launcher:
         self.speed = options.speed if options.speed is not None else mf.speed
         self.specs = plan(mf, self.scenario)
         self.out = Path(options.out) if options.out else default_out_dir(mf.name, self.seed)
+        if options.certs is not None and not options.secure:
+            raise ValueError("--certs goes with --secure")
+        self.certs = None
+        if options.secure:
+            self.certs = Path(options.certs) if options.certs else self.out / "certs"
         roles = [ROUTER, *hosts_of(self.specs)]
         if options.role is not None and options.role not in roles:
             raise ValueError(f"--role must be one of {', '.join(roles)}, got {options.role!r}")
@@ -112,6 +119,16 @@ class Launcher:
             return 0
         if not self.opts.mission or not self.opts.connect:
             raise ValueError(f"--role {role} needs --mission and --connect (the router)")
+        if self.opts.secure and self.opts.certs is None:
+            raise ValueError(f"--role {role} --secure needs --certs DIR (from `comets certs`)")
+        if self.certs is not None:
+            from deploy import secure
+
+            missing = secure.has_certificates(
+                self.certs, [s.name for s in self.specs if s.host == role]
+            )
+            if missing:
+                raise ValueError(f"certificate folder {self.certs} lacks {', '.join(missing)}")
         for name, cmd in self.role_commands(role, self.opts.connect, self.opts.mission):
             self.children.append(spawn(name, cmd, log_path=None))
         try:
@@ -128,6 +145,11 @@ class Launcher:
         ]
 
     def _command(self, spec: NodeSpec, connect: str, mission: str, listen: str | None) -> list[str]:
+        config = None
+        if self.certs is not None:  # every node a TLS client of the router, with its identity
+            from deploy.secure import config_path
+
+            config, listen = config_path(self.certs, spec.name), None
         return node_command(
             spec,
             scenario=self.mission_file.scenario,
@@ -139,6 +161,7 @@ class Launcher:
             step=self.mission_file.step,
             listen=listen,
             realtime=self.opts.realtime,
+            config=config,
         )
 
     # -- the whole mission -----------------------------------------------------------------
@@ -211,12 +234,27 @@ class Launcher:
                 router_ip = net.router_address
             else:
                 router_ip = "127.0.0.1"
-            listen = opts.listen or f"tcp/{router_ip}:{free_port(router_ip)}"
-            conf, _ = build_config(ROUTER, (), [listen], ROUTER_CONFIG)
+            proto = "tls" if self.certs is not None else "tcp"
+            listen = opts.listen or f"{proto}/{router_ip}:{free_port(router_ip)}"
+            router_config, monitor_config, router_eps = ROUTER_CONFIG, None, [listen]
+            if self.certs is not None:
+                from deploy import secure
+
+                secure.prepare(
+                    self.certs,
+                    self.specs,
+                    router_listen=[listen],
+                    hosts=[router_ip],
+                    make=opts.certs is None,
+                )
+                router_config = secure.config_path(self.certs, secure.ROUTER)
+                monitor_config = secure.config_path(self.certs, secure.LAUNCHER)
+                router_eps = secure.router_listen(self.certs, listen)
+            conf, _ = build_config(ROUTER, (), router_eps, router_config)
             router = zenoh.open(conf)
             stack.callback(router.close)
             connect = listen.replace("0.0.0.0", "127.0.0.1")
-            mon_bb = open_board(mission, "monitor", connect=connect)
+            mon_bb = open_board(mission, "monitor", connect=connect, config=monitor_config)
             stack.callback(mon_bb.close)
             meta = recording_metadata(mf.scenario, self.scenario, self.seed)
             meta["mission_file"] = str(mf.path)
@@ -229,11 +267,14 @@ class Launcher:
             stack.callback(lambda: stop_children(self.children))
             if say:
                 where = "network namespaces" if net else "local processes"
+                if self.certs is not None:
+                    where += f", secure profile (certificates in {self.certs})"
                 say(f"mission {mission}: router {listen}, {len(self.specs)} nodes as {where}")
             if spawn_nodes:
                 for spec in self.specs:
                     node_listen = None
-                    if spec.host == GROUND:  # a ground peer listens on its host's address
+                    # a ground peer listens on its host's address (secure: every node a client)
+                    if spec.host == GROUND and self.certs is None:
                         ip = net.address(GROUND) if net else "127.0.0.1"
                         node_listen = f"tcp/{ip}:0"
                     cmd = self._command(spec, connect, mission, node_listen)

@@ -51,6 +51,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--join-timeout", type=float, default=180.0, help="s to wait for the nodes")
     p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--secure",
+        action="store_true",
+        help="the secure profile: TLS on every link, mutual TLS, passwords and access control "
+        "(docs/security.md)",
+    )
+    p.add_argument(
+        "--certs",
+        type=Path,
+        default=None,
+        help="--secure: the folder made by `comets certs` (default: a fresh CA in OUT/certs; "
+        "--role needs it)",
+    )
     p.set_defaults(func=run)
 
 
@@ -85,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
         link_rate_mbit=args.link_rate,
         report=not args.no_report,
         progress=None if args.quiet else print,
+        secure=args.secure,
+        certs=args.certs,
     )
     try:
         launcher = Launcher(opts)
