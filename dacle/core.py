@@ -14,12 +14,23 @@ import heapq
 import itertools
 import math
 from collections import OrderedDict, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from comets_core import keys
+from comets_core.config import (
+    STRICT,
+    Count,
+    NonNegativeReal,
+    PositiveReal,
+    Real,
+    Text,
+    parse_document,
+)
 from comets_core.dem import DEM
 from comets_core.messages import (
     Event,
@@ -34,34 +45,53 @@ from dacle.sensor_model import FireSensorModel
 from dacle.tracker import AlarmTracker, TrackerConfig
 
 
-@dataclass(frozen=True)
+@pydantic_dataclass(frozen=True, config=STRICT)
 class DacleConfig:
-    """Everything DACLE needs besides the DEM (angles in radians, SI units)."""
+    """Everything DACLE needs besides the DEM (angles in radians, SI units).
 
-    grid_origin: tuple[float, float] = (0.0, 0.0)
-    grid_shape: tuple[int, int] = (400, 310)  # (rows north, cols east): the paper's 310 × 400 m
-    grid_cell: float = 1.0
-    grid_threshold: float = 0.7
-    grid_every: int = 1  # extract grid alarms every N readings
-    grid_publish_period: float = 10.0  # s of sensing time between published grids
-    grid_downsample: int = 4
-    sensor: FireSensorModel = field(default_factory=FireSensorModel)
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    reorder_window: float = 2.0  # s of sensing time a record waits for earlier ones
-    max_future: float = 300.0  # s: records further ahead of "now" are rejected
-    known_uavs: tuple[str, ...] | None = None  # None: accept any vehicle name
-    max_measures: int = 1000  # per frame
+    The schema of DACLE's configuration file (``comets dacle --config``, docs/dacle.md): its
+    ``[dacle]`` table holds these fields, ``[dacle.sensor]`` and ``[dacle.tracker]`` the nested
+    ones; unknown keys are refused.
+    """
+
+    grid_origin: tuple[Real, Real] = Field(
+        (0.0, 0.0), description="m ENU (E, N) of the grid's south-west corner"
+    )
+    grid_shape: tuple[Count, Count] = Field(
+        (400, 310), description="cells (rows north, cols east): the paper's 310 × 400 m"
+    )
+    grid_cell: PositiveReal = Field(1.0, description="m: side of a grid cell")
+    grid_threshold: Real = Field(0.7, description="p above which grid cells form an alarm")
+    grid_every: Count = Field(1, description="extract grid alarms every N readings")
+    grid_publish_period: PositiveReal = Field(
+        10.0, description="s of sensing time between published grids"
+    )
+    grid_downsample: Count = Field(4, description="published grid: one cell per N × N cells")
+    sensor: FireSensorModel = Field(
+        default_factory=FireSensorModel, description="the fire sensor's P_D/P_F model (§4.1.2)"
+    )
+    tracker: TrackerConfig = Field(
+        default_factory=TrackerConfig, description="the alarm tracker (§4.2)"
+    )
+    reorder_window: NonNegativeReal = Field(
+        2.0, description="s of sensing time a record waits for earlier ones"
+    )
+    max_future: PositiveReal = Field(
+        300.0, description="s: records further ahead of 'now' are rejected"
+    )
+    known_uavs: tuple[Text, ...] | None = Field(
+        None, description="vehicle names accepted (None: any)"
+    )
+    max_measures: Count = Field(1000, description="measures accepted per frame")
 
     @classmethod
-    def from_mapping(cls, d: dict[str, Any]) -> DacleConfig:
-        """From a plain mapping (e.g. a TOML table); nested ``sensor``/``tracker`` tables."""
-        d = dict(d)
-        sensor = FireSensorModel(**d.pop("sensor", {}))
-        tracker = TrackerConfig(**d.pop("tracker", {}))
-        for name in ("grid_origin", "grid_shape", "known_uavs"):
-            if d.get(name) is not None:
-                d[name] = tuple(d[name])
-        return cls(sensor=sensor, tracker=tracker, **d)
+    def from_mapping(cls, d: dict[str, Any], source: str = "", table: str = "") -> DacleConfig:
+        """From a plain mapping (e.g. a TOML table) with nested ``sensor``/``tracker`` tables.
+
+        Raises :class:`comets_core.config.ConfigError` naming ``source``, the table and the key.
+        """
+        prefix = (table,) if table else ()
+        return parse_document(cls, dict(d), source, prefix=prefix)
 
 
 @dataclass(frozen=True)

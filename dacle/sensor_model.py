@@ -20,12 +20,14 @@ makes that precise and configurable:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass as pydantic_dataclass
+
+from comets_core.config import STRICT, Real
 
 
-@dataclass(frozen=True)
+@pydantic_dataclass(frozen=True, config=STRICT)
 class FireSensorModel:
     """``P_D``/``P_F`` of the fire sensor as a function of range and off-axis angles (§4.1.2).
 
@@ -41,13 +43,13 @@ class FireSensorModel:
         Margin keeping ``P_D``/``P_F`` inside ``[eps, 1 - eps]``.
     """
 
-    pd0: float = 0.7
-    pf0: float = 0.2
-    edge_pf_factor: float = 0.5
-    range_exp: float = 2.0
-    h_exp: float = 2.0
-    v_exp: float = 2.0
-    eps: float = 0.01
+    pd0: Real = Field(0.7, description="P_D on the axis at zero range")
+    pf0: Real = Field(0.2, description="P_F on the axis at zero range")
+    edge_pf_factor: Real = Field(0.5, description="c: fraction P_F falls to the view's border")
+    range_exp: Real = Field(2.0, description="exponent of the range fall-off")
+    h_exp: Real = Field(2.0, description="exponent of the horizontal off-axis fall-off")
+    v_exp: Real = Field(2.0, description="exponent of the vertical off-axis fall-off")
+    eps: Real = Field(0.01, description="P_D and P_F are kept in [eps, 1 - eps]")
 
     def __post_init__(self) -> None:
         for name in ("pd0", "pf0", "edge_pf_factor"):

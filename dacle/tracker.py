@@ -32,9 +32,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field, Strict
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
+from comets_core.config import (
+    STRICT,
+    Integer,
+    NonNegativeReal,
+    PositiveReal,
+    Real,
+)
 from comets_core.dem import DEM
 from comets_core.messages import Alarm, Event, View
 from dacle import probability as prob
@@ -45,23 +55,42 @@ from dacle.hypothesiser import PAPER_GATE, gate, mahalanobis2
 from dacle.visibility import alarms_in_view
 
 
-@dataclass(frozen=True)
+@pydantic_dataclass(frozen=True, config=STRICT)
 class TrackerConfig:
-    """Tracker parameters (defaults: the paper's, plus the documented fixes)."""
+    """Tracker parameters (defaults: the paper's, plus the documented fixes).
 
-    gate: float = PAPER_GATE  # eq. 8 d²
-    merge_gate: float = 16.27  # d² (χ²₃ 99.9 %) between two tracks below which they are one fire
-    confirm: float = 0.9
-    discard: float = 0.2
-    min_witnesses: int = 2
-    eps: float = prob.EPS  # P_D, P_F kept in [eps, 1 - eps]
-    look_min_angle: float = math.radians(10.0)  # new viewpoint => new independent look
-    look_window: float = math.inf  # s; a new look after this long even from the same viewpoint
-    relocate_distance: float = 5.0  # m; a "relocated" event when an alarm moves this far
-    shared_error: float = 0.1  # fraction of a measure's covariance common to all looks of a UAV
-    margin_px: float = 0.0  # visibility: distance from the image border
-    clearance: float = 0.5  # visibility: terrain clearance of the line of sight, m
-    end_margin: float = 3.0  # visibility: ignore terrain this close to the alarm, m
+    A configuration file gives ``look_min_angle`` in degrees, as ``look_min_angle_deg``.
+    """
+
+    gate: PositiveReal = Field(PAPER_GATE, description="eq. 8 gate on d² (squared Mahalanobis)")
+    merge_gate: NonNegativeReal = Field(
+        16.27, description="d² between two tracks below which they are one fire (χ²₃ 99.9 %)"
+    )
+    confirm: Real = Field(0.9, description="p above which an alarm is confirmed")
+    discard: Real = Field(0.2, description="p below which an alarm is discarded")
+    min_witnesses: Integer = Field(
+        2, description="independent positive looks (or the grid) needed to confirm"
+    )
+    eps: Real = Field(prob.EPS, description="P_D and P_F are kept in [eps, 1 - eps]")
+    look_min_angle: NonNegativeReal = Field(
+        math.radians(10.0), description="rad the view must turn for a new independent look"
+    )
+    look_window: Annotated[float, Strict(), Field(gt=0)] = Field(
+        math.inf, description="s after which a new look starts even from the same viewpoint"
+    )
+    relocate_distance: PositiveReal = Field(
+        5.0, description="m an alarm moves before a 'relocated' event"
+    )
+    shared_error: Real = Field(
+        0.1, description="fraction of a measure's covariance common to all looks of a UAV"
+    )
+    margin_px: NonNegativeReal = Field(0.0, description="px: visibility margin at the border")
+    clearance: NonNegativeReal = Field(
+        0.5, description="m of terrain clearance the line of sight needs (visibility)"
+    )
+    end_margin: NonNegativeReal = Field(
+        3.0, description="m around the alarm where terrain does not block the view"
+    )
 
     def __post_init__(self) -> None:
         if not 0.0 < self.discard < self.confirm < 1.0:

@@ -1,22 +1,91 @@
 """Mission files (``deploy/missions/*.toml``, format in docs/deploy.md): which scenario, which
 seed and times, and where each AIIP runs (``on_board``: in the vehicle's host, or on the ground
-station). :func:`load_mission_file` reads one; :class:`MissionFileError` names what is wrong."""
+station). :func:`load_mission_file` reads one; :class:`MissionFileError` names what is wrong.
+
+The file is declared once, as :class:`MissionDocument` (pydantic, ``extra="forbid"``): to add a
+table, add a field there (a :class:`comets_core.config.StrictModel` with its keys, units and
+docs) and carry what the launcher needs into :class:`MissionFile` in :func:`load_mission_file`;
+the parsed document also stays on ``MissionFile.document``.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated
 
-import tomllib
+from pydantic import Field, StringConstraints, model_validator
+
+from comets_core.config import (
+    ConfigError,
+    Flag,
+    Integer,
+    PositiveReal,
+    StrictModel,
+    Text,
+    parse_document,
+    read_toml,
+)
+
+__all__ = ["AiipPlacement", "MissionDocument", "MissionFile", "MissionFileError", "MissionTable"]
+
+#: A plain word: it becomes part of blackboard keys and folder names.
+PlainName = Annotated[str, StringConstraints(strict=True, min_length=1, pattern=r"^[^/*?#$ ]+$")]
 
 
-class MissionFileError(ValueError):
-    """A mission file that cannot be used (the message names the file and the field)."""
+class MissionFileError(ConfigError):
+    """A mission file that cannot be used (the message names the file, the table and the key)."""
+
+
+class MissionTable(StrictModel):
+    """``[mission]``: what to run and for how long."""
+
+    name: PlainName | None = Field(
+        None, description="mission name, used as-is by --role deployments (default: file stem)"
+    )
+    scenario: Text = Field(
+        description="built-in scenario name, or a TOML path relative to the file"
+    )
+    seed: Integer | None = Field(None, description="default: the scenario's; --seed overrides")
+    observe_time: PositiveReal = Field(
+        60.0, description="s of observation once no alarm is tentative"
+    )
+    max_time: PositiveReal = Field(1800.0, description="s: mission time limit")
+    speed: PositiveReal | None = Field(
+        None, description="real-time multiple (absent: as fast as the nodes go)"
+    )
+    step: PositiveReal = Field(1.0, description="simulated s per lockstep step")
+
+
+class AiipPlacement(StrictModel):
+    """``[[aiip]]``: where one camera's AIIP runs."""
+
+    uav: Text = Field(description="vehicle name")
+    cam: Text = Field(description="camera name of that vehicle")
+    on_board: Flag = Field(
+        False, description="true: in the vehicle's host; false: on the ground station"
+    )
+
+
+class MissionDocument(StrictModel):
+    """A whole mission file."""
+
+    mission: MissionTable
+    aiip: list[AiipPlacement] = Field(default_factory=list, description="AIIP placements")
+
+    @model_validator(mode="after")
+    def _each_camera_once(self) -> MissionDocument:
+        seen: set[tuple[str, str]] = set()
+        for a in self.aiip:
+            if (a.uav, a.cam) in seen:
+                raise ValueError(f"aiip: {a.uav}/{a.cam} is listed twice")
+            seen.add((a.uav, a.cam))
+        return self
 
 
 @dataclass(frozen=True)
 class MissionFile:
-    """A parsed mission file (docs/deploy.md)."""
+    """A parsed mission file (docs/deploy.md), as the launcher uses it."""
 
     path: Path
     name: str
@@ -27,73 +96,30 @@ class MissionFile:
     speed: float | None = None
     step: float = 1.0
     on_board: dict[tuple[str, str], bool] = field(default_factory=dict)
+    document: MissionDocument | None = None  # the validated file, every table of it
 
 
 def load_mission_file(path: str | Path) -> MissionFile:
-    """Read a mission file; :class:`MissionFileError` names what is wrong."""
+    """Read a mission file; :class:`MissionFileError` names the file, the table and the key."""
     path = Path(path)
     try:
-        doc = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise MissionFileError(f"cannot read mission file {path}: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise MissionFileError(f"{path}: not valid TOML ({exc})") from None
-    m = doc.get("mission")
-    if not isinstance(m, dict):
-        raise MissionFileError(f"{path}: missing [mission] table")
-    unknown = set(doc) - {"mission", "aiip"}
-    if unknown:
-        raise MissionFileError(f"{path}: unknown table(s) {', '.join(sorted(unknown))}")
-    known = {"name", "scenario", "seed", "observe_time", "max_time", "speed", "step"}
-    if set(m) - known:
-        raise MissionFileError(
-            f"{path}: unknown [mission] key(s) {', '.join(sorted(set(m) - known))}"
-        )
-
-    def number(key: str, default: float | None, *, positive: bool = True) -> float | None:
-        v = m.get(key, default)
-        if v is None:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (positive and not v > 0):
-            raise MissionFileError(f"{path}: [mission] {key} must be a positive number, got {v!r}")
-        return float(v)
-
-    name = m.get("name", path.stem)
-    if not isinstance(name, str) or not name or any(c in name for c in "/*?#$ "):
-        raise MissionFileError(f"{path}: [mission] name must be a plain word, got {name!r}")
-    scenario = m.get("scenario")
-    if not isinstance(scenario, str) or not scenario:
-        raise MissionFileError(f"{path}: [mission] scenario (name or TOML path) is required")
+        doc = parse_document(MissionDocument, read_toml(path), str(path))
+    except ConfigError as exc:
+        raise MissionFileError(str(exc)) from None
+    m = doc.mission
+    scenario = m.scenario
     if scenario.endswith(".toml"):
         sp = Path(scenario)
         scenario = str(sp if sp.is_absolute() else (path.parent / sp).resolve())
-    seed = m.get("seed")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-        raise MissionFileError(f"{path}: [mission] seed must be an integer, got {seed!r}")
-    on_board: dict[tuple[str, str], bool] = {}
-    aiips = doc.get("aiip", [])
-    if not isinstance(aiips, list):
-        raise MissionFileError(f"{path}: aiip must be an array of tables ([[aiip]])")
-    for i, a in enumerate(aiips):
-        where = f"{path}: [[aiip]] #{i + 1}"
-        if not isinstance(a, dict) or set(a) - {"uav", "cam", "on_board"}:
-            raise MissionFileError(f"{where}: takes uav, cam and on_board only")
-        uav, cam, ob = a.get("uav"), a.get("cam"), a.get("on_board", False)
-        if not isinstance(uav, str) or not isinstance(cam, str):
-            raise MissionFileError(f"{where}: uav and cam must be strings")
-        if not isinstance(ob, bool):
-            raise MissionFileError(f"{where}: on_board must be true or false, got {ob!r}")
-        if (uav, cam) in on_board:
-            raise MissionFileError(f"{where}: {uav}/{cam} is listed twice")
-        on_board[(uav, cam)] = ob
     return MissionFile(
         path=path.resolve(),
-        name=name,
+        name=m.name if m.name is not None else path.stem,
         scenario=scenario,
-        seed=seed,
-        observe_time=number("observe_time", 60.0),
-        max_time=number("max_time", 1800.0),
-        speed=number("speed", None),
-        step=number("step", 1.0),
-        on_board=on_board,
+        seed=m.seed,
+        observe_time=m.observe_time,
+        max_time=m.max_time,
+        speed=m.speed,
+        step=m.step,
+        on_board={(a.uav, a.cam): a.on_board for a in doc.aiip},
+        document=doc,
     )

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from comets_core.messages import Event, Pose, Task
+from uav_sim.control_config import ControlCentreConfig
 from uav_sim.scenario import Area, Scenario
 
 CAPABILITIES = {
@@ -89,31 +90,30 @@ class ControlCentre:
     area : the search area.
     ground_height : terrain height function ``(e, n) -> h``.
     vehicles : vehicle name → type (``marvin``/``heliv``/``karma``), those present at start.
-    search_altitude, search_spacing : lawnmower parameters (m).
-    safe_distance : how far the searcher holds from an alarm (m).
-    view_distance, view_altitude : confirmer viewpoint, horizontal distance and height AGL (m).
-    observe_radius, observe_altitude : observation hover circle (m).
-    overview_altitude : airship overview height AGL (m).
-    sweep_first : ``True``: alarms found during the search are queued and confirmed only once
-        the searcher has finished its lawnmower (all of Figure 15's alarms come from one
-        sweep); ``False`` (default): the first alarm interrupts the search, as §5.1 words it.
-    rediscover_radius, rediscover_window : a new alarm within this distance (m) of one
-        discarded less than this long ago (s) is noted but does not interrupt the search: the
-        fire-sensor grid tends to raise the same false alarm again right after the images
-        discarded it, and re-sending the confirmer there would waste the mission's time.
-    revisit_after, revisit_turn : a confirmer that has looked at a still-tentative alarm from
-        its viewpoint for this long (s) moves this far (deg) around it and looks again: DACLE
-        counts one camera's frames from one viewpoint as one witness, so a second viewpoint is
-        what can settle an alarm one look left undecided. After ``max_looks`` viewpoints the
-        alarm is left ``unresolved`` (it stays tentative in DACLE) and the mission goes on.
-    patrol_budget, revisit_period, priority_areas : continuous surveillance. After a sweep, while
-        the mission time is below ``patrol_budget`` (s), the searcher sweeps the area again, a
-        pass starting ``revisit_period`` s after the previous one started (or as soon as it
-        ends, if later); every pass sweeps the ``priority_areas`` rectangles
-        ``(e_min, e_max, n_min, n_max)`` first. With a budget, observation waits until the
-        patrol is over (a fire starting late is still found) and a mission with no confirmed
-        fire ends (stage ``done``, every vehicle idle) once the last pass is over and nothing
-        is pending. ``patrol_budget = 0``: one sweep, the paper's mission.
+    config : the planning parameters (:class:`uav_sim.control_config.ControlCentreConfig`,
+        units and defaults there).
+
+    Notes
+    -----
+    ``sweep_first``: alarms found during the search are queued and confirmed only once the
+    searcher has finished its lawnmower (all of Figure 15's alarms come from one sweep); without
+    it the first alarm interrupts the search, as §5.1 words it. ``rediscover_radius`` and
+    ``rediscover_window``: a new alarm this close to one discarded this recently is noted but
+    does not interrupt the search: the fire-sensor grid tends to raise the same false alarm again
+    right after the images discarded it, and re-sending the confirmer there would waste the
+    mission's time. ``revisit_after`` and ``revisit_turn_deg``: a confirmer that has looked at a
+    still-tentative alarm from its viewpoint for this long moves this far around it and looks
+    again: DACLE counts one camera's frames from one viewpoint as one witness, so a second
+    viewpoint is what can settle an alarm one look left undecided. After ``max_looks`` viewpoints
+    the alarm is left ``unresolved`` (it stays tentative in DACLE) and the mission goes on.
+    ``patrol_budget``, ``revisit_period``, ``priority_areas``: continuous surveillance. After a
+    sweep, while the mission time is below ``patrol_budget``, the searcher sweeps the area again,
+    a pass starting ``revisit_period`` after the previous one started (or as soon as it ends, if
+    later); every pass sweeps the ``priority_areas`` rectangles ``(e_min, e_max, n_min, n_max)``
+    first. With a budget, observation waits until the patrol is over (a fire starting late is
+    still found) and a mission with no confirmed fire ends (stage ``done``, every vehicle idle)
+    once the last pass is over and nothing is pending. ``patrol_budget = 0``: one sweep, the
+    paper's mission.
     """
 
     def __init__(
@@ -121,24 +121,7 @@ class ControlCentre:
         area: Area,
         ground_height: Callable[[np.ndarray, np.ndarray], np.ndarray],
         vehicles: dict[str, str],
-        *,
-        search_altitude: float = 40.0,
-        search_spacing: float = 30.0,
-        safe_distance: float = 60.0,
-        view_distance: float = 45.0,
-        view_altitude: float = 35.0,
-        observe_radius: float = 50.0,
-        observe_altitude: float = 35.0,
-        overview_altitude: float = 100.0,
-        rediscover_radius: float = 20.0,
-        rediscover_window: float = 300.0,
-        sweep_first: bool = False,
-        revisit_after: float = 20.0,
-        revisit_turn: float = 45.0,
-        max_looks: int = 4,
-        patrol_budget: float = 0.0,
-        revisit_period: float = 0.0,
-        priority_areas: tuple[tuple[float, float, float, float], ...] = (),
+        config: ControlCentreConfig | None = None,
     ) -> None:
         for name, vtype in vehicles.items():
             if vtype not in CAPABILITIES:
@@ -147,21 +130,22 @@ class ControlCentre:
         self.ground_height = ground_height
         self.types = dict(vehicles)
         self.present = set(vehicles)
-        self.search_altitude = search_altitude
-        self.search_spacing = search_spacing
-        self.safe_distance = safe_distance
-        self.view_distance = view_distance
-        self.view_altitude = view_altitude
-        self.observe_radius = observe_radius
-        self.observe_altitude = observe_altitude
-        self.overview_altitude = overview_altitude
-        self.rediscover_radius = rediscover_radius
-        self.sweep_first = sweep_first
-        self.rediscover_window = rediscover_window
-        self.revisit_after = revisit_after
-        self.revisit_turn = math.radians(revisit_turn)
+        self.config = config = config or ControlCentreConfig()
+        self.search_altitude = config.search_altitude
+        self.search_spacing = config.search_spacing
+        self.safe_distance = config.safe_distance
+        self.view_distance = config.view_distance
+        self.view_altitude = config.view_altitude
+        self.observe_radius = config.observe_radius
+        self.observe_altitude = config.observe_altitude
+        self.overview_altitude = config.overview_altitude
+        self.rediscover_radius = config.rediscover_radius
+        self.sweep_first = config.sweep_first
+        self.rediscover_window = config.rediscover_window
+        self.revisit_after = config.revisit_after
+        self.revisit_turn = math.radians(config.revisit_turn_deg)
         self._view_arrival: tuple[str, int, float] | None = None  # (confirmer, alarm, t)
-        self.max_looks = int(max_looks)
+        self.max_looks = config.max_looks
         self._looks: dict[int, int] = {}  # viewpoints used per alarm
         self.discarded_at: dict[int, float] = {}
         self.stage = "idle"
@@ -174,9 +158,9 @@ class ControlCentre:
         self.observing: int | None = None
         self.tasks: dict[str, Task] = {}
         self.log: list[tuple[float, str]] = []
-        self.patrol_budget = float(patrol_budget)
-        self.revisit_period = float(revisit_period)
-        self.priority_areas = tuple(priority_areas)
+        self.patrol_budget = config.patrol_budget
+        self.revisit_period = config.revisit_period
+        self.priority_areas = config.priority_areas
         self.passes = 0  # sweeps started
         self._pass_t0 = 0.0
         self._pass_over = False
@@ -191,12 +175,14 @@ class ControlCentre:
             scenario.area,
             ground_height,
             {v.name: v.type for v in scenario.vehicles},
-            search_altitude=scenario.search_altitude,
-            search_spacing=scenario.search_spacing,
-            sweep_first=scenario.sweep_first,
-            patrol_budget=scenario.patrol_budget,
-            revisit_period=scenario.revisit_period,
-            priority_areas=scenario.priority_areas,
+            ControlCentreConfig(
+                search_altitude=scenario.search_altitude,
+                search_spacing=scenario.search_spacing,
+                sweep_first=scenario.sweep_first,
+                patrol_budget=scenario.patrol_budget,
+                revisit_period=scenario.revisit_period,
+                priority_areas=scenario.priority_areas,
+            ),
         )
 
     # ------------------------------------------------------------------ helpers

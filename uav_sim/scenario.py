@@ -9,9 +9,11 @@ the Lousã fire-sensor sweep raised two false alarms besides the controlled fire
 - ``ir``: sun-heated rocks and roofs, bright in the 7-14 µm non-thermal camera;
 - ``visual``: red/orange objects whose colour overlaps flame edges.
 
-Everything here is plain data (frozen dataclasses) plus validation: a bad file raises
-:class:`ScenarioError` naming the table and field that is wrong. All positions are local ENU
-metres from the UTM origin; angles in the file are in degrees (the edge), radians inside.
+Everything here is plain data (frozen dataclasses); the file's schema, with every table, key,
+unit and bound, is :mod:`uav_sim.scenario_file`, and a bad file raises :class:`ScenarioError`
+naming the file, the table and the key that is wrong (an unknown one included). All positions
+are local ENU metres from the UTM origin; angles in the file are in degrees (the edge), radians
+inside.
 """
 
 from __future__ import annotations
@@ -19,24 +21,29 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10: the same parser as a package
-    import tomli as tomllib  # type: ignore[no-redef]
+from comets_core.config import ConfigError, parse_document, tomllib
+from uav_sim.scenario_file import (
+    CoverKind,
+    DistractorKind,
+    DistractorSensor,
+    ScenarioDocument,
+    VehicleType,
+)
 
-COVER_CODES = {"grass": 0, "trees": 1, "concrete": 2, "rock": 3}
-DISTRACTOR_SENSORS = ("uv", "ir", "visual")
-DISTRACTOR_KINDS = ("glint", "engine", "rock", "roof", "object")
-VEHICLE_TYPES = ("marvin", "heliv", "karma")
+#: Land-cover kind → code in the cover raster (``uav_sim.appearance``), in the schema's order.
+COVER_CODES = {kind: code for code, kind in enumerate(get_args(CoverKind))}
+DISTRACTOR_SENSORS = get_args(DistractorSensor)
+DISTRACTOR_KINDS = get_args(DistractorKind)
+VEHICLE_TYPES = get_args(VehicleType)
 _BUILTIN = Path(__file__).resolve().parent / "scenarios"  # shipped as package data
 
 
-class ScenarioError(ValueError):
-    """A scenario file is invalid; the text names the table/field and the reason."""
+class ScenarioError(ConfigError):
+    """A scenario file is invalid; the text names the file, the table, the key and the reason."""
 
 
 # ----------------------------------------------------------------------------- data classes
@@ -179,252 +186,100 @@ class Scenario:
 # ----------------------------------------------------------------------------- parsing
 
 
-def _num(d: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
-    if key not in d:
-        if default is None:
-            raise ScenarioError(f"{where}: missing field {key!r}")
-        return float(default)
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ScenarioError(f"{where}.{key}: expected a finite number, got {v!r}")
-    return float(v)
-
-
-def _positive(d: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
-    v = _num(d, key, where, default)
-    if v <= 0:
-        raise ScenarioError(f"{where}.{key}: must be positive, got {v}")
-    return v
-
-
-def _nonneg(d: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
-    v = _num(d, key, where, default)
-    if v < 0:
-        raise ScenarioError(f"{where}.{key}: must be >= 0, got {v}")
-    return v
-
-
-def _flag(d: dict[str, Any], key: str, where: str, default: bool = False) -> bool:
-    v = d.get(key, default)
-    if not isinstance(v, bool):
-        raise ScenarioError(f"{where}.{key}: expected true or false, got {v!r}")
-    return v
-
-
-def _point(d: dict[str, Any], key: str, where: str, n: int = 2) -> np.ndarray:
-    if key not in d:
-        raise ScenarioError(f"{where}: missing field {key!r}")
-    try:
-        arr = np.asarray(d[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"{where}.{key}: expected {n} numbers") from None
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise ScenarioError(f"{where}.{key}: expected {n} finite numbers, got {d[key]!r}")
-    return arr
-
-
-def _polygon(value: Any, where: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"{where}.polygon: expected a list of [E, N] pairs") from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 3 or not np.all(np.isfinite(arr)):
-        raise ScenarioError(f"{where}.polygon: expected at least 3 finite [E, N] pairs")
-    return arr
-
-
-def _priority_areas(value: Any, area: Area) -> tuple[tuple[float, float, float, float], ...]:
-    """``[search] priority_areas = [[e_min, e_max, n_min, n_max], ...]`` inside the area."""
-    out = []
-    if not isinstance(value, list):
-        raise ScenarioError(
-            "search.priority_areas: expected a list of [e_min, e_max, n_min, n_max]"
-        )
-    for i, r in enumerate(value):
-        try:
-            e0, e1, n0, n1 = (float(x) for x in r)
-        except (TypeError, ValueError):
-            raise ScenarioError(f"search.priority_areas[{i}]: expected 4 numbers") from None
-        if not (area.e_min <= e0 < e1 <= area.e_max and area.n_min <= n0 < n1 <= area.n_max):
-            raise ScenarioError(f"search.priority_areas[{i}]: not a rectangle inside the area")
-        out.append((e0, e1, n0, n1))
-    return tuple(out)
-
-
-def _table(doc: dict[str, Any], key: str) -> dict[str, Any]:
-    v = doc.get(key, {})
-    if not isinstance(v, dict):
-        raise ScenarioError(f"[{key}]: expected a table")
-    return v
-
-
-def _tables(doc: dict[str, Any], key: str) -> list[dict[str, Any]]:
-    v = doc.get(key, [])
-    if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
-        raise ScenarioError(f"[[{key}]]: expected an array of tables")
-    return v
-
-
 def parse_scenario(
     doc: dict[str, Any], *, source: str = "", base_dir: Path | None = None
 ) -> Scenario:
-    """Build a :class:`Scenario` from a parsed TOML document, validating every field."""
-    head = _table(doc, "scenario")
-    name = head.get("name", "scenario")
-    if not isinstance(name, str) or not name:
-        raise ScenarioError("scenario.name: expected a non-empty string")
-    seed = head.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise ScenarioError("scenario.seed: expected an integer")
-
-    a = _table(doc, "area")
-    zone = a.get("utm_zone")
-    if not isinstance(zone, int) or not 1 <= zone <= 60:
-        raise ScenarioError("area.utm_zone: expected an integer 1..60")
-    hemi = a.get("utm_hemisphere", "N")
-    if hemi not in ("N", "S"):
-        raise ScenarioError("area.utm_hemisphere: expected 'N' or 'S'")
+    """Build a :class:`Scenario` from a parsed TOML document, validated against
+    :class:`uav_sim.scenario_file.ScenarioDocument`; :class:`ScenarioError` names the file
+    (``source``), the table and the key."""
+    try:
+        d = parse_document(ScenarioDocument, doc, source)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
+    a, t = d.area, d.terrain
     area = Area(
-        utm_zone=zone,
-        utm_north=hemi == "N",
-        origin_e=_num(a, "origin_e", "area"),
-        origin_n=_num(a, "origin_n", "area"),
-        e_min=_num(a, "e_min", "area"),
-        e_max=_num(a, "e_max", "area"),
-        n_min=_num(a, "n_min", "area"),
-        n_max=_num(a, "n_max", "area"),
+        utm_zone=a.utm_zone,
+        utm_north=a.utm_hemisphere == "N",
+        origin_e=a.origin_e,
+        origin_n=a.origin_n,
+        e_min=a.e_min,
+        e_max=a.e_max,
+        n_min=a.n_min,
+        n_max=a.n_max,
     )
-    if area.e_max <= area.e_min or area.n_max <= area.n_min:
-        raise ScenarioError("area: e_max/n_max must exceed e_min/n_min")
-
-    t = _table(doc, "terrain")
-    dem_file = t.get("dem_file")
-    if dem_file is not None:
-        if not isinstance(dem_file, str):
-            raise ScenarioError("terrain.dem_file: expected a path string")
-        if base_dir is not None and not Path(dem_file).is_absolute():
-            dem_file = str(base_dir / dem_file)
-    slope = t.get("slope", [0.0, 0.0])
-    slope_arr = _point({"slope": slope}, "slope", "terrain")
-    flatten = t.get("flatten", ["concrete"])
-    if not isinstance(flatten, list) or any(f not in COVER_CODES for f in flatten):
-        raise ScenarioError(f"terrain.flatten: expected cover kinds among {sorted(COVER_CODES)}")
+    dem_file = t.dem_file
+    if dem_file is not None and base_dir is not None and not Path(dem_file).is_absolute():
+        dem_file = str(base_dir / dem_file)
     terrain = Terrain(
         dem_file=dem_file,
-        base_height=_num(t, "base_height", "terrain", 200.0),
-        relief_std=_nonneg(t, "relief_std", "terrain", 4.0),
-        relief_scale=_positive(t, "relief_scale", "terrain", 150.0),
-        slope=(float(slope_arr[0]), float(slope_arr[1])),
-        resolution=_positive(t, "resolution", "terrain", 1.0),
-        margin=_nonneg(t, "margin", "terrain", 250.0),
-        height_std=_positive(t, "height_std", "terrain", 0.5),
-        flatten=tuple(flatten),
+        base_height=t.base_height,
+        relief_std=t.relief_std,
+        relief_scale=t.relief_scale,
+        slope=t.slope,
+        resolution=t.resolution,
+        margin=t.margin,
+        height_std=t.height_std,
+        flatten=t.flatten,
     )
-
-    cover = []
-    for i, c in enumerate(_tables(doc, "cover")):
-        where = f"cover[{i}]"
-        kind = c.get("kind")
-        if kind not in COVER_CODES:
-            raise ScenarioError(f"{where}.kind: {kind!r} not one of {', '.join(COVER_CODES)}")
-        cover.append(
-            CoverPolygon(str(c.get("name", kind)), kind, _polygon(c.get("polygon"), where))
+    cover = tuple(
+        CoverPolygon(c.name if c.name is not None else c.kind, c.kind, np.array(c.polygon))
+        for c in d.cover
+    )
+    fires = tuple(
+        Fire(
+            name=f.name if f.name is not None else f"fire{i}",
+            position=np.array(f.position),
+            radius=f.radius,
+            flame_height=f.flame_height,
+            intensity=f.intensity,
+            flicker=f.flicker,
+            start=f.start,
         )
-
-    fires = []
-    for i, f in enumerate(_tables(doc, "fires")):
-        where = f"fires[{i}]"
-        fires.append(
-            Fire(
-                name=str(f.get("name", f"fire{i}")),
-                position=_point(f, "position", where),
-                radius=_positive(f, "radius", where),
-                flame_height=_nonneg(f, "flame_height", where, 0.0),
-                intensity=_positive(f, "intensity", where),
-                flicker=_nonneg(f, "flicker", where, 0.0),
-                start=_num(f, "start", where, 0.0),
-            )
+        for i, f in enumerate(d.fires)
+    )
+    distractors = tuple(
+        Distractor(
+            name=x.name if x.name is not None else f"{x.kind}{i}",
+            kind=x.kind,
+            sensors=x.sensors,
+            position=np.array(x.position),
+            radius=x.radius,
+            intensity=x.intensity,
+            lobe=math.radians(x.lobe_deg),
+            height=x.height,
+            polygon=None if x.polygon is None else np.array(x.polygon),
         )
-
-    distractors = []
-    for i, d in enumerate(_tables(doc, "distractors")):
-        where = f"distractors[{i}]"
-        kind = d.get("kind")
-        if kind not in DISTRACTOR_KINDS:
-            raise ScenarioError(f"{where}.kind: {kind!r} not one of {', '.join(DISTRACTOR_KINDS)}")
-        sensors = d.get("sensors")
-        if (
-            not isinstance(sensors, list)
-            or not sensors
-            or any(s not in DISTRACTOR_SENSORS for s in sensors)
-        ):
-            raise ScenarioError(
-                f"{where}.sensors: expected a non-empty list of {DISTRACTOR_SENSORS}"
-            )
-        poly = d.get("polygon")
-        distractors.append(
-            Distractor(
-                name=str(d.get("name", f"{kind}{i}")),
-                kind=kind,
-                sensors=tuple(sensors),
-                position=_point(d, "position", where),
-                radius=_positive(d, "radius", where, 1.0),
-                intensity=_nonneg(d, "intensity", where, 0.0),
-                lobe=math.radians(_positive(d, "lobe_deg", where, 30.0)),
-                height=_nonneg(d, "height", where, 1.0),
-                polygon=None if poly is None else _polygon(poly, where),
-            )
+        for i, x in enumerate(d.distractors)
+    )
+    vehicles = tuple(
+        VehicleSpec(
+            name=v.name if v.name is not None else v.type,
+            type=v.type,
+            start=np.array(v.start),
+            yaw=math.radians(v.yaw_deg),
+            seed_offset=i,
         )
-        if "uv" in sensors and distractors[-1].intensity <= 0:
-            raise ScenarioError(f"{where}.intensity: a 'uv' distractor needs intensity > 0")
-
-    vehicles = []
-    for i, v in enumerate(_tables(doc, "vehicles")):
-        where = f"vehicles[{i}]"
-        vtype = v.get("type")
-        if vtype not in VEHICLE_TYPES:
-            raise ScenarioError(f"{where}.type: {vtype!r} not one of {', '.join(VEHICLE_TYPES)}")
-        vname = v.get("name", vtype)
-        if not isinstance(vname, str) or not vname.isidentifier():
-            raise ScenarioError(f"{where}.name: expected an identifier-like name")
-        vehicles.append(
-            VehicleSpec(
-                name=vname,
-                type=vtype,
-                start=_point(v, "start", where, 3),
-                yaw=math.radians(_num(v, "yaw_deg", where, 0.0)),
-                seed_offset=i,
-            )
-        )
-    if len({v.name for v in vehicles}) != len(vehicles):
-        raise ScenarioError("vehicles: names must be unique")
-
-    sun = _table(doc, "sun")
-    wind = _table(doc, "wind")
-    wind_speed = _nonneg(wind, "speed", "wind", 0.0)
-    wind_to = math.radians(_num(wind, "to_deg", "wind", 0.0))  # compass direction it blows to
-    search = _table(doc, "search")
-    elevation = _num(sun, "elevation_deg", "sun", 45.0)
-    if not 0.0 < elevation <= 90.0:
-        raise ScenarioError("sun.elevation_deg: expected a value in (0, 90]")
+        for i, v in enumerate(d.vehicles)
+    )
+    wind_to = math.radians(d.wind.to_deg)  # compass direction it blows to
     return Scenario(
-        name=name,
-        seed=seed,
+        name=d.scenario.name,
+        seed=d.scenario.seed,
         area=area,
         terrain=terrain,
-        cover=tuple(cover),
-        fires=tuple(fires),
-        distractors=tuple(distractors),
-        vehicles=tuple(vehicles),
-        sun_azimuth=math.radians(_num(sun, "azimuth_deg", "sun", 180.0)),
-        sun_elevation=math.radians(elevation),
-        wind=np.array([wind_speed * math.sin(wind_to), wind_speed * math.cos(wind_to)]),
-        search_altitude=_positive(search, "altitude", "search", 40.0),
-        search_spacing=_positive(search, "spacing", "search", 40.0),
-        sweep_first=_flag(search, "sweep_first", "search"),
-        patrol_budget=_nonneg(search, "patrol_budget", "search", 0.0),
-        revisit_period=_nonneg(search, "revisit_period", "search", 0.0),
-        priority_areas=_priority_areas(search.get("priority_areas", []), area),
+        cover=cover,
+        fires=fires,
+        distractors=distractors,
+        vehicles=vehicles,
+        sun_azimuth=math.radians(d.sun.azimuth_deg),
+        sun_elevation=math.radians(d.sun.elevation_deg),
+        wind=np.array([d.wind.speed * math.sin(wind_to), d.wind.speed * math.cos(wind_to)]),
+        search_altitude=d.search.altitude,
+        search_spacing=d.search.spacing,
+        sweep_first=d.search.sweep_first,
+        patrol_budget=d.search.patrol_budget,
+        revisit_period=d.search.revisit_period,
+        priority_areas=d.search.priority_areas,
         source=source,
     )
 

@@ -13,7 +13,6 @@ import argparse
 import json
 import math
 import signal
-import sys
 import threading
 
 
@@ -39,23 +38,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _load_config(path: str | None, known: list[str] | None):
+    """The :class:`dacle.core.DacleConfig` of ``--config`` (a ``[dacle]`` table, or the whole
+    file) and ``--known-uav``; :class:`deploy.errors.UsageError` names the file, table and key."""
+    import dataclasses
+
+    from comets_core.config import ConfigError, read_toml
     from dacle.core import DacleConfig
+    from dacle.tracker import TrackerConfig
+    from deploy.errors import UsageError
 
     table: dict = {}
-    if path:
-        import tomllib
-
-        with open(path, "rb") as fh:
-            table = tomllib.load(fh)
-        table = table.get("dacle", table)
-    tracker = dict(table.pop("tracker", {}))
-    for k in list(tracker):
-        if k.endswith("_deg"):
-            tracker[k[:-4]] = math.radians(tracker.pop(k))
-    table["tracker"] = tracker
-    if known:
-        table["known_uavs"] = known
-    return DacleConfig.from_mapping(table)
+    prefix = ""
+    try:
+        if path:
+            doc = read_toml(path)
+            prefix = "dacle" if "dacle" in doc else ""
+            table = dict(doc["dacle"]) if prefix else doc
+        tracker = table.get("tracker")
+        if isinstance(tracker, dict):  # angles in degrees in the file: ``look_min_angle_deg``
+            angles = {f.name for f in dataclasses.fields(TrackerConfig)}
+            tracker = dict(tracker)
+            for k in [k for k in tracker if k.endswith("_deg") and k[:-4] in angles]:
+                value = tracker.pop(k)
+                if isinstance(value, (int, float)) and not isinstance(value, bool):
+                    value = math.radians(value)
+                tracker[k[:-4]] = value
+            table["tracker"] = tracker
+        if known:
+            table["known_uavs"] = known
+        return DacleConfig.from_mapping(table, path or "--known-uav", prefix)
+    except ConfigError as exc:
+        raise UsageError(f"bad configuration: {exc}") from None
 
 
 def _story(args: argparse.Namespace, config) -> int:
@@ -125,11 +138,7 @@ def _figure17(outs, story, path: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        config = _load_config(args.config, args.known_uav)
-    except (OSError, ValueError, TypeError) as exc:
-        print(f"comets dacle: bad configuration: {exc}", file=sys.stderr)
-        return 2
+    config = _load_config(args.config, args.known_uav)
     if args.story:
         return _story(args, config)
     from blackboard import Blackboard

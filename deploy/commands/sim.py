@@ -209,14 +209,7 @@ def _run_nodes(args: argparse.Namespace) -> int:
     sim = SimulationNode(world, boards, clock, speed=None if args.lockstep else args.speed)
     control = None
     if not args.no_control:
-        centre = ControlCentre(
-            s.area,
-            world.ground_height,
-            {v.name: v.type for v in s.vehicles},
-            search_altitude=s.search_altitude,
-            search_spacing=s.search_spacing,
-            sweep_first=s.sweep_first,
-        )
+        centre = ControlCentre.for_scenario(s, world.ground_height)
         for v in world.vehicles.values():
             centre.on_pose(v.pose(0.0))
         control = ControlCentreNode(open_node("control"), centre)

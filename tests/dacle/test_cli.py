@@ -44,3 +44,22 @@ def test_bad_configuration_is_reported(tmp_path, capsys) -> None:
     f.write_text("[tracker]\ndiscard = 0.95\n")
     assert main(["dacle", "--story", "--config", str(f)]) == 2
     assert "bad configuration" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("body", "needle"),
+    [
+        ("[dacle]\nreorder_windw = 0.5\n", "dacle: unknown key 'reorder_windw'"),
+        ("[dacle.trackr]\ngate = 9.0\n", "dacle: unknown table [dacle.trackr]"),
+        ("[tracker]\nconfrm = 0.9\n", "tracker: unknown key 'confrm'"),
+        ("[sensor]\npd0 = 'high'\n", "sensor.pd0: Input should be a valid number"),
+        ("[dacle]\ngrid_shape = [0, 10]\n", "dacle.grid_shape[0]"),
+        ("reorder_window = [\n", "not valid TOML"),
+    ],
+)
+def test_unknown_or_bad_keys_exit_2_naming_file_table_and_key(tmp_path, capsys, body, needle):
+    f = tmp_path / "dacle.toml"
+    f.write_text(body)
+    assert main(["dacle", "--story", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(f) in err and needle in err, err

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from comets_core.messages import Event, Pose, Task
 from uav_sim.control_centre import ControlCentre, lawnmower
+from uav_sim.control_config import ControlCentreConfig
 from uav_sim.scenario import Area
 
 AREA = Area(29, True, 0.0, 0.0, -100.0, 100.0, -150.0, 150.0)
@@ -32,7 +33,10 @@ def _pose(uav, pos):
 
 def _cc():
     cc = ControlCentre(
-        AREA, ground, {"marvin": "marvin", "heliv": "heliv", "karma": "karma"}, search_spacing=40.0
+        AREA,
+        ground,
+        {"marvin": "marvin", "heliv": "heliv", "karma": "karma"},
+        ControlCentreConfig(search_spacing=40.0),
     )
     cc.on_pose(_pose("marvin", [-90, -140, 110]))
     cc.on_pose(_pose("heliv", [-95, -140, 110]))
@@ -174,7 +178,10 @@ def test_any_event_sequence_gives_valid_tasks_for_present_vehicles(steps):
 
 def test_sweep_first_queues_alarms_until_the_lawnmower_ends():
     cc = ControlCentre(
-        AREA, ground, {"marvin": "marvin", "heliv": "heliv"}, search_spacing=40.0, sweep_first=True
+        AREA,
+        ground,
+        {"marvin": "marvin", "heliv": "heliv"},
+        ControlCentreConfig(search_spacing=40.0, sweep_first=True),
     )
     cc.on_pose(_pose("marvin", [-90, -140, 110]))
     path = _by_uav(cc.start(0.0))["marvin"].waypoints

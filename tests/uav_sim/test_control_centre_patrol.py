@@ -7,6 +7,7 @@ import numpy as np
 
 from comets_core.messages import Event, Pose
 from uav_sim.control_centre import ControlCentre, lawnmower
+from uav_sim.control_config import ControlCentreConfig
 from uav_sim.scenario import Area
 
 AREA = Area(29, True, 0.0, 0.0, 0.0, 100.0, 0.0, 100.0)
@@ -17,7 +18,7 @@ def _centre(**kw) -> ControlCentre:
         AREA,
         lambda e, n: np.zeros_like(np.asarray(e, float)),
         {"marvin": "marvin", "heliv": "heliv"},
-        **kw,
+        ControlCentreConfig(**kw),
     )
 
 

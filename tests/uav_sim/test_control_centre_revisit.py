@@ -6,6 +6,7 @@ import numpy as np
 
 from comets_core.messages import Event, Pose
 from uav_sim.control_centre import ControlCentre
+from uav_sim.control_config import ControlCentreConfig
 from uav_sim.scenario import Area
 
 
@@ -19,8 +20,7 @@ def test_revisit_then_unresolved() -> None:
         area,
         lambda e, n: np.zeros_like(np.asarray(e, float)),
         {"marvin": "marvin", "heliv": "heliv"},
-        revisit_after=10.0,
-        max_looks=2,
+        ControlCentreConfig(revisit_after=10.0, max_looks=2),
     )
     cc.start(0.0)
     cc.on_event(Event(1.0, "detected", 1, np.array([100.0, 100.0, 0.0]), 0.8))

@@ -6,6 +6,7 @@ import numpy as np
 
 from comets_core.messages import Event, Pose
 from uav_sim.control_centre import ControlCentre
+from uav_sim.control_config import ControlCentreConfig
 from uav_sim.scenario import Area
 
 
@@ -15,7 +16,7 @@ def _centre() -> ControlCentre:
         area,
         lambda e, n: np.zeros_like(np.asarray(e, float)),
         {"marvin": "marvin", "heliv": "heliv"},
-        sweep_first=True,
+        ControlCentreConfig(sweep_first=True),
     )
 
 

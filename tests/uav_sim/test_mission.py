@@ -17,6 +17,7 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
     from comets_core.messages import Event
     from dacle.core import DacleConfig, DacleCore, Inbound
     from uav_sim.control_centre import ControlCentre
+    from uav_sim.control_config import ControlCentreConfig
     from uav_sim.world import World
 
     w = World("lousa", cameras={"heliv/ir"})
@@ -32,8 +33,7 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
         a,
         w.ground_height,
         {v.name: v.type for v in s.vehicles},
-        search_altitude=s.search_altitude,
-        search_spacing=s.search_spacing,
+        ControlCentreConfig(search_altitude=s.search_altitude, search_spacing=s.search_spacing),
     )
     for v in w.vehicles.values():
         cc.on_pose(v.pose(0.0))

@@ -25,6 +25,7 @@ def _wait(pred, timeout=10.0):
 @pytest.fixture
 def mission(small_scenario, small_terrain):
     from uav_sim.control_centre import ControlCentre
+    from uav_sim.control_config import ControlCentreConfig
     from uav_sim.node import ControlCentreNode, SimulationNode
     from uav_sim.world import World
 
@@ -34,7 +35,10 @@ def mission(small_scenario, small_terrain):
         sim = SimulationNode(world, boards, mesh.node("sim"), speed=20.0, step=0.2)
         s = small_scenario
         centre = ControlCentre(
-            s.area, world.ground_height, {v.name: v.type for v in s.vehicles}, search_spacing=30.0
+            s.area,
+            world.ground_height,
+            {v.name: v.type for v in s.vehicles},
+            ControlCentreConfig(search_spacing=30.0),
         )
         control = ControlCentreNode(mesh.node("control"), centre, start_after=2.0)
         observer = mesh.node("observer")

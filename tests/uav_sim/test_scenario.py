@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -107,3 +109,30 @@ def test_unknown_builtin_and_bad_toml(tmp_path):
     p.write_text("[area\n")
     with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario(p)
+
+
+LOUSA_TOML = Path(__file__).resolve().parents[2] / "uav_sim" / "scenarios" / "lousa.toml"
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ("[[fires]]", "[[fire]]", "unknown table [fire]"),
+        ("flame_height =", "flame_heigth =", "fires[0]: unknown key 'flame_heigth'"),
+        ("[search]", "[serach]", "unknown table [serach]"),
+        ("sweep_first = true", "sweep_first = 1", "search.sweep_first"),
+    ],
+)
+def test_misspelled_table_or_key_exits_2_naming_file_and_key(tmp_path, capsys, old, new, needle):
+    """A ``[[fire]]`` typo used to run a mission with no fire and exit 0."""
+    from deploy.cli import main
+
+    text = LOUSA_TOML.read_text()
+    assert old in text
+    bad = tmp_path / "typo.toml"
+    bad.write_text(text.replace(old, new, 1))
+    code = main(["mission", "--scenario", str(bad), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and str(bad) in err and needle in err, err
+    assert not (tmp_path / "o" / "summary.json").exists()
