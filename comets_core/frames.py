@@ -380,29 +380,3 @@ def rvec_tvec(R_world_cam: np.ndarray, C_world: np.ndarray) -> tuple[np.ndarray,
     rvec, _ = cv2.Rodrigues(R_cw)
     tvec = -R_cw @ np.asarray(C_world, dtype=np.float64)
     return rvec.ravel(), tvec
-
-
-def save_camera(path: str, camera: CameraInfo) -> None:
-    """Write a camera file (JSON: ``kind, width, height, K, dist, mount, mount_offset``)."""
-    import json
-    from pathlib import Path
-
-    d = {
-        k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)
-        for k, v in camera.to_dict().items()
-    }
-    Path(path).write_text(json.dumps(d, indent=2) + "\n")
-
-
-def load_camera(path: str) -> CameraInfo:
-    """Read a camera file written by :func:`save_camera` (or ``comets calibrate``)."""
-    import json
-    from pathlib import Path
-
-    from comets_core.messages import CameraInfo
-
-    try:
-        d = json.loads(Path(path).read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not a JSON camera file ({exc})") from None
-    return CameraInfo.from_dict(d)

@@ -157,39 +157,6 @@ def read_pose_log(
     )
 
 
-def load_camera_info(path: str | Path) -> CameraInfo:
-    """Camera intrinsics from a TOML file: ``kind``, ``width``, ``height``, either ``hfov_deg``
-    or ``fx``/``fy``/``cx``/``cy``, and optional ``dist = [k1, k2, p1, p2, k3]``."""
-    import tomllib
-
-    from comets_core.frames import pinhole_K
-
-    p = Path(path)
-    try:
-        d = tomllib.loads(p.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise RecordingError(f"cannot read camera file {p}: {exc}") from None
-    try:
-        w, h = int(d["width"]), int(d["height"])
-        if "hfov_deg" in d:
-            K = pinhole_K(w, h, math.radians(float(d["hfov_deg"])))
-        else:
-            K = np.array([[d["fx"], 0.0, d["cx"]], [0.0, d["fy"], d["cy"]], [0.0, 0.0, 1.0]])
-        return CameraInfo.from_dict(
-            {
-                "kind": d.get("kind", "visual"),
-                "width": w,
-                "height": h,
-                "K": np.asarray(K, np.float64),
-                "dist": np.asarray(d.get("dist", [0.0] * 5), np.float64),
-            }
-        )
-    except KeyError as exc:
-        raise RecordingError(f"{p}: missing field {exc.args[0]!r}") from None
-    except ValueError as exc:
-        raise RecordingError(f"{p}: {exc}") from None
-
-
 class RecordedFrames:
     """Iterate a recorded flight as :class:`~comets_core.messages.Frame` messages.
 

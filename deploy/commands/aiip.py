@@ -57,7 +57,8 @@ def _dem(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from aiip.detector import FireDetector
     from aiip.pipeline import FrameError, FrameProcessor
-    from uav_sim.recorded import RecordedFrames, RecordingError, load_camera_info
+    from comets_core.camera_file import load_camera
+    from uav_sim.recorded import RecordedFrames, RecordingError
     from uav_sim.scenario import ScenarioError
 
     try:
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
             if args.poses is None or args.camera is None:
                 print("comets aiip: --frames needs --poses and --camera", file=sys.stderr)
                 return 2
-            camera = load_camera_info(args.camera)
+            camera = load_camera(args.camera)  # ConfigError is a ValueError: exit 2
             sensor = args.sensor or ("ir" if camera.kind == "ir" else "visual")
             detector = FireDetector.load(args.model or sensor)
             frames = RecordedFrames(

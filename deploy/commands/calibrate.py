@@ -1,4 +1,8 @@
-"""``comets calibrate IMAGES… --pattern 9x6 --square 0.025 --out camera.json`` (Zhang 2000)."""
+"""``comets calibrate IMAGES… --pattern 9x6 --square 0.025 --out camera.toml`` (Zhang 2000).
+
+The camera file (:mod:`comets_core.camera_file`) is the one ``comets aiip --camera`` and
+``comets sim --camera`` read.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--pattern", default="9x6", help="inner corners COLSxROWS (default 9x6)")
     p.add_argument("--square", type=float, default=0.025, help="square size in metres")
     p.add_argument("--kind", default="visual", choices=("visual", "ir", "photo"))
-    p.add_argument("--out", required=True, help="camera file to write (JSON)")
+    p.add_argument(
+        "--out", required=True, help="camera file to write (TOML, read by aiip/sim --camera)"
+    )
     p.set_defaults(func=run)
 
 
@@ -22,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     import cv2
 
     from aiip.calibration import calibrate_chessboard
-    from comets_core.frames import save_camera
+    from comets_core.camera_file import save_camera
 
     try:
         cols, rows = (int(v) for v in args.pattern.lower().split("x"))

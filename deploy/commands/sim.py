@@ -132,11 +132,17 @@ def run(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from blackboard import Blackboard, Channel
     from comets_core import keys
-    from uav_sim.recorded import RecordedFrames, RecordingError, load_camera_info
+    from comets_core.camera_file import load_camera
+    from comets_core.config import ConfigError
+    from deploy.errors import UsageError
+    from uav_sim.recorded import RecordedFrames, RecordingError
 
     if not (args.poses and args.camera):
         raise RecordingError("--replay needs --poses CSV and --camera TOML")
-    camera = load_camera_info(args.camera)
+    try:
+        camera = load_camera(args.camera)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
     frames = RecordedFrames(
         args.replay,
         args.poses,

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from comets_core.camera_file import save_camera
 from comets_core.messages import Task
 from deploy.cli import main
 from uav_sim.world import World
@@ -46,11 +47,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, np.ndarra
             + f",f{k:02d}.png"
         )
     (root / "poses.csv").write_text("\n".join(rows) + "\n")
-    cam = frames[-1].camera
-    (root / "ir.toml").write_text(
-        f'kind = "ir"\nwidth = {cam.width}\nheight = {cam.height}\n'
-        f"fx = {cam.K[0, 0]}\nfy = {cam.K[1, 1]}\ncx = {cam.K[0, 2]}\ncy = {cam.K[1, 2]}\n"
-    )
+    save_camera(root / "ir.toml", frames[-1].camera)  # what comets calibrate writes
     return root, fire
 
 

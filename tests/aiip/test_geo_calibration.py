@@ -8,6 +8,7 @@ import pytest
 
 from aiip.calibration import calibrate_chessboard
 from comets_core import frames
+from comets_core.camera_file import load_camera, save_camera
 from comets_core.messages import CameraInfo
 from deploy.cli import main
 
@@ -63,11 +64,11 @@ def test_calibrate_cli_writes_a_camera_file(tmp_path, capsys) -> None:
         p = tmp_path / f"board{i}.png"
         cv2.imwrite(str(p), img)
         paths.append(str(p))
-    out = tmp_path / "camera.json"
+    out = tmp_path / "camera.toml"
     assert (
         main(["calibrate", *paths, "--pattern", "9x6", "--square", "0.03", "--out", str(out)]) == 0
     )
-    cam = frames.load_camera(str(out))
+    cam = load_camera(out)
     assert isinstance(cam, CameraInfo) and cam.width == 640
     assert abs(cam.K[0, 0] - 610.0) < 12
     assert "RMS" in capsys.readouterr().out
@@ -77,10 +78,10 @@ def test_calibrate_cli_writes_a_camera_file(tmp_path, capsys) -> None:
 
 def test_camera_file_round_trip(tmp_path) -> None:
     cam = CameraInfo("ir", 320, 240, frames.pinhole_K(320, 240, 0.8), np.array([0.1, 0, 0, 0, 0]))
-    frames.save_camera(str(tmp_path / "c.json"), cam)
-    back = frames.load_camera(str(tmp_path / "c.json"))
+    save_camera(tmp_path / "c.toml", cam)
+    back = load_camera(tmp_path / "c.toml")
     np.testing.assert_allclose(back.K, cam.K)
     assert back.kind == "ir"
-    (tmp_path / "bad.json").write_text("{")
-    with pytest.raises(ValueError, match="JSON"):
-        frames.load_camera(str(tmp_path / "bad.json"))
+    (tmp_path / "bad.toml").write_text("width = [")
+    with pytest.raises(ValueError, match="TOML"):
+        load_camera(tmp_path / "bad.toml")

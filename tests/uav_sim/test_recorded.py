@@ -8,7 +8,7 @@ import pytest
 
 from comets_core.frames import pinhole_K
 from comets_core.messages import CameraInfo, Frame
-from uav_sim.recorded import RecordedFrames, RecordingError, load_camera_info, read_pose_log
+from uav_sim.recorded import RecordedFrames, RecordingError, read_pose_log
 
 CAM = CameraInfo(kind="visual", width=64, height=48, K=pinhole_K(64, 48, 1.0), dist=np.zeros(5))
 HEADER = "t,e,n,u,roll_deg,pitch_deg,yaw_deg,pan_deg,tilt_deg"
@@ -70,16 +70,6 @@ def test_video_with_interpolated_poses(tmp_path):
     assert frames[5].pose.position[0] == pytest.approx(5.0)
     # Yaw interpolates across ±180° the short way: 170° -> 180° at t = 0.5.
     assert abs(abs(frames[5].pose.attitude[2]) - math.pi) < 1e-6
-
-
-def test_camera_file(tmp_path):
-    p = tmp_path / "cam.toml"
-    p.write_text('kind = "ir"\nwidth = 320\nheight = 240\nhfov_deg = 40.0\n')
-    info = load_camera_info(p)
-    assert info.kind == "ir" and info.K[0, 2] == pytest.approx(159.5)
-    p.write_text("width = 320\n")
-    with pytest.raises(RecordingError, match="height"):
-        load_camera_info(p)
 
 
 def test_bad_logs_are_named(tmp_path):
