@@ -31,11 +31,58 @@ class FrameError(ValueError):
     """A frame could not be processed (corrupt JPEG, size not matching its camera)."""
 
 
+_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}  # start-of-frame markers
+
+
+def jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """``(width, height)`` from a JPEG's frame header, without decoding; None if the segments
+    before it do not parse (then it is not a JPEG OpenCV should be handed)."""
+    if data[:2] != b"\xff\xd8":
+        return None
+    i, n = 2, len(data)
+    while i + 4 <= n:
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0x01, *range(0xD0, 0xD8)):  # no length
+            i += 2
+            continue
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        if marker in _SOF:
+            if length < 8 or i + 9 > n:
+                return None
+            h = int.from_bytes(data[i + 5 : i + 7], "big")
+            w = int.from_bytes(data[i + 7 : i + 9], "big")
+            return w, h
+        if marker in (0xD9, 0xDA) or length < 2:  # end of image, scan data: no frame header
+            return None
+        i += 2 + length
+    return None
+
+
 def decode_frame(frame: Frame) -> np.ndarray:
-    """The frame's image: RGB ``uint8`` HxWx3 for visual cameras, ``uint8`` HxW for infrared."""
+    """The frame's image: RGB ``uint8`` HxWx3 for visual cameras, ``uint8`` HxW for infrared.
+
+    The header's size is checked against the camera before decoding, so a corrupt or hostile
+    header claiming a huge image costs nothing (fuzzed in tests/fuzz)."""
+    where = f"{frame.uav}/{frame.cam} t={frame.t}"
+    size = jpeg_size(frame.jpeg)
+    if size is None:
+        raise FrameError(f"{where}: corrupt JPEG ({len(frame.jpeg)} bytes, no frame header)")
+    if size != (frame.camera.width, frame.camera.height):
+        raise FrameError(
+            f"{where}: image is {size[0]}×{size[1]}, "
+            f"camera says {frame.camera.width}×{frame.camera.height}"
+        )
     buf = np.frombuffer(frame.jpeg, dtype=np.uint8)
     grey = frame.camera.kind == "ir"
-    img = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR)
+    try:
+        img = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR)
+    except cv2.error:
+        img = None
     if img is None:
         raise FrameError(f"{frame.uav}/{frame.cam} t={frame.t}: corrupt JPEG ({len(buf)} bytes)")
     if img.shape[:2] != (frame.camera.height, frame.camera.width):

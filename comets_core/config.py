@@ -81,9 +81,11 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """The parsed TOML document at ``path``; :class:`ConfigError` if unreadable or not TOML."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_bytes().decode("utf-8")  # TOML is UTF-8; read_text would use the locale
     except OSError as exc:
         raise ConfigError(f"cannot read {p}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML (not UTF-8: {exc})") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -60,13 +60,12 @@ def open_board(
     """A blackboard node, in the mode its Zenoh configuration file says (client without one)."""
     import json
 
-    import zenoh
-
     from blackboard import Blackboard
+    from deploy.zenoh_config import load_zenoh_config
 
     mode = "client"
     if config is not None:
-        mode = json.loads(zenoh.Config.from_file(str(config)).get_json("mode"))
+        mode = json.loads(load_zenoh_config(config).get_json("mode")) or "peer"
     return Blackboard.open(
         mission,
         name,

@@ -9,6 +9,7 @@ blackboard codec, so a replayed record is validated exactly as a live one.
 
 from __future__ import annotations
 
+import struct
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -88,14 +89,21 @@ def read_recording(path: str | Path) -> Iterator[tuple[str, Envelope]]:
 
     Raises ``ValueError`` naming the file and message when a record does not decode.
     """
+    from mcap.exceptions import McapError
+
     with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        for _schema, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.message_encoding != MESSAGE_ENCODING:
-                continue
-            try:
-                yield channel.topic, decode(message.data)
-            except ValueError as exc:
-                raise ValueError(
-                    f"{path}: record {message.sequence} on {channel.topic!r} is invalid: {exc}"
-                ) from None
+        try:
+            reader = make_reader(stream)
+            messages = reader.iter_messages(log_time_order=True)
+            for _schema, channel, message in messages:
+                if channel.message_encoding != MESSAGE_ENCODING:
+                    continue
+                try:
+                    yield channel.topic, decode(message.data)
+                except ValueError as exc:
+                    raise ValueError(
+                        f"{path}: record {message.sequence} on {channel.topic!r} is invalid: {exc}"
+                    ) from None
+        except (McapError, struct.error, OSError, EOFError, KeyError, IndexError) as exc:
+            # a damaged file: the mcap reader's own errors, or a length running past the end
+            raise ValueError(f"{path}: not a readable MCAP recording ({exc})") from None

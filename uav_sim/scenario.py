@@ -295,9 +295,11 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         source = f"builtin:{path_or_name}"
     else:
         try:
-            text = p.read_text()
+            text = p.read_bytes().decode("utf-8")
         except OSError as exc:
             raise ScenarioError(f"cannot read scenario {p}: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ScenarioError(f"{p}: not valid TOML (not UTF-8: {exc})") from None
         base, source = p.parent, str(p)
     try:
         doc = tomllib.loads(text)

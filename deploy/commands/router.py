@@ -29,7 +29,10 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from blackboard.config import build_config
+    from deploy.zenoh_config import load_zenoh_config
 
+    if args.config:
+        load_zenoh_config(args.config)  # one clear line for a bad file
     listen = args.listen or ([] if args.config else ["tcp/127.0.0.1:7447"])
     conf, endpoints = build_config("router", tuple(args.connect or ()), tuple(listen), args.config)
     stop = threading.Event()
