@@ -34,6 +34,7 @@ from aiip.unscented import combine, matrix_sqrt, merwe_weights
 from comets_core import frames
 from comets_core.dem import DEM, intersect_rays
 from comets_core.messages import CameraInfo, Pose
+from comets_core.validation import check_covariance
 
 STATE = ("E", "N", "U", "roll", "pitch", "yaw", "pan", "tilt", "u", "v", "dh")
 DEFAULT_MAX_RANGE = 3000.0
@@ -91,12 +92,8 @@ def _pixel(pixel: np.ndarray, camera: CameraInfo) -> np.ndarray:
 
 
 def _cov(value: np.ndarray, n: int, name: str) -> np.ndarray:
-    c = np.asarray(value, dtype=np.float64)
-    if c.shape != (n, n) or not np.all(np.isfinite(c)):
-        raise ValueError(f"{name}: expected a finite {n}×{n} covariance, got shape {c.shape}")
-    if np.max(np.abs(c - c.T)) > 1e-9 * max(float(np.max(np.abs(c))), 1e-300):
-        raise ValueError(f"{name}: not symmetric")
-    return c
+    # square, finite, symmetric; definiteness is the unscented transform's to check
+    return check_covariance(value, n, name, definite="any")
 
 
 def geolocate_blob(

@@ -24,9 +24,10 @@ import numpy as np
 
 from aiip.pipeline import FrameError, FrameProcessor, FrameResult
 from aiip.stabilize import Stabilizer, warp_to_reference
+from blackboard import Board, Channel, Record
 from comets_core import keys
 from comets_core.lockstep import StepBarrier
-from comets_core.messages import Frame, MessageError, Task
+from comets_core.messages import Frame, MessageError, Task, register_checks
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +50,7 @@ class AiipNode:
 
     def __init__(
         self,
-        bb: Any,
+        bb: Board,
         uav: str,
         cam: str,
         processor: FrameProcessor,
@@ -60,8 +61,6 @@ class AiipNode:
         lost_frame_timeout: float = 5.0,
         frame_queue: int | None = None,
     ) -> None:
-        from blackboard import Channel
-
         self._control = Channel.CONTROL
         self._bulk = Channel.BULK
         self.stabilize_quality = int(stabilize_quality)
@@ -89,6 +88,7 @@ class AiipNode:
         self._last_t = 0.0
 
     def start(self) -> AiipNode:
+        register_checks(self.bb, (self.task_key, self.frame_key))  # invalid ones never arrive
         self._task_watch = self.bb.watch(self.task_key, self._on_task)
         self._watch = self.bb.watch(self.frame_key, self._on_frame, maxsize=self.frame_queue)
         if self.barrier is not None:
@@ -98,7 +98,7 @@ class AiipNode:
             self._acker.start()
         return self
 
-    def _on_task(self, rec: Any) -> None:
+    def _on_task(self, rec: Record) -> None:
         try:
             observing = Task.from_dict(rec.value).kind == "observe"
         except MessageError as exc:
@@ -130,7 +130,7 @@ class AiipNode:
         self.bb.write(self.stabilized_key, value, self._bulk)
         self.stabilized_frames += 1
 
-    def _on_frame(self, rec: Any) -> None:
+    def _on_frame(self, rec: Record) -> None:
         try:
             frame = Frame.from_dict(rec.value)
             result = self.processor.process(frame, rec.seq)

@@ -20,6 +20,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from comets_core.validation import SCALE_FLOOR, SEMIDEFINITE_RTOL, check_covariance
+
 
 class SigmaPoints(NamedTuple):
     """Sigma points ``(2n+1, n)`` (order: centre, mean + columns, mean - columns) and weights."""
@@ -33,15 +35,10 @@ def _check(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(mean, dtype=np.float64)
     if x.ndim != 1 or x.size == 0:
         raise ValueError(f"mean: expected a non-empty vector, got shape {x.shape}")
-    P = np.asarray(cov, dtype=np.float64)
-    if P.shape != (x.size, x.size):
-        raise ValueError(f"cov: expected shape ({x.size}, {x.size}), got {P.shape}")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
-        raise ValueError("mean/cov: contain NaN or infinity")
-    scale = max(float(np.max(np.abs(P))), 1e-300)
-    if np.max(np.abs(P - P.T)) > 1e-9 * scale:
-        raise ValueError("cov: not symmetric")
-    return x, P
+    if not np.all(np.isfinite(x)):
+        raise ValueError("mean: contains NaN or infinity")
+    # semi-definiteness is checked where the square root is taken (matrix_sqrt)
+    return x, check_covariance(cov, x.size, "cov", definite="any")
 
 
 def matrix_sqrt(P: np.ndarray) -> np.ndarray:
@@ -51,7 +48,7 @@ def matrix_sqrt(P: np.ndarray) -> np.ndarray:
         return np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh(0.5 * (P + P.T))
-        if w.min() < -1e-9 * max(abs(w.max()), 1e-300):
+        if w.min() < -SEMIDEFINITE_RTOL * max(abs(w.max()), SCALE_FLOOR):
             raise ValueError("cov: not positive semi-definite") from None
         return V * np.sqrt(np.clip(w, 0.0, None))
 

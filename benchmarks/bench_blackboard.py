@@ -266,7 +266,7 @@ def run(quick: bool) -> list[Row]:
         xpub.undeclare()
         b.read("bench/bb")
         t_read = time_per_call(lambda: b.read("bench/bb"), min_time=0.2 if quick else 1.0)
-        t_dict = time_per_call(lambda: b._replica.get("bench/bb"), min_time=0.2 if quick else 1.0)
+        t_dict = time_per_call(lambda: b._records.get("bench/bb"), min_time=0.2 if quick else 1.0)
         rows.append(
             Row.compare("local read", t_read * 1e6, "us", "dict.get of the replica", t_dict * 1e6)
         )

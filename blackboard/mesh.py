@@ -10,25 +10,16 @@ middle means nodes need no listen port of their own and see each other through o
 
 from __future__ import annotations
 
-import atexit
-import threading
-import weakref
+import logging
 from typing import Any
 
 import zenoh
 
 from blackboard.config import build_config, free_port
 from blackboard.core import Blackboard
+from blackboard.lifecycle import close_at_exit
 
-_MESHES: weakref.WeakSet = weakref.WeakSet()
-
-
-def _close_meshes() -> None:
-    for mesh in list(_MESHES):
-        mesh.close()
-
-
-getattr(threading, "_register_atexit", atexit.register)(_close_meshes)
+log = logging.getLogger("blackboard")
 
 
 def open_router(listen: str | list[str] | tuple[str, ...] | None = None) -> tuple[Any, list[str]]:
@@ -47,7 +38,7 @@ class Mesh:
         self.router, self.endpoints = open_router(listen)
         self.endpoint = self.endpoints[0]
         self.nodes: dict[str, Blackboard] = {}
-        _MESHES.add(self)
+        close_at_exit(self)
 
     def node(self, name: str, mode: str = "client", **kwargs: Any) -> Blackboard:
         """Open (or return the already open) node ``name`` connected to the mesh router."""
@@ -63,8 +54,8 @@ class Mesh:
         self.nodes.clear()
         try:
             self.router.close()
-        except Exception:
-            pass
+        except Exception as exc:  # closed already (at exit, after the caller did)
+            log.debug("mesh %s: router close: %s", self.mission, exc)
 
     def __enter__(self) -> Mesh:
         return self

@@ -20,18 +20,15 @@ record at once; priority alone puts vital data first when links are busy.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
+from typing import Any
 
 import zenoh
+import zenoh.ext as zext
 
+from blackboard.channel import Channel
 
-class Channel(enum.IntEnum):
-    """Traffic class of a slot; the value is what travels in the envelope's ``c`` field."""
-
-    CONTROL = 0
-    TELEMETRY = 1
-    BULK = 2
+__all__ = ["QOS", "Channel", "QoS", "declare_publisher", "declare_watch_subscriber"]
 
 
 @dataclass(frozen=True)
@@ -74,3 +71,36 @@ QOS: dict[Channel, QoS] = {
         8,
     ),
 }
+
+
+def declare_publisher(session: zenoh.Session, full_key: str, channel: Channel) -> Any:
+    """The AdvancedPublisher of a slot on ``channel``: its QoS, cache and miss detection."""
+    qos = QOS[channel]
+    miss = (
+        zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=qos.heartbeat)
+        if qos.heartbeat
+        else None
+    )
+    return zext.declare_advanced_publisher(
+        session,
+        full_key,
+        congestion_control=qos.congestion,
+        priority=qos.priority,
+        express=qos.express,
+        reliability=qos.reliability,
+        cache=zext.CacheConfig(max_samples=qos.cache_samples),
+        sample_miss_detection=miss,
+        publisher_detection=True,
+    )
+
+
+def declare_watch_subscriber(session: zenoh.Session, full_keyexpr: str, ring: int) -> Any:
+    """The AdvancedSubscriber of a watch: a drop-oldest ring of ``ring`` samples, the current
+    value of every matching slot first (late joiners), heartbeat-driven gap recovery."""
+    return zext.declare_advanced_subscriber(
+        session,
+        full_keyexpr,
+        zenoh.handlers.RingChannel(ring),
+        history=zext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+        recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+    )

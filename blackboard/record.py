@@ -1,11 +1,11 @@
-"""The record of a slot as a replica holds it."""
+"""The record of a slot as a replica holds it (no Zenoh import here)."""
 
 from __future__ import annotations
 
 import time
 from typing import Any, NamedTuple
 
-from blackboard.qos import Channel
+from blackboard.channel import Channel
 
 
 class Record(NamedTuple):

@@ -24,22 +24,18 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from blackboard.codec import (
-    INT_MIN,
-    UINT_MAX,
-    Limits,
-    RecordError,
+from blackboard.channel import Channel
+from blackboard.envelope import ENVELOPE_VERSION, new_packer, pack_checked
+from blackboard.errors import RecordError
+from blackboard.fixedlayout import (
     array_header,
-    new_packer,
     pack_batch_prefix,
     pack_blob_head,
-    pack_checked,
     pack_head,
     record_prefix,
-    validate_value,
 )
-from blackboard.qos import Channel
 from blackboard.record import Record
+from blackboard.values import INT_MIN, UINT_MAX, Limits, validate_value
 
 log = logging.getLogger("blackboard")
 
@@ -364,7 +360,8 @@ class Writer:
         if rec is None or rec.writer != self.node or rec.incarnation != self.incarnation:
             return None
         packer = new_packer()  # queries run on zenoh's threads: not the slot's packer
-        fields = [1, self.node, self.incarnation, self.born, rec.seq, rec.timestamp, slot.ch]
+        fields = [ENVELOPE_VERSION, self.node, self.incarnation, self.born, rec.seq, rec.timestamp]
+        fields.append(slot.ch)
         if type(rec.value) is bytes and len(rec.value) >= BLOB_MIN:
             return rec.value, packer.pack([*fields, None])
         return packer.pack([*fields, rec.value]), None

@@ -28,8 +28,10 @@ without taking part in any barrier.
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
+
+from blackboard import Board, Channel, Record
 
 PROGRESS_PREFIX = "progress"
 
@@ -43,8 +45,7 @@ class StepBarrier:
 
     Parameters
     ----------
-    bb : the node's blackboard (anything with ``write``, ``read`` and ``watch`` as in
-        :class:`blackboard.Blackboard`).
+    bb : the node's blackboard (a :class:`blackboard.Board`).
     node : this node's name (its progress slot is ``progress/<node>``).
     upstream : nodes whose step ``k`` must be complete before this node's step ``k`` is.
     consumes : key-expression test; only upstream outputs on keys this node consumes must be
@@ -53,14 +54,12 @@ class StepBarrier:
 
     def __init__(
         self,
-        bb: Any,
+        bb: Board,
         node: str,
         upstream: Iterable[str],
-        consumes: Any = None,
+        consumes: Callable[[str], bool] | None = None,
     ) -> None:
-        from blackboard import Channel  # the barrier's records are control: never dropped
-
-        self._channel = Channel.CONTROL
+        self._channel = Channel.CONTROL  # the barrier's records are control: never dropped
         self.bb = bb
         self.node = node
         self.upstream = tuple(upstream)
@@ -79,7 +78,7 @@ class StepBarrier:
         self.step = -1
 
     # -- inputs -------------------------------------------------------------------------
-    def _on_progress(self, rec: Any) -> None:
+    def _on_progress(self, rec: Record) -> None:
         node = rec.key.rsplit("/", 1)[-1]
         with self._cond:
             self._progress[node] = rec.value
@@ -157,7 +156,7 @@ class ProgressReporter:
 
     upstream: tuple[str, ...] = ()
 
-    def __init__(self, bb: Any, node: str) -> None:
+    def __init__(self, bb: Board, node: str) -> None:
         from blackboard import Channel
 
         self._channel = Channel.CONTROL

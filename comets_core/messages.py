@@ -13,10 +13,18 @@ Covariance layout of a pose, ``C_s`` (8×8): ``[E, N, U, roll, pitch, yaw, pan, 
 from __future__ import annotations
 
 import math
+import weakref
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from blackboard.keys import key_matches
+from comets_core.validation import CovarianceError, check_covariance
+
+if TYPE_CHECKING:
+    from blackboard import Board
 
 POSE_STATE = ("E", "N", "U", "roll", "pitch", "yaw", "pan", "tilt")
 ALARM_STATUSES = ("tentative", "confirmed", "discarded", "merged")
@@ -86,17 +94,13 @@ def matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     return arr
 
 
-def covariance(value: Any, n: int, name: str, *, rtol: float = 1e-9) -> np.ndarray:
-    """A symmetric positive-definite ``n×n`` covariance (checked by Cholesky)."""
-    arr = matrix(value, (n, n), name)
-    scale = max(float(np.max(np.abs(arr))), 1e-300)
-    if not np.allclose(arr, arr.T, rtol=0.0, atol=rtol * scale):
-        raise MessageError(f"{name}: covariance not symmetric")
+def covariance(value: Any, n: int, name: str) -> np.ndarray:
+    """A symmetric positive-definite ``n×n`` covariance (:func:`~comets_core.validation.\
+check_covariance`)."""
     try:
-        np.linalg.cholesky(arr)
-    except np.linalg.LinAlgError:
-        raise MessageError(f"{name}: covariance not positive-definite") from None
-    return arr
+        return check_covariance(value, n, name)
+    except CovarianceError as exc:
+        raise MessageError(str(exc)) from None
 
 
 def text(value: Any, name: str, choices: tuple[str, ...] | None = None) -> str:
@@ -551,3 +555,36 @@ class Grid:
             resolution=resolution,
             probabilities=probs.astype(np.float32),
         )
+
+
+# --------------------------------------------------------------------------- on the blackboard
+
+#: the message type of each slot pattern of :mod:`comets_core.keys` (``from_dict`` checks it)
+CHECKS: tuple[tuple[str, Any], ...] = (
+    ("uav/*/pose", Pose),
+    ("uav/*/firesensor", FireSensorReading),
+    ("uav/*/cam/*/frame", Frame),
+    ("uav/*/task", Task),
+    ("aiip/*/*/measures", Measures),
+    ("aiip/*/*/view", View),
+    ("dacle/alarms/*", Alarm),
+    ("dacle/events", Event),
+    ("dacle/grid", Grid),
+)
+
+_REGISTERED: weakref.WeakKeyDictionary[Any, set[str]] = weakref.WeakKeyDictionary()
+
+
+def register_checks(bb: Board, consumed: Iterable[str]) -> None:
+    """Have ``bb`` refuse (and count as ``validator``) records on the slots a node consumes
+    (``consumed``: keys or key expressions) that are not valid messages of the slot's type
+    (:data:`CHECKS`, by ``from_dict``). Registering a key twice on one board is a no-op."""
+    done = _REGISTERED.setdefault(bb, set())
+    for keyexpr in consumed:
+        if keyexpr in done:
+            continue
+        for pattern, message in CHECKS:
+            if key_matches(pattern, keyexpr):
+                bb.register_validator(keyexpr, message.from_dict)
+                done.add(keyexpr)
+                break

@@ -32,8 +32,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from blackboard import Board, Channel, Record, WatchHandle
 from comets_core import keys
 from comets_core.dem import DEM
+from comets_core.lockstep import StepBarrier
+from comets_core.messages import register_checks
 from dacle.core import DacleConfig, Inbound, Outbound
 from dacle.durable import DurableCore
 
@@ -63,7 +66,7 @@ class DacleNode:
 
     def __init__(
         self,
-        bb: Any,
+        bb: Board,
         config: DacleConfig | None = None,
         *,
         dem: DEM | None = None,
@@ -71,7 +74,7 @@ class DacleNode:
         idle_drain: float = 1.0,
         snapshot_every: int = 500,
         fsync: bool = True,
-        barrier: Any = None,
+        barrier: StepBarrier | None = None,
         progress: Any = None,
     ) -> None:
         self.bb = bb
@@ -85,7 +88,7 @@ class DacleNode:
         self.fsync = fsync
         self.durable: DurableCore | None = None
         self._lock = threading.Lock()
-        self._watches: list[Any] = []
+        self._watches: list[WatchHandle] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_input = time.monotonic()
@@ -95,7 +98,6 @@ class DacleNode:
 
     def start(self) -> DacleNode:
         """Recover the saved state, republish it, and start watching."""
-        from blackboard import Channel  # imported here: the pure modules never need it
 
         self._channels = {"control": Channel.CONTROL, "telemetry": Channel.TELEMETRY}
         self.durable, pending = DurableCore.open(
@@ -109,6 +111,7 @@ class DacleNode:
             self._publish(pending)
             self.durable.published()
         self._watches.append(self.bb.replicate(keys.CLOCK))
+        register_checks(self.bb, WATCHED)  # invalid messages never reach the core
         for pattern in WATCHED:
             self._watches.append(self.bb.watch(pattern, self._on_record))
         self._stop.clear()
@@ -152,7 +155,7 @@ class DacleNode:
             v = v.get("t")
         return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
-    def _on_record(self, rec: Any) -> None:
+    def _on_record(self, rec: Record) -> None:
         inbound = Inbound(rec.key, rec.value, rec.writer, rec.seq, getattr(rec, "incarnation", 0))
         try:
             with self._lock:

@@ -22,11 +22,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from aiip.detector import FireDetector
 from aiip.node import AiipNode
 from aiip.pipeline import FrameProcessor
+from blackboard import Board
 from comets_core import keys
 from comets_core.lockstep import ProgressReporter, StepBarrier
 from dacle.core import DacleConfig
@@ -104,7 +104,7 @@ FREE_FRAME_QUEUE = 1
 
 
 def build_dacle(
-    bb: Any, world: World, topo: Topology, state_dir: Path | None, *, lockstep: bool = True
+    bb: Board, world: World, topo: Topology, state_dir: Path | None, *, lockstep: bool = True
 ) -> DacleNode:
     if not lockstep:
         return DacleNode(
@@ -132,7 +132,7 @@ def build_dacle(
 
 
 def build_aiip(
-    bb: Any, world: World, topo: Topology, uav: str, cam: str, *, lockstep: bool = True
+    bb: Board, world: World, topo: Topology, uav: str, cam: str, *, lockstep: bool = True
 ) -> AiipNode:
     kind = world.vehicles[uav].model.camera(cam).info.kind
     detector = FireDetector.load("ir" if kind == "ir" else "visual")
@@ -147,7 +147,7 @@ def build_aiip(
 
 
 def build_control(
-    bb: Any, world: World, topo: Topology, *, lockstep: bool = True
+    bb: Board, world: World, topo: Topology, *, lockstep: bool = True
 ) -> ControlCentreNode:
     centre = ControlCentre.for_scenario(world.scenario, world.ground_height)
     if not lockstep:
@@ -163,8 +163,8 @@ def build_control(
 
 def build_simulation(
     world: World,
-    boards: dict[str, Any],
-    sim_bb: Any,
+    boards: dict[str, Board],
+    sim_bb: Board,
     name: str,
     *,
     speed: float | None,

@@ -13,11 +13,12 @@ import struct
 import threading
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import BinaryIO
 
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from blackboard import CHANNEL_COUNT, Board, Record, WatchHandle
 from blackboard.codec import Envelope, decode, encode
 
 MESSAGE_ENCODING = "msgpack"
@@ -35,12 +36,12 @@ class McapRecorder:
             self._writer.add_metadata("mission", {k: str(v) for k, v in metadata.items()})
         self._channels: dict[str, int] = {}
         self._lock = threading.Lock()
-        self._watch: Any = None
+        self._watch: WatchHandle | None = None
         self.count = 0
-        self.bytes_by_channel = [0, 0, 0]  # wire bytes per channel class (control, telemetry, bulk)
+        self.bytes_by_channel = [0] * CHANNEL_COUNT  # wire bytes per channel class
         self.closed = False
 
-    def record(self, rec: Any) -> None:
+    def record(self, rec: Record) -> None:
         data = encode(
             writer=rec.writer,
             incarnation=rec.incarnation,
@@ -68,7 +69,7 @@ class McapRecorder:
             if 0 <= int(rec.channel) < len(self.bytes_by_channel):
                 self.bytes_by_channel[int(rec.channel)] += len(data)
 
-    def attach(self, bb: Any, keyexpr: str = "**") -> McapRecorder:
+    def attach(self, bb: Board, keyexpr: str = "**") -> McapRecorder:
         """Record everything ``bb`` sees on ``keyexpr`` from now on."""
         self._watch = bb.watch(keyexpr, self.record)
         return self

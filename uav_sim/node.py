@@ -29,8 +29,10 @@ import threading
 import time
 from typing import Any
 
+from blackboard import Board, Channel, Record, WatchHandle
 from comets_core import keys
-from comets_core.messages import Event, MessageError, Pose, Task
+from comets_core.lockstep import ProgressReporter, StepBarrier
+from comets_core.messages import Event, MessageError, Pose, Task, register_checks
 from uav_sim.control_centre import ControlCentre
 from uav_sim.world import Sensed, World
 
@@ -54,13 +56,13 @@ class SimulationNode:
     def __init__(
         self,
         world: World,
-        boards: dict[str, Any],
-        clock_board: Any,
+        boards: dict[str, Board],
+        clock_board: Board,
         *,
         speed: float | None = 1.0,
         step: float = 0.2,
         sync_timeout: float = 2.0,
-        barrier: Any = None,
+        barrier: StepBarrier | ProgressReporter | None = None,
         write_clock: bool = True,
     ) -> None:
         missing = {n for n, v in world.vehicles.items() if v.active} - set(boards)
@@ -80,7 +82,7 @@ class SimulationNode:
         self.write_clock = write_clock  # one writer per slot: one simulator process writes it
         self.stop_at: float | None = None  # mission time at which to stop stepping
         self._tasks: queue.Queue[Task] = queue.Queue()
-        self._watches: list[Any] = []
+        self._watches: list[WatchHandle] = []
         self._views: dict[tuple[str, str], Any] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -92,6 +94,7 @@ class SimulationNode:
 
     def start(self) -> SimulationNode:
         for uav, bb in self.boards.items():
+            register_checks(bb, (keys.uav_task(uav),))  # invalid tasks never arrive
             self._watches.append(bb.watch(keys.uav_task(uav), self._on_task))
         if self.speed is None and self.barrier is None:
             for uav, v in self.world.vehicles.items():
@@ -132,7 +135,7 @@ class SimulationNode:
 
     # ------------------------------------------------------------------ inputs
 
-    def _on_task(self, rec: Any) -> None:
+    def _on_task(self, rec: Record) -> None:
         try:
             self._tasks.put(Task.from_dict(rec.value))
         except MessageError as exc:
@@ -159,8 +162,6 @@ class SimulationNode:
         return sensed
 
     def _loop(self) -> None:
-        from blackboard import Channel
-
         start_wall = time.monotonic()
         start_sim = self.world.t
         step = 0
@@ -220,8 +221,6 @@ class SimulationNode:
             self.barrier.wrote(key, seq)
 
     def _publish(self, sensed: Sensed) -> None:
-        from blackboard import Channel
-
         for p in sensed.poses:
             bb = self.boards.get(p.uav)
             if bb is not None:
@@ -256,7 +255,12 @@ class ControlCentreNode:
     """
 
     def __init__(
-        self, bb: Any, centre: ControlCentre, *, start_after: float = 0.5, barrier: Any = None
+        self,
+        bb: Board,
+        centre: ControlCentre,
+        *,
+        start_after: float = 0.5,
+        barrier: StepBarrier | None = None,
     ) -> None:
         self.bb = bb
         self.centre = centre
@@ -283,6 +287,7 @@ class ControlCentreNode:
 
     def start(self) -> ControlCentreNode:
         self._watches.append(self.bb.replicate(keys.CLOCK))
+        register_checks(self.bb, ("uav/*/pose", keys.DACLE_EVENTS))  # invalid ones never arrive
         self._watches.append(self.bb.watch("uav/*/pose", self._on_pose))
         deadline = time.monotonic() + (self.start_after if self.barrier is None else 0.0)
         while time.monotonic() < deadline and len(self.centre.positions) < len(self.centre.present):
@@ -340,8 +345,6 @@ class ControlCentreNode:
         self.stop()
 
     def _send(self, tasks: list[Task]) -> None:
-        from blackboard import Channel
-
         for task in tasks:
             key = keys.uav_task(task.uav)
             seq = self.bb.write(key, task.to_dict(), Channel.CONTROL)
@@ -349,7 +352,7 @@ class ControlCentreNode:
                 self.barrier.wrote(key, seq)
             self.sent.append(task)
 
-    def _on_pose(self, rec: Any) -> None:
+    def _on_pose(self, rec: Record) -> None:
         try:
             pose = Pose.from_dict(rec.value)
             with self._lock:
@@ -363,7 +366,7 @@ class ControlCentreNode:
             if self.barrier is not None:
                 self.barrier.processed(rec.key, rec.seq)
 
-    def _on_event(self, rec: Any) -> None:
+    def _on_event(self, rec: Record) -> None:
         try:
             event = Event.from_dict(rec.value)
         except MessageError as exc:

@@ -11,7 +11,6 @@ import sys
 import time
 
 import msgpack
-import numpy as np
 import zenoh
 
 from blackboard.codec import encode
@@ -57,7 +56,7 @@ def raw(ep: str, mission: str) -> int:
     s.put(pre + "mp/raw", b"\x00\xff garbage \xc1")  # garbage
     s.put(pre + "mp/raw", good[:-4])  # truncated msgpack
     s.put(pre + "mp/raw", _rec({"x": float("nan")}, 2))  # NaN
-    s.put(pre + "mp/raw", _rec({"cov": np.array([[1.0, 3.0], [3.0, 1.0]])}, 3))  # not PSD
+    s.put(pre + "mp/raw", _rec({1: "an int map key"}, 3))  # not a blackboard value
     s.put(pre + "mp/raw", msgpack.packb({"hello": "world"}))  # not an envelope
     s.put(pre + "mp/state", _rec({"n": 10**9}, 1, writer="intruder"))  # second writer
     for seq in (1, 4, 2, 3, 6, 5):  # out of order

@@ -122,7 +122,7 @@ def test_bad_records_rejected_counted_valid_flow(mesh, raw):
     raw.put(key, b"\xc1 not msgpack")
     raw.put(key, good[:-3])
     raw.put(key, raw_record({"x": float("nan")}, seq=2))
-    raw.put(key, raw_record({"cov": np.array([[1.0, 2.0], [2.0, 1.0]])}, seq=3))
+    raw.put(key, raw_record({1: "int key"}, seq=3))
     raw.put(key, raw_record({"x": 1.0}, seq=4, timestamp=time.time() + 60))
     raw.put(key, good)
     a.write("m/ok", {"fine": True})
@@ -132,7 +132,7 @@ def test_bad_records_rejected_counted_valid_flow(mesh, raw):
         "garbage": 1,
         "truncated": 1,
         "not_finite": 1,
-        "covariance": 1,
+        "type": 1,
         "future_timestamp": 1,
     }
     assert {r.key for r in got} == {"m/raw", "m/ok"}

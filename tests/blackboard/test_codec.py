@@ -62,9 +62,6 @@ def test_numpy_scalars_and_tuples_encode_as_plain():
         ({"x": math.nan}, "not_finite"),
         ({"x": [1.0, math.inf]}, "not_finite"),
         ({"x": np.array([1.0, np.nan])}, "not_finite"),
-        ({"cov": [[1.0, 2.0], [2.0, 1.0]]}, "covariance"),  # symmetric, not PD
-        ({"cov": [[1.0, 0.1], [0.0, 1.0]]}, "covariance"),  # not symmetric
-        ({"pose_cov": np.ones((2, 3))}, "covariance"),  # not square
         ({1: "x"}, "type"),
         ({"x": object()}, "type"),
         ({"x": np.array(["a"])}, "array"),
@@ -85,7 +82,6 @@ def test_bad_values_rejected_on_encode(value, reason):
         ({"ids": [1, 2, 2**64]}, "too_large", "value.ids[2]"),
         ({"mix": [1, 2.5, "s", math.nan]}, "not_finite", "value.mix[3]"),
         ([[1.0, 2.0], [3.0, -math.inf]], "not_finite", "value[1][1]"),
-        ({"track": {"pos_cov": [[1.0, 0.0], [0.0, -1.0]]}}, "covariance", "value.track.pos_cov"),
         ({"k": {3: 1}}, "type", "value.k"),
     ],
 )
@@ -117,11 +113,18 @@ def test_bad_values_rejected_on_decode():
     with pytest.raises(RecordError) as err:
         decode(data)
     assert err.value.reason == "not_finite"
-    data = _enc({"cov": -np.eye(3)}, validate=False)
+    data = _enc({"k": {"deep": [1.0, {"x": math.inf}]}}, validate=False)
     with pytest.raises(RecordError) as err:
         decode(data)
-    assert err.value.reason == "covariance"
-    assert "value.cov" in str(err.value)
+    assert err.value.reason == "not_finite"
+    assert "value.k.deep[1].x" in str(err.value)
+
+
+def test_field_names_mean_nothing_to_the_codec():
+    """What a ``cov`` must be is the application's (comets_core.validation), not the codec's."""
+    for value in ({"cov": [[1.0, 2.0], [2.0, 1.0]]}, {"pose_cov": np.ones((2, 3))}):
+        validate_value(value)
+        assert decode(_enc(value)).value.keys() == value.keys()
 
 
 def test_garbage_truncated_and_envelope_errors():

@@ -61,7 +61,7 @@ def test_processes_late_joiner_second_writer_bad_records_kill(router):
             seq_before = bb.read("mp/state").seq
             raw = _spawn(NODE, "raw", router, mission)
             assert raw.communicate(timeout=30)[0].strip() == "sent"
-            want = {"garbage", "truncated", "not_finite", "covariance", "envelope"}
+            want = {"garbage", "truncated", "not_finite", "type", "envelope"}
             assert wait_for(lambda: want <= set(bb.stats()["rejected"]))
             st = bb.stats()
             assert st["rejected"]["second_writer"] >= 1

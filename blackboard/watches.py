@@ -1,0 +1,197 @@
+"""Watches: a thread per watch takes its samples, has them accepted, and delivers what is new.
+
+Zenoh hands a watch's samples to a bounded ring (Rust side, drop-oldest, never blocks the
+network). The watch's own thread calls the ``accept`` function it was handed (the node's
+receive path: decode, check, apply to the replica; :mod:`blackboard.receive`) and delivers
+the accepted records that are new *to this watch* -- by the same :func:`~blackboard.replica.order`
+rule as the replica -- to the callback, or to a bounded queue for the iterating code. A slow
+watcher thus only loses its own oldest records (seen as ``gaps``/``watch_overflow``), it never
+stalls a writer. A watch knows nothing of the Blackboard: the data flows one way.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from blackboard.channel import CHANNEL_COUNT
+from blackboard.errors import BlackboardError
+from blackboard.lifecycle import undeclare
+from blackboard.record import Record
+from blackboard.replica import ADVANCE, DUPLICATE, OUT_OF_ORDER, REPLAY, order
+
+log = logging.getLogger("blackboard")
+
+_STOP = object()
+
+
+class Watch:
+    """A watch on a key expression: ``.close()`` ends it; iterable when made without callback.
+
+    Made by :meth:`blackboard.Blackboard.watch` (and ``replicate``); ``accept(sample, key)``
+    returns a sample's accepted records, ``node_closed()`` tells whether the node is closing
+    (a callback failing then is no error), ``on_close(watch)`` is called once on close.
+    """
+
+    def __init__(
+        self,
+        keyexpr: str,
+        accept: Callable[[Any, str | None], Sequence[Record] | None],
+        callback: Callable[[Record], Any] | None,
+        maxsize: int,
+        *,
+        deliver: bool = True,
+        node_closed: Callable[[], bool] = lambda: False,
+        on_close: Callable[[Watch], None] = lambda w: None,
+        name: str = "",
+    ) -> None:
+        self.keyexpr = keyexpr
+        self._slot_key = None if "*" in keyexpr else keyexpr  # the one slot it covers, if so
+        self._accept = accept
+        self._callback = callback
+        self.maxsize = max(1, int(maxsize))
+        self._deliver = deliver
+        self._node_closed = node_closed
+        self._on_close = on_close
+        self._name = name or keyexpr
+        self._queue: queue.SimpleQueue | None = (
+            queue.SimpleQueue() if callback is None and deliver else None
+        )
+        self._last: dict[str, Record] = {}
+        self._closed = False
+        self._errors = 0
+        self.received = [0] * CHANNEL_COUNT  # per channel; only the watch thread writes these
+        self.overflow = 0
+        self.gaps = 0
+        self.out_of_order = 0
+        self.duplicates = 0
+        self._thread: threading.Thread | None = None
+        self._undeclare: list[Any] = []  # Zenoh entities to undeclare on close
+        self._pending: list[Record] = []  # replica records offered before the thread starts
+
+    def start(self, recv: Callable[[], Any], initial: list[Record], entities: list[Any]) -> None:
+        """Deliver ``initial`` (the replica's records it covers), then what ``recv`` returns
+        until it raises (the ring is closed); ``entities`` are undeclared on close."""
+        self._pending = initial
+        self._undeclare = entities
+        self._thread = threading.Thread(
+            target=self._run, args=(recv,), name=f"bb-watch-{self._name}", daemon=True
+        )
+        self._thread.start()
+
+    def _run(self, recv: Callable[[], Any]) -> None:
+        accept, offer, key = self._accept, self._offer, self._slot_key
+        received = self.received
+        pending, self._pending = self._pending, []
+        for rec in pending:
+            offer((rec,))
+        while True:
+            try:
+                sample = recv()
+            except Exception:  # the ring is closed: subscriber undeclared or session closed
+                break
+            try:
+                recs = accept(sample, key)
+                if recs is not None:
+                    received[recs[0].channel] += len(recs)
+                    offer(recs)
+            except Exception:  # never let one record kill the watch
+                log.exception("watch %s: unexpected error on a sample", self._name)
+        if self._queue is not None:
+            self._queue.put(_STOP)
+
+    def _offer(self, recs: Sequence[Record]) -> None:
+        """Deliver what is new in ``recs``: records of one slot and writer, in increasing seq."""
+        first, last = recs[0], recs[-1]
+        prev = self._last.get(first.key)
+        verdict = order(prev, last.writer, last.incarnation, last.born, last.seq)
+        if verdict == ADVANCE:
+            if first.seq <= prev.seq:  # part of a batch this watch has already delivered
+                recs = [r for r in recs if r.seq > prev.seq]
+                first = recs[0]
+            self.gaps += first.seq - prev.seq - 1
+        elif verdict == DUPLICATE:
+            self.duplicates += 1
+            return
+        elif verdict == OUT_OF_ORDER:
+            self.out_of_order += 1
+            return
+        elif verdict == REPLAY:  # not new to this watch (the replica has refused it already)
+            return
+        self._last[first.key] = last
+        self.gaps += last.seq - first.seq + 1 - len(recs)
+        if not self._deliver or self._closed:
+            return
+        if len(recs) > self.maxsize:  # a batch bigger than the watch's bound: freshest wins
+            self.overflow += len(recs) - self.maxsize
+            recs = recs[-self.maxsize :]
+        q = self._queue
+        if q is None:
+            cb = self._callback
+            for rec in recs:
+                try:
+                    cb(rec)
+                except Exception:
+                    if self._node_closed():  # the node closed while the callback ran
+                        log.debug("watch callback on %r ended by close", self.keyexpr)
+                        return
+                    self._errors += 1
+                    if self._errors <= 3:
+                        log.exception("watch callback on %r failed", self.keyexpr)
+            return
+        for rec in recs:
+            if q.qsize() >= self.maxsize:
+                try:
+                    q.get_nowait()
+                    self.overflow += 1
+                except queue.Empty:
+                    pass
+            q.put(rec)
+
+    def get(self, timeout: float | None = None) -> Record | None:
+        """Next record of an iterator watch, or ``None`` after ``timeout`` s or on close."""
+        if self._queue is None:
+            raise BlackboardError("this watch delivers to a callback; it cannot be read")
+        if self._closed and self._queue.empty():
+            return None
+        try:
+            rec = self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        if rec is _STOP:
+            self._queue.put(_STOP)  # keep the end mark for other readers
+            return None
+        return rec
+
+    def __iter__(self) -> Iterator[Record]:
+        while True:
+            rec = self.get()
+            if rec is None:
+                return
+            yield rec
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self) -> None:
+        """End the watch (idempotent): undeclare its subscriber and join its thread."""
+        if self._closed:
+            return
+        self._closed = True
+        self._on_close(self)
+        for ent in self._undeclare:
+            undeclare(ent, f"watch {self._name}")
+        if self._queue is not None:
+            self._queue.put(_STOP)
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+    def __enter__(self) -> Watch:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
