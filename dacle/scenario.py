@@ -97,7 +97,8 @@ def section5_story(
 
     The fire sensor (nadir, 40° apertures) detects with probability ``sensor_pd`` when a hot
     source is in its view and ``sensor_pf`` otherwise. Heliv orbits each alarm on a 90° arc at
-    80 m, 50 m up, one infrared frame a second; the true fire gives one geolocated measure per frame
+    45 m, 35 m up (the mission's viewpoint), one infrared frame a second; the true fire gives one
+    geolocated measure per frame
     (``measure_sigma`` per axis), the hot spots none (the IR segmentation rejects them).
     """
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -134,7 +135,7 @@ def section5_story(
     for target in (hot[0], fire, hot[1]):
         start = rng.uniform(0, 2 * math.pi)
         for a in np.linspace(start, start + math.pi / 2, frames_per_alarm):
-            pos = target + np.array([80.0 * math.cos(a), 80.0 * math.sin(a), 50.0])
+            pos = target + np.array([45.0 * math.cos(a), 45.0 * math.sin(a), 35.0])
             view = look_at_view(t, "heliv", "ir", pos, target, camera, frame_seq=seq)
             uv, front = project(fire[None], view.R_world_cam, view.position, camera.K)
             measures = []

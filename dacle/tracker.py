@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, Strict
@@ -40,6 +40,7 @@ from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from comets_core.config import (
     STRICT,
+    Flag,
     Integer,
     NonNegativeReal,
     PositiveReal,
@@ -49,10 +50,11 @@ from comets_core.dem import DEM
 from comets_core.messages import Alarm, Event, View
 from dacle import probability as prob
 from dacle.associator import associate_nearest
+from dacle.detectability import Detectability, geometric_pd
 from dacle.fusion import inv3
 from dacle.grid import GridAlarm
 from dacle.hypothesiser import PAPER_GATE, gate, mahalanobis2
-from dacle.visibility import alarms_in_view
+from dacle.visibility import alarms_in_view, terrain_clear
 
 
 @pydantic_dataclass(frozen=True, config=STRICT)
@@ -91,6 +93,33 @@ class TrackerConfig:
     end_margin: NonNegativeReal = Field(
         3.0, description="m around the alarm where terrain does not block the view"
     )
+    geometric_pd: Flag = Field(
+        True, description="eq. 12 with P_D from the look's geometry (dacle.detectability)"
+    )
+    detectability: Detectability = Field(
+        default_factory=Detectability, description="[tracker.detectability]: P_D^geo parameters"
+    )
+    witness_unit: Literal["vehicle", "look"] = Field(
+        "vehicle", description="what counts as one confirmation witness (docs/dacle.md)"
+    )
+
+    @classmethod
+    def paper(cls) -> TrackerConfig:
+        """The paper's equations literally (eqs. 3-12): every frame an independent measure
+        (no looks, no shared navigation error), eq. 12 with the camera's constant ``P_D`` over
+        the binary "in view" test, no merging of duplicates, confirmation on ``p`` alone, and
+        ``P_D``/``P_F`` clamped only by a negligible ``eps`` (so Table I's ``P_D = 1`` is
+        absorbing, as eq. 12 makes it). docs/dacle.md, "The paper's equations, one switch away".
+        """
+        return cls(
+            merge_gate=0.0,
+            min_witnesses=1,
+            eps=1e-9,
+            look_min_angle=0.0,
+            shared_error=0.0,
+            geometric_pd=False,
+            witness_unit="look",
+        )
 
     def __post_init__(self) -> None:
         if not 0.0 < self.discard < self.confirm < 1.0:
@@ -150,6 +179,7 @@ class GridComponent:
     cov: np.ndarray
     p: float
     live: bool = True  # False once its region has left the grid's alarms
+    source: str = "firesensor"  # "<uav>/firesensor"
 
 
 @dataclass
@@ -169,6 +199,7 @@ class Track:
     cov: np.ndarray = field(default_factory=lambda: np.eye(3))
     p: float = 0.5
     shared_error: float = 0.0  # TrackerConfig.shared_error
+    witness_unit: str = "vehicle"  # TrackerConfig.witness_unit
 
     def _camera_information(self) -> tuple[np.ndarray, np.ndarray]:
         """Information of the looks, per UAV with a shared error (eqs. 9-10 generalized).
@@ -219,9 +250,26 @@ class Track:
         self.p = float(prob.from_logodds(lo))
 
     def witnesses(self) -> int:
-        """Independent positive witnesses: positive looks plus a positive grid component."""
-        n = sum(1 for looks in self.looks.values() for look in looks if look.llr > 0)
-        return n + int(self.grid is not None and self.grid.p > 0.5)
+        """Independent positive witnesses for confirmation.
+
+        ``witness_unit = "vehicle"`` (default): the vehicles with a positive look or a positive
+        grid component. Two cameras on one UAV (and its fire sensor) share its navigation and
+        timing errors, so a ghost of one vehicle's pose error can appear in both: they are one
+        witness. (Eq. 11 itself still fuses every camera as the paper's independent measures.)
+        ``"look"``: every positive look and the grid count (one camera's new viewpoints too).
+        """
+        grid_positive = self.grid is not None and self.grid.p > 0.5
+        if self.witness_unit == "look":
+            n = sum(1 for looks in self.looks.values() for look in looks if look.llr > 0)
+            return n + int(grid_positive)
+        who = {
+            source.split("/", 1)[0]
+            for source, looks in self.looks.items()
+            if any(look.llr > 0 for look in looks)
+        }
+        if grid_positive:
+            who.add(self.grid.source.split("/", 1)[0])
+        return len(who)
 
     @property
     def active(self) -> bool:
@@ -273,7 +321,12 @@ class AlarmTracker:
         return [t for t in self.tracks.values() if t.active]
 
     def _new_track(self, t: float) -> Track:
-        track = Track(id=self._next_id, t=t, shared_error=self.config.shared_error)
+        track = Track(
+            id=self._next_id,
+            t=t,
+            shared_error=self.config.shared_error,
+            witness_unit=self.config.witness_unit,
+        )
         self._next_id += 1
         self.tracks[track.id] = track
         self.counts["births"] += 1
@@ -427,22 +480,38 @@ class AlarmTracker:
             return set()
         cfg = self.config
         pts = np.array([tr.position for tr in candidates])
-        seen = alarms_in_view(
-            view,
-            pts,
-            self.dem,
-            margin_px=cfg.margin_px,
-            clearance=cfg.clearance,
-            end_margin=cfg.end_margin,
-        )
         pd, pf = self._clamp(view.pd), self._clamp(view.pf)
-        neg_llr = float(prob.missed_llr(pd, pf))
+        if cfg.geometric_pd:
+            covs = np.array([tr.cov for tr in candidates])
+            pd_look = geometric_pd(view, pts, covs, pd, pf, cfg.detectability)
+            seen = pd_look > pf
+            if self.dem is not None and np.any(seen):
+                idx = np.flatnonzero(seen)
+                clear = terrain_clear(
+                    self.dem,
+                    view.position,
+                    pts[idx],
+                    clearance=cfg.clearance,
+                    end_margin=cfg.end_margin,
+                )
+                seen[idx[~clear]] = False
+            neg = prob.missed_llr(pd_look, pf)
+        else:
+            seen = alarms_in_view(
+                view,
+                pts,
+                self.dem,
+                margin_px=cfg.margin_px,
+                clearance=cfg.clearance,
+                end_margin=cfg.end_margin,
+            )
+            neg = np.full(len(pts), float(prob.missed_llr(pd, pf)))
         source = f"{view.uav}/{view.cam}"
         out = set()
         for k in np.flatnonzero(seen):
             track = candidates[int(k)]
             d = _unit(np.asarray(view.position) - track.position)
-            self._vote(track, source, d, t, neg_llr)
+            self._vote(track, source, d, t, float(neg[k]))
             track.t = max(track.t, t)
             out.add(track.id)
         return out
@@ -472,13 +541,13 @@ class AlarmTracker:
         for ga in alarms:
             tid = self._grid_tracks.get(ga.id)
             if tid is None:
-                tid = self._bind_grid_alarm(t, ga, new_ids)
+                tid = self._bind_grid_alarm(t, ga, new_ids, source)
             by_track.setdefault(tid, []).append(ga)
         for tid, regions in by_track.items():
             track = self.tracks[tid]
             main = max(regions, key=lambda g: (g.n_cells, -g.id))
             track.grid = GridComponent(
-                main.id, main.position.copy(), main.cov.copy(), self._clamp(main.p)
+                main.id, main.position.copy(), main.cov.copy(), self._clamp(main.p), source=source
             )
             track.sources.add(source)
             if track.active:
@@ -515,7 +584,9 @@ class AlarmTracker:
                 out[gid] = comp
         return out
 
-    def _bind_grid_alarm(self, t: float, ga: GridAlarm, new_ids: list[int]) -> int:
+    def _bind_grid_alarm(
+        self, t: float, ga: GridAlarm, new_ids: list[int], source: str = "firesensor"
+    ) -> int:
         """Track id a new grid alarm id belongs to (see :meth:`update_grid`)."""
         # a discarded track takes the region only while its own region is still there (a split
         # or a relabelling of the same hot cells); once the grid had cleared it, a region that
@@ -540,7 +611,9 @@ class AlarmTracker:
                 self._grid_tracks[ga.id] = cands[k].id
                 return cands[k].id
         track = self._new_track(t)
-        track.grid = GridComponent(ga.id, ga.position.copy(), ga.cov.copy(), self._clamp(ga.p))
+        track.grid = GridComponent(
+            ga.id, ga.position.copy(), ga.cov.copy(), self._clamp(ga.p), source=source
+        )
         track.refresh()
         new_ids.append(track.id)
         self._grid_tracks[ga.id] = track.id

@@ -64,6 +64,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=SIM_SEED, help="seed of the simulated set")
     p.add_argument(
+        "--looks",
+        type=int,
+        default=0,
+        metavar="N",
+        help="P_D against pixels on target from N simulated looks at small fires "
+        "(uav_sim.looks; 0: from the characterization set)",
+    )
+    p.add_argument(
         "--agc",
         action="store_true",
         help="simulated IR frames with random AGC gain/offset over the full 8-bit range",
@@ -154,7 +162,23 @@ def _one_sensor(args: argparse.Namespace, sensor: str, qualities: list[int]) -> 
 
         table = characterization_table(model, originals, truths)
         replace(model, characterization=table).save(args.model)
-    return c, {**c.to_dict(), "set": where, "jpeg_curve": curve, "baselines": base}
+    pixels = None
+    if args.looks > 0:  # P_D against pixels on target, for DACLE's eq. 12
+        from aiip.pixels_on_target import pd_by_pixels
+        from uav_sim.looks import small_fire_looks
+
+        cam = "ir" if sensor == "ir" else "visual"
+        images, masks, _ = small_fire_looks(args.looks, cam=cam, seed=args.seed)
+        pixels = pd_by_pixels(images, masks, det.mask).to_dict()
+        pixels["set"] = (
+            f"{args.looks} simulated looks at small fires (heliv/{cam}), seed {args.seed}"
+        )
+    elif not boxes:
+        from aiip.pixels_on_target import pd_by_pixels
+
+        pixels = pd_by_pixels(table_images, truths, det.mask).to_dict()
+    out = {**c.to_dict(), "set": where, "jpeg_curve": curve, "baselines": base}
+    return c, {**out, "pd_vs_pixels": pixels}
 
 
 def _fmt(v: float) -> str:
@@ -212,6 +236,21 @@ def run(args: argparse.Namespace) -> int:
             print("  JPEG quality  " + " ".join(f"{x['quality']:>6d}" for x in c), file=text)
             print("  P_D           " + " ".join(f"{100 * x['pd']:5.1f}%" for x in c), file=text)
             print("  P_F           " + " ".join(f"{100 * x['pf']:5.1f}%" for x in c), file=text)
+        if o.get("pd_vs_pixels"):
+            px = o["pd_vs_pixels"]
+            bins = [b for b in px["bins"] if b["objects"]]
+            print(
+                "  pixels on target " + " ".join(f"{b['pixels_from']:>5d}+" for b in bins),
+                file=text,
+            )
+            print(
+                "  P_D              " + " ".join(f"{100 * b['pd']:5.1f}%" for b in bins), file=text
+            )
+            print(
+                f"  fit: P_D(n) = {px['pd_max']:.3f} / (1 + ({px['n50']:.1f} / n)"
+                f"^(1/{px['width']:.2f}))",
+                file=text,
+            )
     if args.json:
         doc = _no_nan(out)
         print(json.dumps(doc[0] if len(doc) == 1 else doc, indent=2))

@@ -8,6 +8,7 @@ import pytest
 from comets_core.messages import Alarm, Event, FireMeasure, Grid, Measures
 from dacle.core import DacleConfig, DacleCore, Inbound
 from dacle.scenario import look_at_view, nadir_reading, section5_story, story_records
+from dacle.tracker import TrackerConfig
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +137,7 @@ def test_sensing_time_order_and_late_data_still_fused() -> None:
 
 
 def test_view_arriving_after_its_measures() -> None:
-    core = DacleCore(DacleConfig(reorder_window=0.0))
+    core = DacleCore(DacleConfig(reorder_window=0.0, tracker=TrackerConfig(geometric_pd=False)))
     fire = np.array([100.0, 100.0, 0.0])
     for k, r in enumerate(
         [nadir_reading(0.0, "marvin", fire + [0, 0, 30], 0.0, True) for _ in range(6)]
@@ -146,7 +147,7 @@ def test_view_arriving_after_its_measures() -> None:
     m = Measures(1.0, "heliv", "ir", 5, 1.0, 0.089, ())
     core.process(Inbound("aiip/heliv/ir/measures", m.to_dict(), "aiip-heliv", 0))
     p_before = grid_track.p
-    v = look_at_view(1.0, "heliv", "ir", fire + [80, 0, 50], fire, frame_seq=5)
+    v = look_at_view(1.0, "heliv", "ir", fire + [40, 0, 30], fire, frame_seq=5)
     core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), "aiip-heliv", 1))
     core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), "aiip-heliv", 1))  # duplicate
     assert grid_track.p < p_before and grid_track.status == "discarded"
@@ -157,7 +158,7 @@ def test_record_identity_includes_the_key() -> None:
     core = DacleCore(DacleConfig(reorder_window=0.0))
     fire = np.array([100.0, 100.0, 0.0])
     m = _measures(1.0, 5, fire)
-    v = look_at_view(1.0, "heliv", "ir", fire + [80, 0, 50], fire, frame_seq=5)
+    v = look_at_view(1.0, "heliv", "ir", fire + [40, 0, 30], fire, frame_seq=5)
     core.process(m)
     core.process(Inbound("aiip/heliv/ir/view", v.to_dict(), m.writer, m.seq))
     assert core.counts.get("duplicate", 0) == 0 and core.counts["accepted:view"] == 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ C_M = np.diag([4.0, 4.0, 1.0])
 
 
 def orbit_view(t, angle, seq=0, target=FIRE, cam="ir", pd=IR_PD, pf=IR_PF):
-    pos = target + np.array([80 * math.cos(angle), 80 * math.sin(angle), 50.0])
+    pos = target + np.array([40 * math.cos(angle), 40 * math.sin(angle), 30.0])
     return look_at_view(t, "heliv", cam, pos, target, frame_seq=seq, pd=pd, pf=pf)
 
 
@@ -37,9 +38,7 @@ def test_new_image_alarm_starts_at_eq3() -> None:
 
 
 def test_paper_exact_mode_reproduces_eq11_and_eq12_sequence() -> None:
-    cfg = TrackerConfig(
-        look_min_angle=0.0, eps=1e-6, min_witnesses=1, confirm=0.999999, shared_error=0.0
-    )
+    cfg = replace(TrackerConfig.paper(), eps=1e-6, confirm=0.999999)
     tr = AlarmTracker(cfg)
     pd, pf = 0.8, 0.1
     frame(tr, 0.0, [FIRE], orbit_view(0.0, 0.0, 0, pd=pd, pf=pf), pd, pf)
@@ -67,15 +66,25 @@ def test_ir_pd_one_neither_confirms_on_first_frame_nor_zeroes_on_a_miss() -> Non
 
 
 def test_independent_viewpoints_confirm_a_real_fire() -> None:
-    tr = AlarmTracker()
-    rng = np.random.default_rng(0)
-    types = []
-    for k, a in enumerate(np.linspace(0.0, math.radians(60), 12)):
-        ev, _ = frame(tr, float(k), [FIRE + rng.normal(size=3)], orbit_view(float(k), a, k))
-        types += [e.type for e in ev]
-    active = [t for t in tr.tracks.values() if t.active]
-    assert len(active) == 1 and active[0].status == "confirmed"
-    assert types.count("confirmed") == 1
+    """Viewpoints of one vehicle are witnesses with witness_unit="look"; by default a second
+    vehicle is needed (one vehicle's cameras share its navigation and timing errors)."""
+    for unit in ("look", "vehicle"):
+        tr = AlarmTracker(TrackerConfig(witness_unit=unit))
+        rng = np.random.default_rng(0)
+        types = []
+        for k, a in enumerate(np.linspace(0.0, math.radians(60), 12)):
+            ev, _ = frame(tr, float(k), [FIRE + rng.normal(size=3)], orbit_view(float(k), a, k))
+            types += [e.type for e in ev]
+        active = [t for t in tr.tracks.values() if t.active]
+        assert len(active) == 1 and active[0].p > 0.9
+        if unit == "look":
+            assert active[0].status == "confirmed" and types.count("confirmed") == 1
+            continue
+        assert active[0].status == "tentative" and active[0].witnesses() == 1
+        frame(tr, 12.0, [FIRE], orbit_view(12.0, 0.0, 12, cam="visual"))  # same vehicle
+        assert active[0].status == "tentative"
+        ev, _ = frame(tr, 13.0, [FIRE + 0.3], None, uav="karma", cam="left")  # another one
+        assert active[0].status == "confirmed" and "confirmed" in [e.type for e in ev]
 
 
 def test_persistent_distractor_seen_by_one_camera_is_not_confirmed() -> None:
@@ -199,13 +208,13 @@ def test_occluded_alarm_gets_no_negative_information() -> None:
     v = look_at_view(1.0, "heliv", "ir", np.array([10.0, 100.0, 60.0]), FIRE)
     frame(tr, 1.0, [], v)
     assert track.p == pytest.approx(0.8)  # hidden: eq. 12 not applied
-    v2 = look_at_view(2.0, "heliv", "ir", np.array([180.0, 100.0, 60.0]), FIRE)
+    v2 = look_at_view(2.0, "heliv", "ir", np.array([130.0, 100.0, 30.0]), FIRE)
     frame(tr, 2.0, [], v2)
     assert track.p < 0.2 and track.status == "discarded"
 
 
 def test_late_view_applies_eq12_to_the_others_only() -> None:
-    tr = AlarmTracker()
+    tr = AlarmTracker(TrackerConfig(geometric_pd=False))
     tr.update_grid(0.0, [GridAlarm(1, 0.0, FIRE.copy(), np.eye(3) * 9, 0.8, 10)])
     other = FIRE + np.array([0.0, 20.0, 0.0])
     tr.update_grid(
@@ -216,7 +225,7 @@ def test_late_view_applies_eq12_to_the_others_only() -> None:
         ],
     )
     _, associated = frame(tr, 1.0, [FIRE], None)
-    v = orbit_view(1.0, 0.0)
+    v = look_at_view(1.0, "heliv", "ir", FIRE + np.array([80.0, 0.0, 50.0]), FIRE)
     tr.apply_view(v, associated)
     p = {t.grid.grid_id: t.p for t in tr.tracks.values()}
     assert p[1] > 0.9 and p[2] < 0.2
@@ -230,7 +239,7 @@ def test_config_validation() -> None:
 
 
 def test_grid_region_split_next_to_a_discarded_alarm_raises_nothing() -> None:
-    tr = AlarmTracker()
+    tr = AlarmTracker(TrackerConfig(geometric_pd=False))
     big = np.diag([100.0, 100.0, 1.0])
     tr.update_grid(0.0, [GridAlarm(1, 0.0, FIRE.copy(), big, 0.85, 60)])
     (track,) = tr.tracks.values()
