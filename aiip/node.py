@@ -81,6 +81,7 @@ class AiipNode:
         self.frame_queue = frame_queue
         self.frames_processed = 0
         self.frames_failed = 0
+        self.frames_dropped: dict[str, int] = {}  # by reason (aiip.pose_quality)
         self._lock = threading.Lock()
         self._watch = None
         self._acker: threading.Thread | None = None
@@ -139,7 +140,10 @@ class AiipNode:
             self.frames_failed += 1
             log.warning("aiip %s/%s: frame %d rejected: %s", self.uav, self.cam, rec.seq, exc)
         else:
-            self._publish(result)
+            if result.dropped:  # no measures and no view: no negative information either
+                self.frames_dropped[result.dropped] = self.frames_dropped.get(result.dropped, 0) + 1
+            else:
+                self._publish(result)
         finally:
             if self.barrier is not None:
                 self.barrier.processed(rec.key, rec.seq)
@@ -178,6 +182,8 @@ class AiipNode:
             k += 1
 
     def stop(self) -> None:
+        if self.frames_dropped:
+            log.info("aiip %s/%s: frames dropped %s", self.uav, self.cam, self.frames_dropped)
         self._stop.set()
         for w in (self._watch, getattr(self, "_task_watch", None)):
             if w is not None:

@@ -17,11 +17,15 @@ import numpy as np
 from aiip.blobs import extract_blobs
 from aiip.detector import FireDetector
 from aiip.geolocation import DEFAULT_MAX_RANGE, blob_base_pixel, geolocate_blobs
+from aiip.pose_quality import PoseQuality, PoseQualityCheck
 from comets_core import frames
 from comets_core.dem import DEM
 from comets_core.messages import FireMeasure, Frame, Measures, View
 
 log = logging.getLogger(__name__)
+
+#: The timing-error model the AIIP nodes use (aiip.pose_quality).
+DEFAULT_POSE_QUALITY = PoseQuality()
 
 #: Largest slant range (m) of the frames the shipped detectors were characterized on.
 CHARACTERIZED_RANGE_M = 120.0
@@ -100,6 +104,7 @@ class FrameResult:
     image: np.ndarray  # decoded frame
     mask: np.ndarray  # corrected fire mask
     rejected: tuple[str, ...]  # why blobs gave no measure (grazing rays, off the map…)
+    dropped: str = ""  # why the whole frame is not to be published (aiip.pose_quality)
 
 
 class FrameProcessor:
@@ -115,6 +120,9 @@ class FrameProcessor:
         claims no farther: a fire beyond it may be too few pixels to detect, so a frame that
         misses it is no negative information (eq. 12).
     max_blobs : at most this many (largest) blobs per frame become measures.
+    pose_quality : timing-error model; each blob is geolocated with ``C_s`` inflated by the
+        pose's rates, and frames taken while the line of sight turns too fast are dropped
+        (:mod:`aiip.pose_quality`). None: ``C_s`` as sent, nothing dropped (the paper).
     """
 
     def __init__(
@@ -125,33 +133,39 @@ class FrameProcessor:
         max_range: float = DEFAULT_MAX_RANGE,
         view_range: float = CHARACTERIZED_RANGE_M,
         max_blobs: int = 8,
+        pose_quality: PoseQuality | None = DEFAULT_POSE_QUALITY,
     ) -> None:
         self.detector = detector
         self.dem = dem
         self.max_range = float(max_range)
         self.view_range = float(view_range)
         self.max_blobs = int(max_blobs)
+        self.pose_check = None if pose_quality is None else PoseQualityCheck(pose_quality)
 
     def process(self, frame: Frame, frame_seq: int) -> FrameResult:
         image = decode_frame(frame)
+        pose, dropped = frame.pose, ""
+        if self.pose_check is not None:
+            checked, dropped = self.pose_check.check(frame.pose, frame.camera, frame.t)
+            pose = frame.pose if checked is None else checked
         mask = self.detector.mask(image)
         pd, pf = self.detector.probabilities(frame.quality)
         measures: list[FireMeasure] = []
         rejected: list[str] = []
         blobs = extract_blobs(mask)[: self.max_blobs]
-        if blobs:
+        if blobs and not dropped:
             bases = []
             for blob in blobs:  # loop over a frame's few blobs: the flame base of each (§3.2)
                 u0, v0, w, h = blob.bbox
                 vs, us = np.nonzero(mask[v0 : v0 + h, u0 : u0 + w])
                 pixels = np.column_stack([us + u0, vs + v0]).astype(np.float64)
-                bases.append(blob_base_pixel(pixels, frame.pose, frame.camera))
+                bases.append(blob_base_pixel(pixels, pose, frame.camera))
             limit = [frame.camera.width - 1, frame.camera.height - 1]
             bases_arr = np.clip(np.array(bases), 0, limit)
             results = geolocate_blobs(
                 bases_arr,
                 np.array([b.covariance for b in blobs]),
-                frame.pose,
+                pose,
                 frame.camera,
                 self.dem,
                 max_range=self.max_range,
@@ -173,5 +187,10 @@ class FrameProcessor:
             **common,
         )
         return FrameResult(
-            Measures(measures=tuple(measures), **common), view, image, mask, tuple(rejected)
+            Measures(measures=tuple(measures), **common),
+            view,
+            image,
+            mask,
+            tuple(rejected),
+            dropped,
         )
