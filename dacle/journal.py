@@ -1,32 +1,42 @@
 """Crash-safe persistence of DACLE's state: an append-only journal plus periodic snapshots.
 
-Every input record is journaled (and fsync'ed) *before* it is processed, and a ``published``
-marker after its outputs went out. A restart loads the latest snapshot (a pickle of the whole
-:class:`~dacle.core.DacleCore`), replays the journal written since, and so resumes exactly where
-the killed process was: a measure journaled before the kill is fused once (its id
-``(key, writer, incarnation, seq)`` is in the restored ``seen`` set, so the blackboard delivering it
-again is a duplicate), and one that never reached the journal was never acknowledged.
+Every input record is journaled (and, by default, fsync'ed) *before* it is processed, and a
+``published`` marker after its outputs went out. A restart loads the latest snapshot
+(:mod:`dacle.snapshot`: versioned msgpack of plain fields, not a pickle), replays the journal
+written since, and so resumes exactly where the killed process was: a measure journaled before
+the kill is fused once (its id ``(key, writer, incarnation, seq)`` is in the restored ``seen``
+set, so the blackboard delivering it again is a duplicate), and one that never reached the
+journal was never acknowledged.
 
 Layout of the state directory::
 
-    snapshot.pkl         {"core": DacleCore, "segment": n, "published": events published}
-    journal.<n>.log      frames: 4-byte length, 4-byte CRC32, pickle of an entry
+    snapshot.msgpack     the snapshot document of dacle.snapshot (format_version 2)
+    journal.<n>.log      frames: 4-byte length, 4-byte CRC32, msgpack of an entry
+                         (dacle.snapshot.encode of ("in", Inbound, now), ("drain",),
+                         ("flush",) or ("pub", n))
 
 A torn last frame (a kill in the middle of a write) fails its length or CRC check and is
-dropped together with anything after it. These files are DACLE's own; pickle is not meant for
-files from elsewhere.
+dropped together with anything after it. A state directory of format version 1
+(``snapshot.pkl`` and pickled frames) is still read, through the restricted unpickler of
+:func:`dacle.snapshot.load_legacy_pickle`, and the next snapshot replaces it.
 """
 
 from __future__ import annotations
 
+import logging
 import os
-import pickle
 import struct
 import zlib
 from pathlib import Path
 from typing import Any
 
+from dacle import snapshot as snap
+
+log = logging.getLogger(__name__)
+
 _HEADER = struct.Struct(">II")
+SNAPSHOT = "snapshot.msgpack"
+LEGACY_SNAPSHOT = "snapshot.pkl"  # format version 1
 
 
 def _fsync_dir(path: Path) -> None:
@@ -74,9 +84,15 @@ class Journal:
             start, end = pos + _HEADER.size, pos + _HEADER.size + length
             if end > len(data) or zlib.crc32(data[start:end]) != crc:
                 break
+            payload = data[start:end]
             try:
-                entries.append(pickle.loads(data[start:end]))
-            except Exception:  # noqa: BLE001 - a corrupt frame ends the valid prefix
+                if snap.is_legacy_pickle(payload):
+                    entries.append(snap.load_legacy_pickle(payload))
+                else:
+                    entries.append(snap.decode(snap.loads(payload)))
+            except (snap.SnapshotError, ValueError, TypeError) as exc:
+                # a frame with a valid CRC that does not decode: stop at the valid prefix
+                log.warning("%s: journal frame at byte %d unreadable (%s)", path, pos, exc)
                 break
             pos = end
         return entries, pos
@@ -87,10 +103,15 @@ class Journal:
         Truncates a torn tail so new frames append after the last valid one.
         """
         core, published, first = None, 0, 0
-        snap = self.dir / "snapshot.pkl"
-        if snap.exists():
-            state = pickle.loads(snap.read_bytes())
+        current, legacy = self.dir / SNAPSHOT, self.dir / LEGACY_SNAPSHOT
+        if current.exists():
+            core, first, published = snap.restore_core(snap.loads(current.read_bytes()))
+        elif legacy.exists():
+            state = snap.load_legacy_pickle(legacy.read_bytes())
+            if not isinstance(state, dict) or not {"core", "segment", "published"} <= set(state):
+                raise snap.SnapshotError(f"{legacy}: not a version-1 DACLE snapshot")
             core, published, first = state["core"], state["published"], state["segment"]
+            log.info("%s: version-1 snapshot read; the next snapshot is version 2", legacy)
         entries: list[Any] = []
         segs = [s for s in self._segments() if s >= first]
         for s in segs:
@@ -111,7 +132,7 @@ class Journal:
 
     def append(self, entry: Any) -> None:
         """Append one entry durably (flush + fsync unless disabled)."""
-        payload = pickle.dumps(entry, protocol=pickle.HIGHEST_PROTOCOL)
+        payload = snap.dumps(snap.encode(entry))
         fh = self._open()
         fh.write(_HEADER.pack(len(payload), zlib.crc32(payload)) + payload)
         fh.flush()
@@ -126,16 +147,14 @@ class Journal:
         """
         new = self.segment + 1
         self._path(new).touch()
-        data = pickle.dumps(
-            {"core": core, "segment": new, "published": published},
-            protocol=pickle.HIGHEST_PROTOCOL,
-        )
-        tmp = self.dir / "snapshot.pkl.tmp"
+        data = snap.dumps(snap.snapshot_document(core, segment=new, published=published))
+        tmp = self.dir / f"{SNAPSHOT}.tmp"
         with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, self.dir / "snapshot.pkl")
+        os.replace(tmp, self.dir / SNAPSHOT)
+        (self.dir / LEGACY_SNAPSHOT).unlink(missing_ok=True)
         _fsync_dir(self.dir)
         if self._fh is not None:
             self._fh.close()

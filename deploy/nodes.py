@@ -112,7 +112,6 @@ def build_dacle(
             dacle_config(world.scenario),
             dem=world.dem,
             state_dir=state_dir,
-            fsync=False,
             progress=ProgressReporter(bb, DACLE),
         )
     barrier = StepBarrier(
@@ -126,7 +125,6 @@ def build_dacle(
         dacle_config(world.scenario),
         dem=world.dem,
         state_dir=state_dir,
-        fsync=False,
         barrier=barrier,
     )
 
