@@ -30,7 +30,11 @@ is what each of them runs (``comets node``). This module is the launcher that ti
 
 from __future__ import annotations
 
+import json
 import logging
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -43,7 +47,7 @@ from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
 from deploy.node_process import STATS_PREFIX, STOP_KEY, STOPPED_PREFIX, open_board
 from deploy.plan import GROUND, ROUTER, NodeSpec, hosts_of, plan
-from deploy.supervise import Child, spawn, stop_children
+from deploy.supervise import Child, Supervisor, spawn, stop_children, wait_listening
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +76,7 @@ class LaunchOptions:
     progress: Callable[[str], None] | None = print
     secure: bool = False  # the secure profile (deploy/secure.py): TLS, mTLS, passwords, ACL
     certs: Path | None = None  # its certificate folder (default: a fresh CA in OUT/certs)
+    stall_timeout: float = 120.0  # s of wall time without lockstep progress: the mission ends
 
 
 class Launcher:
@@ -103,7 +108,11 @@ class Launcher:
         roles = [ROUTER, *hosts_of(self.specs)]
         if options.role is not None and options.role not in roles:
             raise ValueError(f"--role must be one of {', '.join(roles)}, got {options.role!r}")
-        self.children: list[Child] = []
+        self.sup = Supervisor()
+        self.stalled: str | None = None
+        self._last_checkpoint = -1e9
+        self._ckpt_args: tuple | None = None
+        self._role_children: list[Child] = []
         self.monitor: Any = None
         self.stats: dict[str, dict[str, Any]] = {}
         self.stopped: dict[str, float] = {}
@@ -130,11 +139,11 @@ class Launcher:
             if missing:
                 raise ValueError(f"certificate folder {self.certs} lacks {', '.join(missing)}")
         for name, cmd in self.role_commands(role, self.opts.connect, self.opts.mission):
-            self.children.append(spawn(name, cmd, log_path=None))
+            self._role_children.append(spawn(name, cmd, log_path=None))
         try:
-            codes = [c.proc.wait() for c in self.children]
+            codes = [c.proc.wait() for c in self._role_children]
         except KeyboardInterrupt:
-            stop_children(self.children)
+            stop_children(self._role_children)
             raise
         return 0 if all(c == 0 for c in codes) else 1
 
@@ -143,6 +152,10 @@ class Launcher:
         return [
             (s.name, self._command(s, connect, mission, None)) for s in self.specs if s.host == role
         ]
+
+    @property
+    def children(self) -> list[Child]:
+        return self.sup.children + self._role_children
 
     def _command(self, spec: NodeSpec, connect: str, mission: str, listen: str | None) -> list[str]:
         config = None
@@ -197,10 +210,9 @@ class Launcher:
     def run(self) -> dict[str, Any]:
         """Start the router, the monitor and (unless ``role`` is ROUTER) every node; wait for
         the end; stop in order; write and return ``summary.json``'s dict."""
-        import zenoh
 
         from blackboard import Channel
-        from blackboard.config import build_config, free_port
+        from blackboard.config import free_port
         from deploy import nodes
         from deploy.mission import mission_name, recording_metadata
         from deploy.monitor import MissionMonitor
@@ -250,9 +262,21 @@ class Launcher:
                 router_config = secure.config_path(self.certs, secure.ROUTER)
                 monitor_config = secure.config_path(self.certs, secure.LAUNCHER)
                 router_eps = secure.router_listen(self.certs, listen)
-            conf, _ = build_config(ROUTER, (), router_eps, router_config)
-            router = zenoh.open(conf)
-            stack.callback(router.close)
+            if spawn_nodes:  # leaves a summary.json even if this process is killed
+                self._watchdog = subprocess.Popen(
+                    [sys.executable, "-m", "deploy.watchdog", str(os.getpid()), str(self.out)],
+                    stdin=subprocess.DEVNULL,
+                    start_new_session=True,
+                )
+            # the router is its own process (supervised: restarted on the same endpoint if it
+            # dies), so neither a router crash nor this process's monitor takes the other down
+            router_cmd = ["comets", "router", "--config", str(router_config)]
+            for ep in router_eps:
+                router_cmd += ["--listen", ep]
+            self.sup.add(ROUTER, router_cmd, log_path=logs / "router.log")
+            stack.callback(lambda: self.sup.stop(names=[ROUTER]))
+            if not wait_listening(listen, timeout=30.0, alive=self.sup.check):
+                raise RuntimeError(f"the router did not listen on {listen} (see {logs}/router.log)")
             connect = listen.replace("0.0.0.0", "127.0.0.1")
             mon_bb = open_board(mission, "monitor", connect=connect, config=monitor_config)
             stack.callback(mon_bb.close)
@@ -262,9 +286,14 @@ class Launcher:
             stack.callback(recorder.close)
             recorder.attach(mon_bb, "**")
             monitor.attach(mon_bb)
+            from deploy.stall import StallWatch
+
+            self._ckpt_args = (world, monitor, recorder, wall0)
+
+            self.stall = StallWatch(mon_bb, opts.stall_timeout)
             mon_bb.watch(f"{STATS_PREFIX}/*", self._on_stats)
             mon_bb.watch(f"{STOPPED_PREFIX}/*", self._on_stopped)
-            stack.callback(lambda: stop_children(self.children))
+            stack.callback(lambda: self.sup.stop(names=self._node_names()))
             if say:
                 where = "network namespaces" if net else "local processes"
                 if self.certs is not None:
@@ -280,7 +309,7 @@ class Launcher:
                     cmd = self._command(spec, connect, mission, node_listen)
                     wrap = net.wrap(spec.host) if net else ()
                     log_path = logs / f"{spec.name}.log"
-                    self.children.append(spawn(spec.name, cmd, log_path=log_path, wrap=wrap))
+                    self.sup.add(spec.name, cmd, log_path=log_path, wrap=wrap)
             try:
                 if self._wait_join(mon_bb):
                     end = monitor.supervise(
@@ -290,10 +319,12 @@ class Launcher:
                             STOP_KEY, {"stage": "at", "t": float(t)}, Channel.CONTROL
                         ),
                         say=say,
-                        alive=lambda: self._alive() and self._present(mon_bb),
+                        alive=lambda: self._alive() and self._present(mon_bb) and self._moving(),
                     )
                 else:
                     end = NODE_LOST
+                if end == NODE_LOST and self.stalled:
+                    end = self.stalled
                 if end != NODE_LOST:
                     # the vehicles stop stepping; the last step runs through DACLE and the centre
                     mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
@@ -312,7 +343,7 @@ class Launcher:
                     pass
                 raise
             finally:
-                stop_children(self.children)
+                self.sup.stop(names=self._node_names())
                 with self._stats_lock:
                     stats = dict(self.stats)
                 stats["monitor"] = mon_bb.stats()
@@ -329,18 +360,17 @@ class Launcher:
         end: str,
         hosts: str,
     ) -> None:
-        recorder.close()
+        try:
+            recorder.close()
+        except Exception:  # noqa: BLE001 - the summary must be written even so
+            log.exception("the recorder failed at close; recording.mcap may be incomplete")
         missing = self.expected_boards() - set(stats)
         if missing and end != "interrupted":
             log.warning("no final counters from %s", ", ".join(sorted(missing)))
-        summary = monitor.summary(
-            world.fire_positions(),
-            self.seed,
-            time.monotonic() - wall0,
-            stats,
-            recorder.bytes_by_channel,
-        )
-        summary["end"] = end
+        summary = self._summary(world, monitor, recorder, stats, wall0, end)
+        core = stats.get("dacle", {}).get("dacle")
+        if isinstance(core, dict):  # DACLE's own counters: what it accepted, dropped as duplicate
+            summary["supervision"]["dacle_counts"] = core.get("counts", {})
         summary["hosts"] = hosts if self.opts.role is None else "remote"
         monitor.write_outputs(
             self.out,
@@ -349,18 +379,68 @@ class Launcher:
         )
         self.summary = summary
 
-    def _present(self, bb: Any) -> bool:
-        """Every node's blackboard still in the mission (a remote node that died leaves)."""
+    def _node_names(self) -> list[str]:
+        return [s.name for s in self.specs]
+
+    def _summary(self, world, monitor, recorder, stats, wall0, end) -> dict[str, Any]:
+        summary = monitor.summary(
+            world.fire_positions(),
+            self.seed,
+            time.monotonic() - wall0,
+            stats,
+            recorder.bytes_by_channel,
+        )
+        summary["end"] = end
+        summary["supervision"] = self.sup.summary()
+        return summary
+
+    def _checkpoint(self, every: float = 5.0) -> None:
+        """Refresh ``summary.partial.json`` (what the watchdog reports if this process dies)."""
+        now = time.monotonic()
+        if now - self._last_checkpoint < every or self._ckpt_args is None:
+            return
+        self._last_checkpoint = now
+        try:
+            with self._stats_lock:
+                stats = dict(self.stats)
+            summary = self._summary(*self._ckpt_args[:3], stats, self._ckpt_args[3], "running")
+            tmp = self.out / "summary.partial.json.tmp"
+            tmp.write_text(json.dumps(summary, indent=2) + "\n")
+            os.replace(tmp, self.out / "summary.partial.json")
+        except Exception as exc:  # noqa: BLE001 - a checkpoint must never end the mission
+            log.debug("checkpoint failed: %s", exc)
+
+    def _present(self, bb: Any, grace: float = 30.0) -> bool:
+        """Every node's blackboard still in the mission (a remote node that died leaves), but
+        for those of a process restarted less than ``grace`` s ago (they are rejoining)."""
+        away = self.sup.restarting(grace) | {ROUTER}
+        if ROUTER in self.sup.restarting(grace):
+            return True  # everyone reconnects after a router restart
         gone = self.expected_boards() - bb.nodes()
+        gone -= {b for s in self.specs if s.name in away for b in s.boards}
+        # a local process that is alive but silent is not "gone": the stall watch decides
+        alive = {c.name for c in self.children if c.alive()}
+        gone -= {b for s in self.specs if s.name in alive for b in s.boards}
         if gone:
             log.error("node(s) %s left the mission", ", ".join(sorted(gone)))
         return not gone
 
+    def _moving(self) -> bool:
+        """False once the lockstep stalled (:mod:`deploy.stall`); a restart pauses the watch.
+        Also refreshes the checkpoint."""
+        self._checkpoint()
+        if self.sup.restarting(1.0):
+            self.stall.pause(30.0)
+        reason = self.stall.check()
+        if reason:
+            log.error("%s", reason)
+            self.stalled = reason
+        return reason is None
+
     def _alive(self) -> bool:
-        dead = [c for c in self.children if not c.alive()]
-        for c in dead:
-            log.error("node %s exited with %s (log: %s)", c.name, c.proc.returncode, c.log_path)
-        return not dead
+        """Restart what died (:data:`deploy.supervise.POLICIES`); False if a process is gone
+        for good."""
+        return self.sup.check()
 
     def _wait_join(self, bb: Any) -> bool:
         """Wait until every node's blackboard is present (the lockstep waits anyway; this
@@ -388,10 +468,11 @@ class Launcher:
         while time.monotonic() < deadline:
             with self._stats_lock:
                 have = set(self.stats)
-            exited = not any(c.alive() for c in self.children)
+            nodes = [c for c in self.children if c.name != ROUTER]
+            exited = not any(c.alive() for c in nodes)
             if want <= have and exited:
                 return
-            if exited and self.children:  # a node that died sends no counters: 1 s grace
+            if exited and nodes:  # a node that died sends no counters: 1 s grace
                 all_exited = all_exited or time.monotonic()
                 if time.monotonic() - all_exited > 1.0:
                     return

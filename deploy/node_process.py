@@ -207,7 +207,11 @@ class NodeProcess:
                 log.exception("%s: stop failed", self.opts.kind)
         for name, bb in self.boards.items():
             try:
-                bb.write(f"{STATS_PREFIX}/{name}", bb.stats(), Channel.CONTROL)
+                stats = bb.stats()
+                durable = getattr(self._node, "durable", None)  # DACLE: what it fused
+                if durable is not None and name == self.opts.kind:
+                    stats["dacle"] = durable.core.stats()
+                bb.write(f"{STATS_PREFIX}/{name}", stats, Channel.CONTROL)
             except Exception as exc:  # noqa: BLE001
                 log.warning("%s: could not publish stats: %s", name, exc)
         time.sleep(linger)  # let the last records leave before the session closes

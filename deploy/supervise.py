@@ -1,5 +1,6 @@
-"""The launcher's child processes: start one node process, tell whether it lives, stop them all
-in order (SIGTERM, a grace period, then SIGKILL)."""
+"""The launcher's child processes: start one node process, tell whether it lives, restart it
+when it dies (:class:`Supervisor`, a policy per node kind: :data:`POLICIES`), stop them all in
+order (SIGTERM, a grace period, then SIGKILL)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -81,3 +82,156 @@ def stop_children(children: Sequence[Child], *, grace: float = 5.0) -> None:
             log.warning("node %s did not stop within %.0f s: killed", c.name, grace)
             c.proc.kill()
             c.proc.wait()
+
+
+# ----------------------------------------------------------------------------- restart policy
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """What the launcher does when a process of one kind exits before the mission's end.
+
+    ``restart``: start it again with the same command (at most ``max_restarts`` times in the
+    run, ``backoff`` s apart); otherwise the mission ends (``a node stopped``)."""
+
+    restart: bool
+    max_restarts: int = 3
+    backoff: float = 0.5
+    why: str = ""
+
+
+#: Per node kind (docs/deploy.md, "Supervision"). A vehicle simulator holds the world's state
+#: (positions, batteries, the mission clock) and cannot rejoin the lockstep from t = 0, so it
+#: is not restarted; the others rebuild their state from their journal or the blackboard.
+POLICIES: dict[str, RestartPolicy] = {
+    "router": RestartPolicy(True, 5, 0.2, "stateless; clients reconnect to the same endpoint"),
+    "dacle": RestartPolicy(True, 3, 0.5, "resumes from its journal (OUT/dacle_state)"),
+    "aiip": RestartPolicy(True, 3, 0.5, "per-frame processing; takes the next frame"),
+    "control": RestartPolicy(True, 3, 0.5, "rebuilds from the alarms and tasks it reads"),
+    "sim": RestartPolicy(False, 0, 0.0, "holds the simulated world; a restart would rewind it"),
+    "monitor": RestartPolicy(False, 0, 0.0, "the launcher writes the summary if it dies"),
+}
+
+
+def kind_of(name: str) -> str:
+    """The policy key of a process name (``sim-heliv`` → ``sim``, ``aiip-heliv-ir`` → ``aiip``)."""
+    head = name.split("-", 1)[0]
+    return head if head in POLICIES else name
+
+
+def policy_for(name: str) -> RestartPolicy:
+    return POLICIES.get(kind_of(name), RestartPolicy(False, why="no policy for this process"))
+
+
+@dataclass
+class Supervised:
+    """A child the launcher keeps running: how to start it again, and what happened to it."""
+
+    name: str
+    cmd: list[str]
+    log_path: Path | None
+    wrap: tuple[str, ...] = ()
+    child: Child | None = None
+    restarts: int = 0
+    exits: list[int] = field(default_factory=list)
+    restarted_at: float = -1e9  # monotonic time of the last restart
+    gave_up: bool = False
+
+    def start(self) -> Child:
+        self.child = spawn(self.name, self.cmd, log_path=self.log_path, wrap=self.wrap)
+        return self.child
+
+
+class Supervisor:
+    """Starts children and restarts those that die, following :data:`POLICIES`.
+
+    :meth:`check` is called from the launcher's loop: it reaps dead children, restarts the
+    ones whose policy allows it and returns False once a child died that may not (or may no
+    more) be restarted. ``events`` lists what happened, for ``summary.json``."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.items: dict[str, Supervised] = {}
+        self.events: list[dict[str, Any]] = []
+        self._clock = clock
+        self._t0 = clock()
+        self.stopping = False
+
+    def add(self, name: str, cmd: Sequence[str], *, log_path: Path | None, wrap=()) -> Child:
+        item = Supervised(name, list(cmd), log_path, tuple(wrap))
+        self.items[name] = item
+        return item.start()
+
+    @property
+    def children(self) -> list[Child]:
+        return [i.child for i in self.items.values() if i.child is not None]
+
+    def _event(self, name: str, what: str, **extra: Any) -> None:
+        ev = {"t_wall": round(self._clock() - self._t0, 3), "process": name, "event": what}
+        ev.update(extra)
+        self.events.append(ev)
+        log.warning("%s: %s %s", name, what, extra or "")
+
+    def check(self) -> bool:
+        """Restart what may be restarted; False if a child is gone for good."""
+        ok = True
+        for item in self.items.values():
+            c = item.child
+            if c is None or c.alive() or self.stopping:
+                if item.gave_up:
+                    ok = False
+                continue
+            code = c.proc.returncode
+            item.exits.append(code)
+            item.child = None
+            pol = policy_for(item.name)
+            if pol.restart and item.restarts < pol.max_restarts:
+                self._event(item.name, "exited", code=code, log=str(item.log_path))
+                time.sleep(pol.backoff)
+                item.restarts += 1
+                item.restarted_at = self._clock()
+                item.start()
+                self._event(item.name, "restarted", restart=item.restarts)
+            else:
+                why = pol.why if not pol.restart else f"restarted {item.restarts} times already"
+                self._event(item.name, "exited for good", code=code, why=why)
+                item.gave_up = True
+                ok = False
+        return ok
+
+    def restarting(self, grace: float) -> set[str]:
+        """Processes restarted less than ``grace`` s ago (their blackboard may be away)."""
+        now = self._clock()
+        return {i.name for i in self.items.values() if now - i.restarted_at < grace}
+
+    def stop(self, *, grace: float = 5.0, names: Sequence[str] | None = None) -> None:
+        self.stopping = True
+        chosen = [i for n, i in self.items.items() if names is None or n in names]
+        stop_children([i.child for i in chosen if i.child is not None], grace=grace)
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "restarts": {n: i.restarts for n, i in self.items.items() if i.restarts},
+            "events": list(self.events),
+        }
+
+
+def wait_listening(
+    endpoint: str, *, timeout: float, alive: Callable[[], bool] = lambda: True
+) -> bool:
+    """Wait until something accepts TCP connections at ``endpoint`` (``tcp/…`` or ``tls/…``
+    ``host:port``); False on timeout or when ``alive()`` says the listener is gone."""
+    import socket
+
+    addr = endpoint.split("/", 1)[-1].split("#")[0]
+    host, _, port = addr.rpartition(":")
+    host = "127.0.0.1" if host in ("0.0.0.0", "", "localhost") else host.strip("[]")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.5):
+                return True
+        except OSError:
+            if not alive():
+                return False
+            time.sleep(0.05)
+    return False

@@ -52,6 +52,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument(
+        "--stall-timeout",
+        type=float,
+        default=120.0,
+        help="s of wall time without lockstep progress after which the mission ends, naming "
+        "the node and the records it waits for",
+    )
+    p.add_argument(
         "--secure",
         action="store_true",
         help="the secure profile: TLS on every link, mutual TLS, passwords and access control "
@@ -99,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         report=not args.no_report,
         progress=None if args.quiet else print,
         secure=args.secure,
+        stall_timeout=args.stall_timeout,
         certs=args.certs,
     )
     try:
@@ -111,9 +119,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(format_table(summary))
     print(f"outputs in {launcher.out}/ (summary.json, report.html, recording.mcap, logs/)")
-    if summary.get("end") == NODE_LOST:
-        print(
-            f"comets launch: {NODE_LOST} before the end (see {launcher.out}/logs/)", file=sys.stderr
-        )
+    end = str(summary.get("end"))
+    if end == NODE_LOST or end.startswith("stalled"):
+        print(f"comets launch: {end} before the end (see {launcher.out}/logs/)", file=sys.stderr)
         return 1
     return 0

@@ -35,6 +35,9 @@ def run(args: argparse.Namespace) -> int:
         load_zenoh_config(args.config)  # one clear line for a bad file
     listen = args.listen or ([] if args.config else ["tcp/127.0.0.1:7447"])
     conf, endpoints = build_config("router", tuple(args.connect or ()), tuple(listen), args.config)
+    from deploy.node_process import _die_with_parent
+
+    _die_with_parent()  # a launcher's router ends with its launcher
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -170,7 +170,8 @@ def test_a_node_that_dies_ends_the_mission(tmp_path):
         victim = next(
             pid
             for pid in mission_processes(mission)
-            if b"aiip-heliv-visual" in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            # a vehicle is not restarted (deploy/supervise.py POLICIES): the mission ends
+            if b"sim-karma" in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         )
         os.kill(victim, signal.SIGKILL)
         assert proc.wait(timeout=90) == 1
