@@ -80,6 +80,12 @@ class TrackerConfig:
     look_window: Annotated[float, Strict(), Field(gt=0)] = Field(
         math.inf, description="s after which a new look starts even from the same viewpoint"
     )
+    look_min_interval: NonNegativeReal = Field(
+        0.0, description="s a camera's new look needs after its previous one (0: viewpoint only)"
+    )
+    confirm_max_std: PositiveReal = Field(
+        2.0, description="m: largest horizontal σ of an alarm that may be confirmed"
+    )
     relocate_distance: PositiveReal = Field(
         5.0, description="m an alarm moves before a 'relocated' event"
     )
@@ -114,6 +120,8 @@ class TrackerConfig:
         return cls(
             merge_gate=0.0,
             min_witnesses=1,
+            confirm_max_std=1e9,
+            look_min_interval=0.0,
             eps=1e-9,
             look_min_angle=0.0,
             shared_error=0.0,
@@ -353,6 +361,10 @@ class AlarmTracker:
                     angle = math.acos(min(1.0, max(-1.0, float(direction @ look.direction))))
                 if angle < cfg.look_min_angle and angle < best:
                     best, target = angle, look
+        if target is None and looks and 0 <= t - looks[-1].t0 < cfg.look_min_interval:
+            # a camera's navigation error decorrelates over time, not over viewpoint: a
+            # viewpoint reached within the interval joins the camera's latest look
+            target = looks[-1]
         if target is None:
             target = Look(direction=direction, t0=t)
             looks.append(target)
@@ -690,6 +702,12 @@ class AlarmTracker:
                 else:
                     twin.absorb(look)
 
+    def _located(self, tr: Track) -> bool:
+        """Whether the alarm's horizontal position is known well enough to be a confirmed fire:
+        a confirmation says "a fire *here*", and one 10 m off is a false alarm where it points."""
+        lam = float(np.linalg.eigvalsh(tr.cov[:2, :2])[-1])
+        return lam <= self.config.confirm_max_std**2
+
     def _statuses(self, ids: set[int], t: float) -> list[Event]:
         """Confirm / discard (§4.2.3 thresholds + the witness rule) and relocation events."""
         cfg = self.config
@@ -706,6 +724,7 @@ class AlarmTracker:
                 tr.status == "tentative"
                 and tr.p > cfg.confirm
                 and tr.witnesses() >= cfg.min_witnesses
+                and self._located(tr)
             ):
                 tr.status = "confirmed"
                 events.append(Event(t, "confirmed", tid, tr.position.copy(), self._p(tr)))

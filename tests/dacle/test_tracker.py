@@ -334,3 +334,26 @@ def test_merged_alarm_message_round_trip() -> None:
     bad = a.to_dict() | {"merged_into": None}
     with pytest.raises(MessageError, match="merged_into"):
         Alarm.from_dict(bad)
+
+
+def test_a_confirmation_needs_a_located_alarm() -> None:
+    """Two vehicles agree on a fire, but with σ = 5 m: confirming it would put a "fire" up to
+    10 m from where it is (a transient false confirmation); it waits for better measures."""
+    tr = AlarmTracker()
+    wide = np.diag([25.0, 25.0, 1.0])
+    tr.process_frame(0.0, "heliv", "ir", IR_PD, IR_PF, FIRE[None], wide[None], None)
+    tr.process_frame(1.0, "marvin", "photo", 0.9, 0.03, FIRE[None], wide[None], None)
+    (track,) = tr.tracks.values()
+    assert track.p > 0.9 and track.witnesses() == 2 and track.status == "tentative"
+    ev, _ = frame(tr, 2.0, [FIRE + 0.2], None, uav="karma", cam="left")  # σ 2 m: now located
+    assert track.status == "confirmed" and "confirmed" in [e.type for e in ev]
+    assert TrackerConfig.paper().confirm_max_std > 1e6  # the paper confirms on p alone
+
+
+def test_look_min_interval_joins_fast_viewpoint_changes() -> None:
+    for interval, n_looks in ((0.0, 6), (10.0, 2)):
+        tr = AlarmTracker(TrackerConfig(look_min_interval=interval))
+        for k in range(6):  # 15° further round every 2 s
+            frame(tr, 2.0 * k, [FIRE], orbit_view(2.0 * k, math.radians(15.0 * k), k))
+        (track,) = tr.tracks.values()
+        assert len(track.looks["heliv/ir"]) == n_looks
