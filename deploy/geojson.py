@@ -2,6 +2,14 @@
 
 Positions inside the project are local ENU metres from the mission's UTM origin
 (DESIGN.md §4); here they become UTM (origin + offset) and then WGS84 through pyproj.
+
+Heights: RFC 7946 §4 defines a position's third element as the height above the WGS84
+ellipsoid. The project's heights are above the scenario DEM's vertical datum (for real DEMs an
+orthometric datum, for generated relief an arbitrary one), and turning them into ellipsoidal
+heights needs a geoid model (e.g. EGM2008) that pyproj fetches as a separate grid file, which a
+machine without network does not have. So the points carry no height (two coordinates, valid
+RFC 7946), and the datum height goes into the properties as ``height_m`` with
+``height_datum`` saying what it is above.
 """
 
 from __future__ import annotations
@@ -11,6 +19,9 @@ from typing import Any
 
 import numpy as np
 from pyproj import Transformer
+
+#: What ``height_m`` is above (module docstring).
+HEIGHT_DATUM = "scenario DEM vertical datum (not the WGS84 ellipsoid)"
 
 
 def utm_epsg(zone: int, *, north: bool = True) -> int:
@@ -42,8 +53,8 @@ def alarms_feature_collection(
     """A FeatureCollection with one Point per alarm (summary.json's alarm records).
 
     Each alarm mapping needs ``position`` [E, N, H]; every other key goes to ``properties``,
-    with the UTM easting/northing added. The point's third coordinate is the height (m), as
-    RFC 7946 §3.1.1 allows.
+    with the UTM easting/northing, the EPSG code and the height above the DEM datum
+    (``height_m``) added. Points have no third coordinate (module docstring).
     """
     alarms = list(alarms)
     features = []
@@ -51,13 +62,19 @@ def alarms_feature_collection(
         enu = np.array([a["position"] for a in alarms], dtype=np.float64)
         lonlat = enu_to_wgs84(enu, origin_utm, zone, north=north)
         for alarm, (lon, lat), (e, n, h) in zip(alarms, lonlat, enu, strict=True):
-            props = {k: v for k, v in alarm.items() if k != "position"}
-            props["utm_e"] = float(e + origin_utm[0])
-            props["utm_n"] = float(n + origin_utm[1])
+            props = {k: v for k, v in alarm.items() if k not in ("position", "lat", "lon")}
+            props["utm_e"] = round(float(e + origin_utm[0]), 3)
+            props["utm_n"] = round(float(n + origin_utm[1]), 3)
+            props["utm_epsg"] = utm_epsg(zone, north=north)
+            props["height_m"] = round(float(h), 3)
+            props["height_datum"] = HEIGHT_DATUM
             features.append(
                 {
                     "type": "Feature",
-                    "geometry": {"type": "Point", "coordinates": [lon, lat, float(h)]},
+                    "geometry": {
+                        "type": "Point",
+                        "coordinates": [round(float(lon), 8), round(float(lat), 8)],
+                    },
                     "properties": props,
                 }
             )

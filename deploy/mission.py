@@ -56,6 +56,9 @@ class MissionOptions:
     record: bool = True
     report: bool = True
     progress: Callable[[str], None] | None = print
+    listen: str | None = None  # the embedded router's endpoint (None: a free loopback port)
+    mission: str | None = None  # mission key chunk (None: a fresh unique one)
+    live_port: int | None = None  # serve the Foxglove live view on 127.0.0.1:live_port
 
 
 def default_out_dir(scenario: str, seed: int) -> Path:
@@ -99,8 +102,13 @@ class Mission:
         self.seed = self.scenario.seed if options.seed is None else int(options.seed)
         self.out = Path(options.out) if options.out else default_out_dir(self.label, self.seed)
         self.monitor: MissionMonitor | None = None
+        self.name = options.mission or mission_name(self.seed)
 
     def run(self) -> dict[str, Any]:
+        """Run to the end (or Ctrl-C: ``end`` = ``"interrupted"``, outputs written, and the
+        ``KeyboardInterrupt`` raised again) and return the summary."""
+        if self.out.exists() and not self.out.is_dir():
+            raise NotADirectoryError(f"--out {self.out} exists and is not a folder")
         self.out.mkdir(parents=True, exist_ok=True)
         # a new mission: DACLE must not resume a previous run's state from the same folder
         shutil.rmtree(self.out / "dacle_state", ignore_errors=True)
@@ -109,14 +117,30 @@ class Mission:
         topo = nodes.Topology.embedded(world)
         lockstep = not self.opts.realtime
         monitor = self.monitor = MissionMonitor(self.scenario, topo.sims)
-        mesh = Mesh(mission_name(self.seed))
+        mesh = Mesh(self.name, listen=self.opts.listen)
+        say = self.opts.progress
+        if say is not None:
+            say(
+                f"mission {self.name}: router {mesh.endpoint} (comets bb watch 'uav/*/pose' "
+                f"--connect {mesh.endpoint} --mission {self.name})"
+            )
         stoppers: list[Callable[[], None]] = []
         recorder = None
+        end = "not started"
+        interrupted = False
         try:
             mon_bb = mesh.node("monitor")
-            if self.opts.record:
+            if self.opts.record or self.opts.live_port is not None:
                 meta = recording_metadata(self.label, self.scenario, self.seed)
-                recorder = McapRecorder(self.out / "recording.mcap", metadata=meta)
+                meta["mission"] = self.name
+                path = self.out / "recording.mcap" if self.opts.record else None
+                if path is not None:
+                    path.unlink(missing_ok=True)  # a new run: the old recording goes
+                recorder = McapRecorder(
+                    path, metadata=meta, area=self.scenario.area, live_port=self.opts.live_port
+                )
+                if say is not None and recorder.live_port is not None:
+                    say(f"live view: Foxglove WebSocket ws://127.0.0.1:{recorder.live_port}")
                 recorder.attach(mon_bb, "**")
             monitor.attach(mon_bb)
             dacle = nodes.build_dacle(
@@ -142,15 +166,18 @@ class Mission:
                 lockstep=lockstep,
             ).start()
             stoppers.insert(0, sim.stop)
+            end = "running"
             end = monitor.supervise(
                 observe_time=self.opts.observe_time,
                 max_sim_time=self.opts.max_sim_time,
                 stop_at=lambda t: setattr(sim, "stop_at", t),
-                say=self.opts.progress,
+                say=say,
             )
             sim.stop()  # no new step; let the last one run through DACLE and the control centre
             if not monitor.settle(nodes.settling_nodes(lockstep), until=world.t):
                 log.warning("the last step did not complete within 10 s")
+        except KeyboardInterrupt:
+            end, interrupted = "interrupted", True
         finally:
             for stop in stoppers:
                 try:
@@ -169,7 +196,15 @@ class Mission:
             None if recorder is None else recorder.bytes_by_channel,
         )
         summary["end"] = end
-        monitor.write_outputs(self.out, summary, report=self.opts.report)
+        if recorder is not None:
+            summary["recording"] = {
+                "records": recorder.count,
+                "refused": recorder.refused,
+                "unviewed": recorder.unviewed,
+            }
+        monitor.write_outputs(self.out, summary, report=self.opts.report and not interrupted)
+        if interrupted:
+            raise KeyboardInterrupt
         return summary
 
 

@@ -25,13 +25,41 @@ import numpy as np
 from comets_core import keys
 from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
-from deploy.geojson import alarms_feature_collection
+from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
 from deploy.report import AlarmSample, GridSnapshot, MissionHistory, write_report
+from deploy.video import write_h264
 from uav_sim.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
 CHANNELS = ("control", "telemetry", "bulk")
+
+#: summary.json's format name and version (2: units, frame, rounding, lat/lon/utm per alarm).
+SUMMARY_FORMAT = "comets-ps/summary"
+SUMMARY_VERSION = 2
+SUMMARY_UNITS = {
+    "position": "m (local ENU: east, north, up)",
+    "std": "m",
+    "cov": "m²",
+    "utm": "m (easting, northing)",
+    "lat": "degrees (WGS84)",
+    "lon": "degrees (WGS84)",
+    "error_m": "m (horizontal)",
+    "t": "s (simulated mission time)",
+    "sim_time_s": "s (simulated)",
+    "wall_time_s": "s (wall clock)",
+    "bytes": "bytes on the wire",
+}
+
+
+def _mm(x: float) -> float:
+    """Metres to mm resolution (what the estimates mean; no float noise in the file)."""
+    return round(float(x), 3)
+
+
+def _ms(t: float) -> float:
+    """Seconds to ms resolution."""
+    return round(float(t), 3)
 
 
 @dataclass
@@ -225,21 +253,38 @@ class MissionMonitor:
         stats: dict[str, dict[str, Any]],
         bytes_by_channel: list[int] | None,
     ) -> dict[str, Any]:
-        """``summary.json`` (the layout the issue and docs/mission.md give)."""
+        """``summary.json`` (layout in docs/mission.md, format :data:`SUMMARY_FORMAT`).
+
+        Positions are local ENU metres (mm resolution), with their UTM and WGS84 equivalents
+        per alarm; times are simulated seconds (ms resolution).
+        """
         fires = np.asarray(true_fires, dtype=float).reshape(-1, 3)
+        area = self.scenario.area
+        origin = (area.origin_e, area.origin_n)
         alarms = []
-        for a in sorted(self.alarms.values(), key=lambda a: a.id):
+        ordered = sorted(self.alarms.values(), key=lambda a: a.id)
+        lonlat = (
+            enu_to_wgs84(
+                np.array([a.position for a in ordered]), origin, area.utm_zone, north=area.utm_north
+            )
+            if ordered
+            else np.zeros((0, 2))
+        )
+        for a, (lon, lat) in zip(ordered, lonlat, strict=True):
             err = None
             if len(fires):
-                err = float(np.min(np.hypot(*(fires[:, :2] - a.position[:2]).T)))
+                err = _mm(np.min(np.hypot(*(fires[:, :2] - a.position[:2]).T)))
             alarms.append(
                 {
                     "id": a.id,
                     "status": a.status,
-                    "p": float(a.p),
-                    "position": [float(x) for x in a.position],
-                    "std": [float(s) for s in np.sqrt(np.diag(a.cov))],
-                    "cov": [[float(x) for x in row] for row in a.cov],
+                    "p": round(float(a.p), 6),
+                    "position": [_mm(x) for x in a.position],
+                    "std": [_mm(s) for s in np.sqrt(np.diag(a.cov))],
+                    "cov": [[round(float(x), 6) for x in row] for row in a.cov],
+                    "utm": [_mm(a.position[0] + origin[0]), _mm(a.position[1] + origin[1])],
+                    "lat": round(float(lat), 8),
+                    "lon": round(float(lon), 8),
                     "error_m": err,
                     "sources": list(a.sources),
                     "merged_into": a.merged_into,
@@ -254,13 +299,24 @@ class MissionMonitor:
             for i, ch in enumerate(CHANNELS)
         }
         return {
+            "format": SUMMARY_FORMAT,
+            "format_version": SUMMARY_VERSION,
+            "units": SUMMARY_UNITS,
+            "frame": {
+                "kind": "local ENU (east, north, up), metres",
+                "origin_utm": [float(origin[0]), float(origin[1])],
+                "utm_zone": int(area.utm_zone),
+                "hemisphere": "N" if area.utm_north else "S",
+                "epsg": utm_epsg(area.utm_zone, north=area.utm_north),
+                "height": "above the scenario DEM's vertical datum",
+            },
             "scenario": self.scenario.name,
             "seed": int(seed),
-            "true_fires": [[float(x) for x in f] for f in fires],
+            "true_fires": [[_mm(x) for x in f] for f in fires],
             "alarms": alarms,
-            "events": [{"t": float(e.t), "type": e.type, "alarm": e.alarm} for e in self.events],
-            "sim_time_s": self.sim_time(),
-            "wall_time_s": float(wall_time),
+            "events": [{"t": _ms(e.t), "type": e.type, "alarm": e.alarm} for e in self.events],
+            "sim_time_s": _ms(self.sim_time()),
+            "wall_time_s": round(float(wall_time), 2),
             "messages": messages,
             "rejected": {n: s.get("rejected_total", 0) for n, s in stats.items()},
         }
@@ -286,15 +342,9 @@ class MissionMonitor:
     def _write_videos(self, out: Path) -> list[str]:
         names = []
         for name, frames in sorted(self.stabilized.items()):
-            if not frames:
-                continue
-            h, w = frames[0].shape[:2]
-            path = out / f"stabilized_{name}.mp4"
-            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 2.0, (w, h))
-            for f in frames:
-                writer.write(f)
-            writer.release()
-            names.append(path.name)
+            if frames:
+                path = write_h264(out / f"stabilized_{name}.mp4", frames, fps=2.0)
+                names.append(path.name)
         return names
 
     def _mosaic(self) -> np.ndarray | None:

@@ -1,73 +1,140 @@
-"""``recording.mcap``: every blackboard record of a run, replayable and readable by MCAP tools.
+"""``recording.mcap`` and the live view: every blackboard record of a run, for Foxglove and replay.
 
-One MCAP channel per slot key (topic = the key relative to ``comets/<mission>/``), message
-encoding ``msgpack`` (MCAP registry) with no schema; each message's data is the record exactly
-as it travels on the wire (the blackboard envelope of docs/blackboard.md), ``log_time`` its HLC
-timestamp and ``sequence`` its writer sequence number. Replaying decodes the envelopes with the
-blackboard codec, so a replayed record is validated exactly as a live one.
+:class:`McapRecorder` feeds each record to a :class:`deploy.foxglove_view.FoxgloveView` on its
+own ``foxglove.Context``; the context's sinks are the MCAP file (``foxglove.open_mcap``) and,
+with ``live_port``, a Foxglove WebSocket server on localhost (``foxglove.start_server``), so the
+file and the live view carry the same channels. Every channel has a schema: the raw envelope
+channels (topic = key relative to ``comets/<mission>/``, encoding ``msgpack``, schema
+``comets.blackboard.Envelope``) that ``comets replay`` reads, and the Foxglove channels
+(protobuf) that Foxglove draws. Log time is the record's sensing time after the mission's start
+(stated in the ``mission`` metadata record, with the local frame's origin and UTM zone).
+
+A record the recorder cannot take (a negative or non-finite sensing time, a value that cannot be
+encoded) is refused and counted in :attr:`McapRecorder.refused`; one whose value does not fit its
+Foxglove message is kept raw and counted in :attr:`McapRecorder.unviewed`. Nothing is raised: a
+monitor must not stop the mission.
 """
 
 from __future__ import annotations
 
-import struct
+import logging
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any
 
+import foxglove
 from mcap.reader import make_reader
-from mcap.writer import Writer
 
 from blackboard import CHANNEL_COUNT, Board, Record, WatchHandle
-from blackboard.codec import Envelope, decode, encode
+from blackboard.codec import Envelope, decode
+from deploy.foxglove_view import RAW_ENCODING, FoxgloveView
 
-MESSAGE_ENCODING = "msgpack"
+log = logging.getLogger(__name__)
+
+MESSAGE_ENCODING = RAW_ENCODING
 
 
 class McapRecorder:
-    """Write records (``blackboard.Record``) to an MCAP file; thread-safe."""
+    """Record blackboard records (``blackboard.Record``) to ``path`` and/or serve them live.
 
-    def __init__(self, path: str | Path, *, metadata: dict[str, str] | None = None) -> None:
-        self.path = Path(path)
-        self._stream: BinaryIO = open(self.path, "wb")  # noqa: SIM115 (closed in close())
-        self._writer = Writer(self._stream)
-        self._writer.start(profile="", library="comets-ps")
-        if metadata:
-            self._writer.add_metadata("mission", {k: str(v) for k, v in metadata.items()})
-        self._channels: dict[str, int] = {}
+    Parameters
+    ----------
+    path : str or Path or None
+        The MCAP file to write (must not exist); ``None``: no file (live view only).
+    metadata : dict, optional
+        Written as the ``mission`` metadata record, with the time base added.
+    area : uav_sim.scenario.Area, optional
+        The local frame's UTM origin and zone, for ``LocationFix`` (none without it).
+    live_port : int, optional
+        Serve a Foxglove WebSocket on ``127.0.0.1:live_port`` (0: any free port, see
+        :attr:`live_port`).
+    """
+
+    def __init__(
+        self,
+        path: str | Path | None,
+        *,
+        metadata: dict[str, str] | None = None,
+        area: Any = None,
+        live_port: int | None = None,
+        epoch_ns: int | None = None,
+    ) -> None:
+        self.path = None if path is None else Path(path)
+        self.context = foxglove.Context()
+        # log time 0 = the start of the mission (whole seconds of UTC)
+        self.epoch_ns = int(epoch_ns if epoch_ns is not None else time.time() // 1 * 1e9)
+        zone = None if area is None else int(area.utm_zone)
+        origin = (0.0, 0.0) if area is None else (float(area.origin_e), float(area.origin_n))
+        north = True if area is None else bool(area.utm_north)
+        self.view = FoxgloveView(self.context, self.epoch_ns, origin, zone, north)
+        self._writer: Any = None
+        self._server: Any = None
+        if self.path is not None:
+            self._writer = foxglove.open_mcap(self.path, context=self.context)
+            meta = {k: str(v) for k, v in (metadata or {}).items()}
+            meta.update(
+                {
+                    "log_time": "sim_epoch_ns + sensing time t of the record (simulated s)",
+                    "sim_epoch_ns": str(self.epoch_ns),
+                    "sim_epoch_utc": time.strftime(
+                        "%Y-%m-%dT%H:%M:%SZ", time.gmtime(self.epoch_ns / 1e9)
+                    ),
+                    "frame": "world = local ENU metres from local_origin_utm",
+                }
+            )
+            if area is not None:
+                meta["local_origin_utm"] = f"{origin[0]} {origin[1]}"
+                meta["utm_zone"] = f"{zone}{'N' if north else 'S'}"
+            self._writer.write_metadata("mission", meta)
+        if live_port is not None:
+            self._server = foxglove.start_server(
+                name="comets-ps", host="127.0.0.1", port=int(live_port), context=self.context
+            )
         self._lock = threading.Lock()
         self._watch: WatchHandle | None = None
         self.count = 0
+        self.refused = 0  # records not recorded at all
+        self.unviewed = 0  # records kept raw whose Foxglove message could not be made
         self.bytes_by_channel = [0] * CHANNEL_COUNT  # wire bytes per channel class
         self.closed = False
 
-    def record(self, rec: Record) -> None:
-        data = encode(
-            writer=rec.writer,
-            incarnation=rec.incarnation,
-            born=rec.born,
-            seq=rec.seq,
-            timestamp=rec.timestamp,
-            channel=int(rec.channel),
-            value=rec.value,
-            validate=False,  # it was validated on arrival
-        )
+    @property
+    def live_port(self) -> int | None:
+        """The live server's port (``None`` without a live view)."""
+        return None if self._server is None else int(self._server.port)
+
+    def record(self, rec: Record) -> bool:
+        """Log one record; ``False`` (and :attr:`refused` + 1) if it was refused."""
+        try:
+            data = self.view.envelope(rec)
+            stamp = self.view.log_time(rec.value)
+        except Exception as exc:  # noqa: BLE001 - any bad record is refused, never raised
+            return self._refuse(rec, exc)
         with self._lock:
             if self.closed:
-                return
-            channel_id = self._channels.get(rec.key)
-            if channel_id is None:
-                channel_id = self._writer.register_channel(
-                    topic=rec.key, message_encoding=MESSAGE_ENCODING, schema_id=0
-                )
-                self._channels[rec.key] = channel_id
-            stamp = int(rec.timestamp * 1e9)
-            self._writer.add_message(
-                channel_id, log_time=stamp, data=data, publish_time=stamp, sequence=rec.seq
-            )
+                return False
+            try:
+                self.view.log_raw(rec.key, data, stamp)
+            except Exception as exc:  # noqa: BLE001
+                return self._refuse(rec, exc)
             self.count += 1
             if 0 <= int(rec.channel) < len(self.bytes_by_channel):
                 self.bytes_by_channel[int(rec.channel)] += len(data)
+            try:
+                self.view.log_view(rec.key, rec.value, stamp)
+            except Exception as exc:  # noqa: BLE001 - the raw record is kept; the view is not
+                self.unviewed += 1
+                if self.unviewed <= 5:
+                    log.warning("recorder: no Foxglove message for %s: %s", rec.key, exc)
+        return True
+
+    def _refuse(self, rec: Any, exc: Exception) -> bool:
+        self.refused += 1
+        if self.refused <= 5:
+            log.warning("recorder: refused %s: %s", getattr(rec, "key", "?"), exc)
+        return False
 
     def attach(self, bb: Board, keyexpr: str = "**") -> McapRecorder:
         """Record everything ``bb`` sees on ``keyexpr`` from now on."""
@@ -81,30 +148,63 @@ class McapRecorder:
             if self.closed:
                 return
             self.closed = True
-            self._writer.finish()
-            self._stream.close()
+            if self._writer is not None:
+                self._writer.close()
+            if self._server is not None:
+                self._server.stop()
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be read: the message names the file (and the record)."""
 
 
 def read_recording(path: str | Path) -> Iterator[tuple[str, Envelope]]:
-    """``(key, envelope)`` of every record in ``path``, in log-time order.
+    """``(key, envelope)`` of every raw record in ``path``, in recording (arrival) order.
 
-    Raises ``ValueError`` naming the file and message when a record does not decode.
+    Arrival order, not log-time order, is what ``comets replay`` needs: the lockstep's progress
+    records fall between the records of consecutive steps only in the order they arrived.
+    Raises :class:`RecordingError` naming the file when it is not a readable MCAP file or a
+    record does not decode.
     """
-    from mcap.exceptions import McapError
-
-    with open(path, "rb") as stream:
+    try:
+        stream = open(path, "rb")  # noqa: SIM115 (closed below)
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot open: {exc.strerror}") from None
+    with stream:
         try:
-            reader = make_reader(stream)
-            messages = reader.iter_messages(log_time_order=True)
-            for _schema, channel, message in messages:
+            messages = make_reader(stream).iter_messages(log_time_order=False)
+            for index, (_schema, channel, message) in enumerate(messages):
                 if channel.message_encoding != MESSAGE_ENCODING:
                     continue
                 try:
                     yield channel.topic, decode(message.data)
                 except ValueError as exc:
-                    raise ValueError(
-                        f"{path}: record {message.sequence} on {channel.topic!r} is invalid: {exc}"
+                    raise RecordingError(
+                        f"{path}: message {index} on {channel.topic!r} is invalid: {exc}"
                     ) from None
-        except (McapError, struct.error, OSError, EOFError, KeyError, IndexError) as exc:
-            # a damaged file: the mcap reader's own errors, or a length running past the end
-            raise ValueError(f"{path}: not a readable MCAP recording ({exc})") from None
+        except RecordingError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - McapError, struct.error, EOF: a damaged file
+            raise RecordingError(f"{path}: not a readable MCAP file ({_describe(exc)})") from None
+
+
+def read_metadata(path: str | Path, name: str = "mission") -> dict[str, str]:
+    """The ``name`` metadata record of a recording (empty if it has none).
+
+    Raises :class:`RecordingError` naming the file when it is not a readable MCAP file.
+    """
+    try:
+        with open(path, "rb") as stream:
+            for meta in make_reader(stream).iter_metadata():
+                if meta.name == name:
+                    return dict(meta.metadata)
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot open: {exc.strerror}") from None
+    except Exception as exc:  # noqa: BLE001 - any damage: one line naming the file
+        raise RecordingError(f"{path}: not a readable MCAP file ({_describe(exc)})") from None
+    return {}
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__

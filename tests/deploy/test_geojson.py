@@ -34,8 +34,12 @@ def test_feature_collection_is_valid_json() -> None:
     text = json.dumps(fc)
     feature = json.loads(text)["features"][0]
     assert feature["geometry"]["type"] == "Point"
-    assert len(feature["geometry"]["coordinates"]) == 3
+    # RFC 7946: a third coordinate would be ellipsoidal height; the datum height is a property
+    assert len(feature["geometry"]["coordinates"]) == 2
+    assert feature["properties"]["height_m"] == 200.0
+    assert "ellipsoid" in feature["properties"]["height_datum"]
     assert feature["properties"]["utm_e"] == 564637.0
+    assert feature["properties"]["utm_epsg"] == 32629
     assert feature["properties"]["status"] == "confirmed"
 
 

@@ -81,7 +81,7 @@ def test_outputs_written(small_run: tuple[Path, dict]) -> None:
         assert (out / name).stat().st_size > 0, name
     fc = json.loads((out / "alarms.geojson").read_text())
     assert fc["type"] == "FeatureCollection" and fc["features"]
-    lon, lat, _ = fc["features"][0]["geometry"]["coordinates"]
+    lon, lat = fc["features"][0]["geometry"]["coordinates"]  # no ellipsoidal height
     assert -9.0 < lon < -8.0 and 40.0 < lat < 40.3  # Lousã, zone 29 N
     with open(out / "recording.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
