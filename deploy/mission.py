@@ -202,7 +202,9 @@ class Mission:
                 "refused": recorder.refused,
                 "unviewed": recorder.unviewed,
             }
-        monitor.write_outputs(self.out, summary, report=self.opts.report and not interrupted)
+        monitor.write_outputs(
+            self.out, summary, report=self.opts.report and not interrupted, dem=world.dem
+        )
         if interrupted:
             raise KeyboardInterrupt
         return summary

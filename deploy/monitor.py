@@ -26,7 +26,7 @@ from comets_core import keys
 from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
 from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
-from deploy.report import AlarmSample, GridSnapshot, MissionHistory, write_report
+from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
 from deploy.video import write_h264
 from uav_sim.scenario import Scenario
 
@@ -75,6 +75,7 @@ class MissionMonitor:
     progress: dict[str, float] = field(default_factory=dict)
     stabilized: dict[str, list[np.ndarray]] = field(default_factory=dict)
     overview: list[np.ndarray] = field(default_factory=list)
+    overview_where: list[tuple[float, float, float, float] | None] = field(default_factory=list)
     sample_frames: list[dict[str, Any]] = field(default_factory=list)
     observing_since: float | None = None
     rejected: int = 0
@@ -154,8 +155,14 @@ class MissionMonitor:
             return
         img = cv2.imdecode(np.frombuffer(rec.value.get("jpeg", b""), np.uint8), cv2.IMREAD_COLOR)
         if img is not None:
+            try:  # camera position and focal length, for the mosaic's ground scale
+                f = Frame.from_dict(rec.value)
+                where = (*(float(x) for x in f.pose.position), float(f.camera.K[0, 0]))
+            except (MessageError, AttributeError, IndexError):
+                where = None
             with self.lock:
                 self.overview.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+                self.overview_where.append(where)
 
     def _on_sample_frame(self, rec: Any) -> None:
         with self.lock:
@@ -336,7 +343,12 @@ class MissionMonitor:
         videos = self._write_videos(out)
         self.history.true_fires = [np.asarray(f) for f in summary["true_fires"]]
         self.history.frames = self._figure_frames()
-        self.history.mosaic = self._mosaic()
+        self.history.mosaic, self.history.mosaic_gsd = self._mosaic(dem)
+        self.history.area = (area.e_min, area.e_max, area.n_min, area.n_max)
+        if dem is not None:
+            self.history.terrain = Terrain(
+                np.asarray(dem.heights), tuple(dem.origin), float(dem.resolution)
+            )
         write_report(out, summary, self.history, videos)
 
     def _write_videos(self, out: Path) -> list[str]:
@@ -347,17 +359,26 @@ class MissionMonitor:
                 names.append(path.name)
         return names
 
-    def _mosaic(self) -> np.ndarray | None:
+    def _mosaic(self, dem: Any = None) -> tuple[np.ndarray | None, float | None]:
+        """Karma's overview mosaic and its ground scale (m/px at the reference image)."""
         from aiip.mosaic import build_mosaic
 
         images = self.overview[::2][:12]
         if len(images) < 2:
-            return None
+            return None, None
         try:
-            return build_mosaic(images).image
+            mosaic = build_mosaic(images).image  # in the pixels of the middle image
         except ValueError as exc:  # overview images that do not overlap: say so, go on
             log.warning("overview mosaic failed: %s", exc)
-            return None
+            return None, None
+        where = self.overview_where[::2][:12][len(images) // 2]
+        gsd = None
+        if where is not None and dem is not None:
+            e, n, u, fx = where
+            ground = float(dem.height(e, n))
+            if np.isfinite(ground) and u > ground and fx > 0:
+                gsd = (u - ground) / fx  # a down-looking camera: metres per pixel
+        return mosaic, gsd
 
     def _figure_frames(self) -> list[tuple[str, np.ndarray]]:
         """Figure 16: Heliv IR frames, segmented (red), with the final alarms projected."""

@@ -5,10 +5,11 @@ On the blackboard (on board or on the ground: only where the process runs differ
     comets aiip --uav heliv --cam ir --scenario lousa --connect tcp/10.77.0.1:7447 --mission m
 
 On a recorded flight (a video or image folder, a pose-log CSV and the camera's TOML, see
-``uav_sim.recorded``), without any blackboard: each frame's measures as JSON lines::
+``uav_sim.recorded``), without any blackboard: each frame's measures as JSON lines in ``--out``,
+and with ``--json`` one JSON document on stdout (counts and every frame's measures)::
 
     comets aiip --frames flight.mp4 --poses poses.csv --camera ir.toml --scenario lousa \\
-        --json measures.jsonl
+        --out measures.jsonl
 """
 
 from __future__ import annotations
@@ -41,7 +42,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rec.add_argument("--camera", type=Path, default=None, metavar="TOML")
     rec.add_argument("--quality", type=int, default=75, help="JPEG quality of the channel")
     rec.add_argument("--fps", type=float, default=None, help="frame rate of an image folder")
-    rec.add_argument("--json", type=Path, default=None, help="write measures as JSON lines")
+    rec.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="write measures as JSON lines"
+    )
+    rec.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON document (counts and measures) on stdout; text goes to stderr",
+    )
     p.set_defaults(func=run)
 
 
@@ -58,15 +66,17 @@ def run(args: argparse.Namespace) -> int:
     from aiip.detector import FireDetector
     from aiip.pipeline import FrameError, FrameProcessor
     from comets_core.camera_file import load_camera
+    from deploy.errors import UsageError
     from uav_sim.recorded import RecordedFrames, RecordingError
     from uav_sim.scenario import ScenarioError
 
+    if args.frames is None and (args.json or args.out):
+        raise UsageError("--json and --out need --frames (a recorded flight)")
     try:
         dem = _dem(args)
         if args.frames is not None:
             if args.poses is None or args.camera is None:
-                print("comets aiip: --frames needs --poses and --camera", file=sys.stderr)
-                return 2
+                raise UsageError("--frames needs --poses and --camera")
             camera = load_camera(args.camera)  # ConfigError is a ValueError: exit 2
             sensor = args.sensor or ("ir" if camera.kind == "ir" else "visual")
             detector = FireDetector.load(args.model or sensor)
@@ -79,16 +89,17 @@ def run(args: argparse.Namespace) -> int:
                 quality=args.quality,
                 fps=args.fps,
             )
-            return _recorded(FrameProcessor(detector, dem), frames, args.json, FrameError)
+            processor = FrameProcessor(detector, dem)
+            return _recorded(processor, frames, args.out, args.json, FrameError)
         return _live(args, dem)
     except (RecordingError, ScenarioError, FileNotFoundError, ValueError) as exc:
-        print(f"comets aiip: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from None
 
 
-def _recorded(processor, frames, out: Path | None, frame_error: type) -> int:
+def _recorded(processor, frames, out: Path | None, as_json: bool, frame_error: type) -> int:
     n = found = bad = 0
     sink = open(out, "w") if out is not None else None  # noqa: SIM115 (closed below)
+    results = []
     try:
         for k, frame in enumerate(frames):
             n += 1
@@ -99,17 +110,26 @@ def _recorded(processor, frames, out: Path | None, frame_error: type) -> int:
                 print(f"frame {k}: {exc}", file=sys.stderr)
                 continue
             found += bool(result.measures.measures)
-            if sink is not None:
+            if sink is not None or as_json:
                 d = result.measures.to_dict()
                 d["measures"] = [
                     {key: (v.tolist() if hasattr(v, "tolist") else v) for key, v in m.items()}
                     for m in d["measures"]
                 ]
-                sink.write(json.dumps(d) + "\n")
+                if sink is not None:
+                    sink.write(json.dumps(d) + "\n")
+                if as_json:
+                    results.append(d)
     finally:
         if sink is not None:
             sink.close()
-    print(f"{n} frames, {found} with fire measures, {bad} rejected")
+    line = f"{n} frames, {found} with fire measures, {bad} rejected"
+    if as_json:
+        print(line, file=sys.stderr)
+        doc = {"frames": n, "with_fire": found, "rejected": bad, "results": results}
+        print(json.dumps(doc))
+    else:
+        print(line)
     return 0
 
 

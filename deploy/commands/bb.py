@@ -127,6 +127,7 @@ def _print_rec(rec, as_json: bool) -> None:
 def cmd_put(args: argparse.Namespace) -> int:
     from blackboard.core import SecondWriterError
     from blackboard.qos import Channel
+    from deploy.errors import RunFailure, UsageError
 
     try:
         value = json.loads(args.value)
@@ -135,9 +136,10 @@ def cmd_put(args: argparse.Namespace) -> int:
     with _open(args) as bb:
         try:
             seq = bb.write(args.key, value, channel=Channel[args.channel.upper()])
-        except (SecondWriterError, ValueError) as exc:
-            print(f"comets bb put: {exc}", file=sys.stderr)
-            return 1
+        except SecondWriterError as exc:
+            raise RunFailure(f"{args.key}: {exc}") from None
+        except ValueError as exc:
+            raise UsageError(f"{args.key}: {exc}") from None
         time.sleep(max(0.0, args.linger))
         if args.json:
             print(json.dumps({"key": args.key, "seq": seq, "writer": bb.node}))

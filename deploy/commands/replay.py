@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 
@@ -19,33 +18,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mcap.reader import make_reader
-
+    from deploy.errors import UsageError
     from deploy.nodes import dacle_config
+    from deploy.recording import RecordingError, read_metadata
     from deploy.replay import replay
-    from uav_sim.scenario import load_scenario
+    from uav_sim.scenario import ScenarioError, load_scenario
     from uav_sim.world import World
 
     if not args.file.is_file():
-        print(f"comets replay: no such file {args.file}", file=sys.stderr)
-        return 2
-    scenario, seed = args.scenario, None
-    with open(args.file, "rb") as f:
-        for meta in make_reader(f).iter_metadata():
-            if meta.name == "mission":
-                scenario = (
-                    scenario or meta.metadata.get("scenario_path") or meta.metadata.get("scenario")
-                )
-                seed = int(meta.metadata.get("seed", 0))
+        raise UsageError(f"no such file {args.file}")
+    try:
+        meta = read_metadata(args.file)
+    except RecordingError as exc:
+        raise UsageError(str(exc)) from None
+    scenario = args.scenario or meta.get("scenario_path") or meta.get("scenario")
     if scenario is None:
-        print("comets replay: the recording names no scenario; pass --scenario", file=sys.stderr)
-        return 2
-    world = World(load_scenario(scenario), seed=seed, cameras=False)
+        raise UsageError(f"{args.file}: the recording names no scenario; pass --scenario")
+    try:
+        seed = int(meta.get("seed", 0))
+        world = World(load_scenario(scenario), seed=seed, cameras=False)
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        raise UsageError(f"{args.file}: scenario {scenario}: {exc}") from None
     try:
         result = replay(args.file, dacle_config(world.scenario), world.dem)
-    except ValueError as exc:
-        print(f"comets replay: {exc}", file=sys.stderr)
-        return 2
+    except RecordingError as exc:
+        raise UsageError(str(exc)) from None
     same = result.same_statuses() and result.max_position_difference() <= 0.01
     if args.json:
         out = {

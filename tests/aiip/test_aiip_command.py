@@ -67,12 +67,16 @@ def test_recorded_flight_gives_measures_at_the_fire(
             str(root / "ir.toml"),
             "--scenario",
             "lousa",
-            "--json",
+            "--out",
             str(out),
+            "--json",
         ]
     )
     assert code == 0
-    assert "5 frames, 5 with fire measures, 0 rejected" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "5 frames, 5 with fire measures, 0 rejected" in captured.err
+    doc = json.loads(captured.out)  # stdout holds only the JSON document
+    assert doc["frames"] == 5 and doc["with_fire"] == 5 and len(doc["results"]) == 5
     lines = [json.loads(x) for x in out.read_text().splitlines()]
     positions = np.array([m["position"] for line in lines for m in line["measures"]])
     assert np.all(np.hypot(*(positions[:, :2] - fire[:2]).T) < 6.0)

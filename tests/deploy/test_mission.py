@@ -43,8 +43,11 @@ def test_fire_confirmed_and_located(small_run: tuple[Path, dict]) -> None:
     assert len(confirmed) == 1, summary["alarms"]
     alarm = confirmed[0]
     assert alarm["p"] > 0.9
-    assert alarm["error_m"] == pytest.approx(
-        np.hypot(*(np.array(alarm["position"][:2]) - fire[:2]))
+    assert (
+        alarm["error_m"]
+        == pytest.approx(  # positions and errors are rounded to mm
+            np.hypot(*(np.array(alarm["position"][:2]) - fire[:2])), abs=2e-3
+        )
     )
     assert alarm["error_m"] < 2.0
     assert summary["end"] == "observation done"

@@ -224,7 +224,6 @@ async def _live_client(port: int, recorder: McapRecorder) -> dict[str, Any]:
     """Connect as Foxglove does, subscribe to every channel, collect the first messages."""
     import websockets
 
-
     uri = f"ws://127.0.0.1:{port}"
     async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1"]) as ws:
         channels: dict[int, dict[str, Any]] = {}

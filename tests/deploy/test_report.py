@@ -1,12 +1,25 @@
-"""The mission report draws every figure from a history and links them in report.html."""
+"""The mission report draws every figure from a history and links them in report.html, and
+the page works in a real browser (headless Chromium): videos play, no console errors."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from deploy.report import AlarmSample, GridSnapshot, MissionHistory, write_report
+from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
+from deploy.video import write_h264
+
+FRAME = {
+    "kind": "local ENU (east, north, up), metres",
+    "origin_utm": [564627.0, 4443961.0],
+    "utm_zone": 29,
+    "hemisphere": "N",
+    "epsg": 32629,
+}
 
 
 def _history() -> MissionHistory:
@@ -28,6 +41,10 @@ def _history() -> MissionHistory:
     h.add_alarm(2, AlarmSample(20.0, np.array([30, 40, 200.0]), np.eye(3) * 4, 0.1, "discarded"))
     h.frames.append(("heliv/ir t=30", rng.integers(0, 255, (24, 32, 3), dtype=np.uint8)))
     h.mosaic = rng.integers(0, 255, (50, 80, 3), dtype=np.uint8)
+    h.mosaic_gsd = 0.5
+    yy, xx = np.mgrid[0:60, 0:50]
+    h.terrain = Terrain(200 + 5 * np.sin(xx / 7.0) * np.cos(yy / 9.0), (-100.0, -100.0), 10.0)
+    h.area = (-50.0, 250.0, -50.0, 250.0)
     return h
 
 
@@ -58,6 +75,7 @@ def test_report_writes_figures_and_html(tmp_path: Path) -> None:
         ],
         "sim_time_s": 600.0,
         "wall_time_s": 30.0,
+        "frame": FRAME,
     }
     page = write_report(tmp_path, summary, _history(), ["heliv_stabilized.mp4"])
     text = page.read_text()
@@ -65,6 +83,71 @@ def test_report_writes_figures_and_html(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000, name
         assert name in text
     assert "confirmed" in text and "heliv_stabilized.mp4" in text and "1.41" in text
+    # the confirmed fire in WGS84 and UTM (local 101, 151 from the zone-29 origin)
+    assert "29N<br>564728.0 E<br>4444112.0 N" in text
+    assert "40.144858, -8.240099" in text and "40°08'" in text
+    assert "[[" not in text  # true fires as a table, not a raw list
+    assert "confirm (p ≥ 0.9)" not in text  # labels are in the figure, the caption says it
+    assert "confirms at p ≥ 0.9 and discards at p ≤ 0.2" in text
+
+
+def _summary() -> dict:
+    return {
+        "scenario": "lousa",
+        "seed": 1,
+        "end": "observation done",
+        "frame": FRAME,
+        "true_fires": [[100.0, 150.0, 200.0]],
+        "alarms": [
+            {
+                "id": 1,
+                "status": "confirmed",
+                "p": 0.95,
+                "position": [101, 151, 200],
+                "std": [0.5, 0.5, 1.0],
+                "error_m": 1.41,
+                "sources": ["heliv/ir"],
+            }
+        ],
+        "sim_time_s": 600.0,
+        "wall_time_s": 30.0,
+    }
+
+
+def test_report_in_headless_chromium(tmp_path: Path) -> None:
+    """Chromium loads report.html: the screenshot is taken, every video can play (H.264,
+    readyState ≥ 2), and the page logs no error."""
+    from tests.deploy.browser import check_page, chromium_path
+
+    if chromium_path() is None:
+        pytest.fail("chromium is not installed: apt-get install chromium (.ci/run does)")
+    rng = np.random.default_rng(1)
+    videos = []
+    for name, size in (("stabilized_heliv_ir.mp4", (240, 320)), ("odd.mp4", (121, 161))):
+        frames = [rng.integers(0, 255, (*size, 3), dtype=np.uint8) for _ in range(6)]
+        videos.append(write_h264(tmp_path / name, frames, fps=2.0).name)
+    for name in ("summary.json", "alarms.geojson", "recording.mcap"):
+        (tmp_path / name).write_text("{}")
+    page = write_report(tmp_path, _summary(), _history(), videos)
+    result = check_page(page)
+    (tmp_path / "screenshot.png").write_bytes(result.screenshot)
+    assert result.screenshot[:8] == b"\x89PNG\r\n\x1a\n" and len(result.screenshot) > 10_000
+    assert result.title == "COMETS-PS mission lousa"
+    assert len(result.video_states) == 2
+    for state in result.video_states:
+        assert state["error"] is None and state["readyState"] >= 2, state
+        assert state["width"] > 0 and state["height"] > 0
+    assert result.errors == []
+
+
+def test_importing_the_report_leaves_matplotlib_alone() -> None:
+    code = (
+        "import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "
+        "before = raw(); import deploy.report; "
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'; "
+        "assert raw() == before, 'backend changed'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_report_without_grids_or_frames(tmp_path: Path) -> None:

@@ -1,0 +1,192 @@
+"""One set of CLI conventions: every expected failure is one line on stderr naming the thing,
+exit 2 for bad usage or input, 1 for a runtime failure, no traceback; defaults in every
+``--help``; ``--version``; ``comets mission`` says where it runs, serves a live view, and writes
+a summary when interrupted."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from blackboard.config import free_port
+from deploy.cli import build_parser
+
+SMALL = Path(__file__).parent / "data" / "small.toml"
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def comets(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "deploy", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def _truncated_recording(tmp_path: Path) -> Path:
+    from deploy.recording import McapRecorder
+    from tests.deploy.test_recording import AREA, mission_records
+
+    whole = tmp_path / "whole.mcap"
+    rec = McapRecorder(whole, metadata={"scenario": str(SMALL), "seed": "7"}, area=AREA)
+    for r in mission_records():
+        rec.record(r)
+    rec.close()
+    cut = tmp_path / "truncated.mcap"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size * 2 // 3])
+    return cut
+
+
+def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> None:
+    existing = tmp_path / "existing_file"
+    existing.write_text("x")
+    no_router = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
+    cases = [
+        # (argv, exit code, words the line must contain)
+        (["bb", "get", "uav/**", "--connect", no_router], 1, ["comets bb:", no_router]),
+        (["replay", "README.md"], 2, ["comets replay:", "README.md", "not a readable MCAP"]),
+        (["replay", str(_truncated_recording(tmp_path))], 2, ["truncated.mcap", "MCAP"]),
+        (["replay", str(tmp_path / "missing.mcap")], 2, ["no such file", "missing.mcap"]),
+        (["mission", "--out", str(existing)], 2, ["comets mission:", "existing_file", "folder"]),
+        (["mission", "--scenario", "nosuch"], 2, ["comets mission:", "nosuch"]),
+        (["mission", "--speed", "-1"], 2, ["--speed"]),
+        (["bench", "nosuchgroup"], 2, ["comets bench:", "nosuchgroup"]),
+        (["aiip", "--frames", "x.mp4"], 2, ["comets aiip:", "--poses"]),
+        (["aiip", "--json"], 2, ["comets aiip:", "--frames"]),
+        (["mission", "--no-such-option"], 2, ["unrecognized arguments"]),
+    ]
+    for argv, code, words in cases:
+        res = comets(*argv)
+        lines = [x for x in res.stderr.splitlines() if x.strip()]
+        where = f"comets {' '.join(argv)}: rc={res.returncode} stderr={res.stderr!r}"
+        assert res.returncode == code, where
+        assert "Traceback" not in res.stderr and ".rs:" not in res.stderr, where
+        if argv[-1] != "--no-such-option":  # argparse prints its usage line first
+            assert len(lines) == 1, where
+        for word in words:
+            assert word in lines[-1], where
+
+
+def test_debug_shows_the_traceback(tmp_path: Path) -> None:
+    res = comets("--debug", "replay", "README.md")
+    assert res.returncode != 0 and "Traceback" in res.stderr
+
+
+def test_version() -> None:
+    res = comets("--version")
+    assert res.returncode == 0 and res.stdout.startswith("comets-ps ")
+
+
+def _subparsers(parser: argparse.ArgumentParser, path: str = "comets"):
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _subparsers(sub, f"{path} {name}")
+
+
+def test_every_help_shows_the_defaults() -> None:
+    checked = 0
+    for path, parser in _subparsers(build_parser()):
+        text = " ".join(parser.format_help().split())
+        for action in parser._actions:
+            if not action.option_strings or action.default in (None, False, argparse.SUPPRESS):
+                continue
+            if action.default == [] or isinstance(action, argparse._VersionAction):
+                continue
+            help_text = " ".join((action.help or "").split())
+            assert "default" in (parser.formatter_class(path)._get_help_string(action) or ""), (
+                f"{path} {action.option_strings[0]}: {help_text!r} does not show its default"
+            )
+            checked += 1
+        assert "usage:" in text
+    assert checked > 50
+
+
+async def _first_fix(port: int, timeout: float = 60.0) -> dict:
+    import websockets
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            ws = await websockets.connect(
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]
+            )
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.2)
+    async with ws:
+        channels: dict[int, dict] = {}
+        while not any(c["topic"] == "/uav/marvin/fix" for c in channels.values()):
+            msg = json.loads(await asyncio.wait_for(ws.recv(), timeout))
+            if msg["op"] == "advertise":
+                channels.update({c["id"]: c for c in msg["channels"]})
+        fix = next(c for c in channels.values() if c["topic"] == "/uav/marvin/fix")
+        await ws.send(
+            json.dumps({"op": "subscribe", "subscriptions": [{"id": 9, "channelId": fix["id"]}]})
+        )
+        while True:
+            data = await asyncio.wait_for(ws.recv(), timeout)
+            if isinstance(data, bytes) and data[0] == 0x01:
+                return fix
+
+
+def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
+    tmp_path: Path,
+) -> None:
+    listen = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
+    live = free_port("127.0.0.1")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "deploy", "mission", "--scenario", str(SMALL), "--out", str(out),
+         "--listen", listen, "--name", "clitest", "--live", "--live-port", str(live),
+         "--speed", "2", "--no-report"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+    try:
+        first = proc.stdout.readline()
+        assert "mission clitest" in first and listen in first, first
+        fix = asyncio.run(_first_fix(live))
+        assert fix["schemaName"] == "foxglove.LocationFix" and fix["encoding"] == "protobuf"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end"] == "interrupted" and summary["format_version"] >= 2
+    assert (out / "recording.mcap").stat().st_size > 0
+
+
+def test_json_means_stdout_holds_only_json(tmp_path: Path) -> None:
+    res = comets("bench", "--json", "--quick", "nosuchgroup")
+    assert res.returncode == 2 and res.stdout == ""  # errors never go to stdout
+    parser = build_parser()
+    for path, sub in _subparsers(parser):
+        for action in sub._actions:
+            if "--json" in action.option_strings:  # a flag everywhere, never a FILE
+                assert action.nargs == 0, f"{path} --json takes a value"
+
+
+@pytest.mark.parametrize("argv", [["bb", "--help"], ["mission", "--help"], ["replay", "--help"]])
+def test_help_exits_zero(argv: list[str]) -> None:
+    res = comets(*argv)
+    assert res.returncode == 0 and "usage:" in res.stdout
