@@ -10,8 +10,10 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -125,13 +127,17 @@ def check_page(path: Path, *, timeout: float = 30.0) -> PageCheck:
     exe = chromium_path()
     if exe is None:
         raise FileNotFoundError("chromium is not installed (apt-get install chromium)")
-    with tempfile.TemporaryDirectory(prefix="comets-chromium-") as profile:
+    # chromium's helper processes may still write to the profile while it is removed
+    with tempfile.TemporaryDirectory(
+        prefix="comets-chromium-", ignore_cleanup_errors=True
+    ) as profile:
         proc = subprocess.Popen(
             [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
              "about:blank"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
+            start_new_session=True,  # its own process group: stopped as a whole below
         )  # fmt: skip
         try:
             browser_ws = _devtools_url(proc, timeout=30.0)
@@ -139,12 +145,22 @@ def check_page(path: Path, *, timeout: float = 30.0) -> PageCheck:
             page_ws = _page_target(port)
             return asyncio.run(_check(page_ws, path.resolve().as_uri(), timeout))
         finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            _stop_group(proc)
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """Stop chromium's process group: the browser and the helpers it started."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(10)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        pass
+    time.sleep(0.2)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)  # any helper still there
+    except ProcessLookupError:
+        pass
+    proc.wait()
 
 
 def _devtools_url(proc: subprocess.Popen, timeout: float) -> str:
