@@ -154,7 +154,7 @@ def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
     proc = subprocess.Popen(
         [sys.executable, "-m", "deploy", "mission", "--scenario", str(SMALL), "--out", str(out),
          "--listen", listen, "--name", "clitest", "--live", "--live-port", str(live),
-         "--speed", "2", "--no-report"],
+         "--speed", "1", "--no-report"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )  # fmt: skip
