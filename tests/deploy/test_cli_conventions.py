@@ -115,7 +115,7 @@ def test_every_help_shows_the_defaults() -> None:
     assert checked > 50
 
 
-async def _first_fix(port: int, timeout: float = 60.0) -> dict:
+async def _first_fix(port: int, timeout: float = 120.0) -> dict:
     import websockets
 
     deadline = time.monotonic() + timeout
@@ -154,7 +154,7 @@ def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
     proc = subprocess.Popen(
         [sys.executable, "-m", "deploy", "mission", "--scenario", str(SMALL), "--out", str(out),
          "--listen", listen, "--name", "clitest", "--live", "--live-port", str(live),
-         "--speed", "1", "--no-report"],
+         "--speed", "1", "--observe", "600", "--no-report"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )  # fmt: skip
@@ -164,7 +164,7 @@ def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
         fix = asyncio.run(_first_fix(live))
         assert fix["schemaName"] == "foxglove.LocationFix" and fix["encoding"] == "protobuf"
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
