@@ -77,6 +77,7 @@ class LaunchOptions:
     secure: bool = False  # the secure profile (deploy/secure.py): TLS, mTLS, passwords, ACL
     certs: Path | None = None  # its certificate folder (default: a fresh CA in OUT/certs)
     stall_timeout: float = 120.0  # s of wall time without lockstep progress: the mission ends
+    live_port: int | None = None  # serve the Foxglove live view on 127.0.0.1:live_port
 
 
 class Launcher:
@@ -282,8 +283,14 @@ class Launcher:
             stack.callback(mon_bb.close)
             meta = recording_metadata(mf.scenario, self.scenario, self.seed)
             meta["mission_file"] = str(mf.path)
-            recorder = McapRecorder(self.out / "recording.mcap", metadata=meta)
+            path = self.out / "recording.mcap"
+            path.unlink(missing_ok=True)  # a new run: the old recording goes
+            recorder = McapRecorder(
+                path, metadata=meta, area=self.scenario.area, live_port=opts.live_port
+            )
             stack.callback(recorder.close)
+            if say and recorder.live_port is not None:
+                say(f"live view: Foxglove WebSocket ws://127.0.0.1:{recorder.live_port}")
             recorder.attach(mon_bb, "**")
             monitor.attach(mon_bb)
             from deploy.stall import StallWatch
@@ -376,6 +383,7 @@ class Launcher:
             self.out,
             summary,
             report=self.opts.report and end not in ("interrupted", "not started"),
+            dem=world.dem,
         )
         self.summary = summary
 

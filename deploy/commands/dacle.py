@@ -1,6 +1,7 @@
 """``comets dacle``: run the DACLE node on the blackboard, or replay the §5 story offline.
 
     comets dacle --mission lousa --connect tcp/127.0.0.1:7447 --state-dir /var/lib/dacle
+    comets dacle --scenario lousa --connect ...   # grid over the scenario's area, its DEM
     comets dacle --story            # the paper's §5 story through DacleCore, no network
 
 Configuration (``--config FILE.toml``) maps onto :class:`dacle.core.DacleConfig`; angles in the
@@ -25,6 +26,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh json5 file")
     p.add_argument("--config", default=None, metavar="FILE", help="DACLE TOML configuration")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME|FILE",
+        help="take the fire grid's area (1 m cells) and the DEM from this scenario "
+        "(default: none; --config and --dem override its parts)",
+    )
     p.add_argument("--dem", default=None, metavar="FILE", help="DEM (.npz or .asc)")
     p.add_argument("--state-dir", default=None, metavar="DIR", help="journal + snapshots")
     p.add_argument("--known-uav", action="append", default=None, metavar="NAME")
@@ -37,9 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _load_config(path: str | None, known: list[str] | None):
+def _load_config(path: str | None, known: list[str] | None, defaults: dict | None = None):
     """The :class:`dacle.core.DacleConfig` of ``--config`` (a ``[dacle]`` table, or the whole
-    file) and ``--known-uav``; :class:`deploy.errors.UsageError` names the file, table and key."""
+    file) and ``--known-uav``, over ``defaults`` (keys the file does not set, e.g. the grid of
+    ``--scenario``); :class:`deploy.errors.UsageError` names the file, table and key."""
     import dataclasses
 
     from comets_core.config import ConfigError, read_toml
@@ -66,7 +75,9 @@ def _load_config(path: str | None, known: list[str] | None):
             table["tracker"] = tracker
         if known:
             table["known_uavs"] = known
-        return DacleConfig.from_mapping(table, path or "--known-uav", prefix)
+        for key, value in (defaults or {}).items():
+            table.setdefault(key, value)
+        return DacleConfig.from_mapping(table, path or "--scenario", prefix)
     except ConfigError as exc:
         raise UsageError(f"bad configuration: {exc}") from None
 
@@ -137,15 +148,38 @@ def _figure17(outs, story, path: str) -> None:
     plt.close(fig)
 
 
+def _scenario(name: str):
+    """The grid defaults and the DEM of ``--scenario`` (as the embedded mission has them)."""
+    from deploy.errors import UsageError
+    from deploy.nodes import dacle_config
+    from uav_sim.scenario import ScenarioError, load_scenario
+    from uav_sim.world import World
+
+    try:
+        world = World(load_scenario(name), cameras=False)
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        raise UsageError(f"--scenario {name}: {exc}") from None
+    grid = dacle_config(world.scenario)
+    defaults = {"grid_origin": list(grid.grid_origin), "grid_shape": list(grid.grid_shape)}
+    return defaults, world.dem
+
+
 def run(args: argparse.Namespace) -> int:
-    config = _load_config(args.config, args.known_uav)
+    from comets_core.dem import load_dem
+    from deploy.errors import UsageError
+
+    defaults, dem = _scenario(args.scenario) if args.scenario else ({}, None)
+    config = _load_config(args.config, args.known_uav, defaults)
     if args.story:
         return _story(args, config)
     from blackboard import Blackboard
-    from comets_core.dem import load_dem
     from dacle.node import DacleNode
 
-    dem = load_dem(args.dem) if args.dem else None
+    if args.dem:
+        try:
+            dem = load_dem(args.dem)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--dem {args.dem}: {exc}") from None
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
@@ -160,7 +194,12 @@ def run(args: argparse.Namespace) -> int:
         node = DacleNode(
             bb, config, dem=dem, state_dir=args.state_dir, fsync=not args.no_fsync
         ).start()
-        print(f"dacle: running on mission {args.mission!r}", flush=True)
+        where = "no DEM" if dem is None else f"DEM {dem.shape[1]}×{dem.shape[0]}"
+        print(
+            f"dacle: running on mission {args.mission!r}: grid {config.grid_shape[1]}×"
+            f"{config.grid_shape[0]} cells from E, N {tuple(config.grid_origin)}, {where}",
+            flush=True,
+        )
         done.wait()
         node.stop()
         print(json.dumps(node.stats(), default=str), flush=True)

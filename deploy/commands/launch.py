@@ -50,6 +50,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--link-rate", type=float, default=None, help="netns: air-link rate (Mbit/s)")
     p.add_argument("--join-timeout", type=float, default=180.0, help="s to wait for the nodes")
     p.add_argument("--no-report", action="store_true", help="skip figures, videos and report")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the live Foxglove view (WebSocket on 127.0.0.1:--live-port)",
+    )
+    p.add_argument("--live-port", type=int, default=8765, help="port of the live view")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument(
         "--stall-timeout",
@@ -108,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         secure=args.secure,
         stall_timeout=args.stall_timeout,
         certs=args.certs,
+        live_port=args.live_port if args.live else None,
     )
     try:
         launcher = Launcher(opts)

@@ -65,6 +65,7 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
         (["bench", "nosuchgroup"], 2, ["comets bench:", "nosuchgroup"]),
         (["aiip", "--frames", "x.mp4"], 2, ["comets aiip:", "--poses"]),
         (["aiip", "--json"], 2, ["comets aiip:", "--frames"]),
+        (["dacle", "--scenario", "nosuch"], 2, ["comets dacle:", "nosuch"]),
         (["mission", "--no-such-option"], 2, ["unrecognized arguments"]),
     ]
     for argv, code, words in cases:
