@@ -89,9 +89,14 @@ class McapRecorder:
                 meta["utm_zone"] = f"{zone}{'N' if north else 'S'}"
             self._writer.write_metadata("mission", meta)
         if live_port is not None:
-            self._server = foxglove.start_server(
-                name="comets-ps", host="127.0.0.1", port=int(live_port), context=self.context
-            )
+            try:
+                self._server = foxglove.start_server(
+                    name="comets-ps", host="127.0.0.1", port=int(live_port), context=self.context
+                )
+            except RuntimeError as exc:  # FoxgloveError: the port is taken, most often
+                if self._writer is not None:
+                    self._writer.close()
+                raise OSError(f"live view on 127.0.0.1:{live_port}: {exc}") from None
         self._lock = threading.Lock()
         self._watch: WatchHandle | None = None
         self.count = 0

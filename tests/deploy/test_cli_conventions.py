@@ -53,6 +53,12 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
     existing = tmp_path / "existing_file"
     existing.write_text("x")
     no_router = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
+    import socket
+
+    taken = socket.socket()  # a live-view port someone else holds
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    taken_port = str(taken.getsockname()[1])
     cases = [
         # (argv, exit code, words the line must contain)
         (["bb", "get", "uav/**", "--connect", no_router], 1, ["comets bb:", no_router]),
@@ -67,6 +73,21 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
         (["aiip", "--json"], 2, ["comets aiip:", "--frames"]),
         (["dacle", "--scenario", "nosuch"], 2, ["comets dacle:", "nosuch"]),
         (["mission", "--no-such-option"], 2, ["unrecognized arguments"]),
+        (
+            [
+                "mission",
+                "--scenario",
+                str(SMALL),
+                "--out",
+                str(tmp_path / "o"),
+                "--live",
+                "--live-port",
+                taken_port,
+                "--no-report",
+            ],
+            1,
+            ["comets mission:", "live view", taken_port],
+        ),  # fmt: skip
     ]
     for argv, code, words in cases:
         res = comets(*argv)
@@ -78,6 +99,7 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
             assert len(lines) == 1, where
         for word in words:
             assert word in lines[-1], where
+    taken.close()
 
 
 def test_debug_shows_the_traceback(tmp_path: Path) -> None:
