@@ -67,7 +67,7 @@ def binary_correction(mask: np.ndarray, params: Correction | None = None) -> np.
     Examples
     --------
     >>> m = np.zeros((5, 5), bool); m[2, 2] = True
-    >>> binary_correction(m).any()
+    >>> bool(binary_correction(m).any())
     False
     """
     p = params or Correction()

@@ -56,9 +56,13 @@ class FireDetector:
 
     Examples
     --------
-    >>> det = FireDetector.load("visual")                      # doctest: +SKIP
-    >>> blobs = det.detect(rgb_frame)                          # doctest: +SKIP
-    >>> pd, pf = det.probabilities(quality=60)                 # doctest: +SKIP
+    >>> import numpy as np
+    >>> det = FireDetector.load("visual")  # the shipped model (or "ir", or a model path)
+    >>> bool(det.mask(np.zeros((48, 64, 3), np.uint8)).any())  # a black image: no fire
+    False
+    >>> pd, pf = det.probabilities(60)  # characterized at JPEG quality 60
+    >>> bool(0.0 <= pf < pd <= 1.0)
+    True
     """
 
     model: Model

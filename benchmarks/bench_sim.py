@@ -1,4 +1,4 @@
-"""``comets bench sim``: the simulator's renderer and stepping speed (issue 6 acceptance).
+"""``comets bench sim``: the simulator's renderer and stepping speed (docs/sim.md, figures).
 
 Rows (ratio = value / baseline, both measured in this run):
 

@@ -1,4 +1,4 @@
-"""The one definition of the project's coordinate frames and camera model (DESIGN.md §4).
+"""The one definition of the project's coordinate frames and camera model (docs/geometry.md).
 
 Every piece of code that turns a pose into a camera, a pixel into a ray or a world point into a
 pixel goes through this module: the paper's own lesson (§6) is that incoherent coordinate

@@ -13,52 +13,31 @@ One concept per module (read the tree to find an equation):
 ``dacle.tracker``         the alarm tracker composing them (merges, looks, confirm/discard)
 ``dacle.core``            DacleCore: validation, reorder window, outputs (pure state machine)
 ``dacle.journal``         append-only journal + snapshots
+``dacle.snapshot``        the snapshot and journal entries as versioned plain data
 ``dacle.durable``         DurableCore: the core behind the journal (restart after kill -9)
 ``dacle.node``            DacleNode: the only module that touches the blackboard
 ``dacle.scenario``        seeded scripted inputs, the §5 story
 ========================  ==============================================================
+
+The names below are the package's public surface, loaded on first use (``lazy_loader``, as
+scikit-image does): importing :mod:`dacle` stays cheap and does not need the blackboard.
 """
 
-from dacle.associator import Association, associate_nearest
-from dacle.core import DacleConfig, DacleCore, Inbound, Outbound
-from dacle.durable import DurableCore
-from dacle.fusion import fuse, fuse_one
-from dacle.grid import FireGrid, GridAlarm
-from dacle.hypothesiser import PAPER_GATE, gate, gate_dense
-from dacle.probability import initial_probability, update_detected, update_missed
-from dacle.sensor_model import FireSensorModel
-from dacle.tracker import AlarmTracker, TrackerConfig
-from dacle.visibility import alarms_in_view
+import lazy_loader as lazy
 
-__all__ = [
-    "PAPER_GATE",
-    "AlarmTracker",
-    "Association",
-    "DacleConfig",
-    "DacleCore",
-    "DacleNode",
-    "DurableCore",
-    "FireGrid",
-    "FireSensorModel",
-    "GridAlarm",
-    "Inbound",
-    "Outbound",
-    "TrackerConfig",
-    "alarms_in_view",
-    "associate_nearest",
-    "fuse",
-    "fuse_one",
-    "gate",
-    "gate_dense",
-    "initial_probability",
-    "update_detected",
-    "update_missed",
-]
-
-
-def __getattr__(name: str):  # DacleNode lazily: importing dacle must not need the blackboard
-    if name == "DacleNode":
-        from dacle.node import DacleNode
-
-        return DacleNode
-    raise AttributeError(f"module 'dacle' has no attribute {name!r}")
+__getattr__, __dir__, __all__ = lazy.attach(
+    __name__,
+    submod_attrs={
+        "associator": ["Association", "associate_nearest"],
+        "core": ["DacleConfig", "DacleCore", "Inbound", "Outbound"],
+        "durable": ["DurableCore"],
+        "fusion": ["fuse", "fuse_one"],
+        "grid": ["FireGrid", "GridAlarm"],
+        "hypothesiser": ["PAPER_GATE", "gate", "gate_dense"],
+        "node": ["DacleNode"],
+        "probability": ["initial_probability", "update_detected", "update_missed"],
+        "sensor_model": ["FireSensorModel"],
+        "tracker": ["AlarmTracker", "TrackerConfig"],
+        "visibility": ["alarms_in_view"],
+    },
+)

@@ -42,7 +42,8 @@ LEGACY_SNAPSHOT = "snapshot.pkl"  # format version 1
 def _fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path, os.O_RDONLY)
-    except OSError:
+    except OSError as exc:  # some filesystems cannot open a directory: the rename still holds
+        log.debug("cannot fsync directory %s: %s", path, exc)
         return
     try:
         os.fsync(fd)

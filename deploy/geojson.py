@@ -1,7 +1,7 @@
 """Alarms as GeoJSON (RFC 7946): WGS84 longitude/latitude, for GIS tools.
 
 Positions inside the project are local ENU metres from the mission's UTM origin
-(DESIGN.md §4); here they become UTM (origin + offset) and then WGS84 through pyproj.
+(docs/geometry.md); here they become UTM (origin + offset) and then WGS84 through pyproj.
 
 Heights: RFC 7946 §4 defines a position's third element as the height above the WGS84
 ellipsoid. The project's heights are above the scenario DEM's vertical datum (for real DEMs an

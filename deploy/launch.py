@@ -346,8 +346,8 @@ class Launcher:
                 end = "interrupted"
                 try:
                     mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)
-                except Exception:  # noqa: BLE001 - the children get SIGTERM anyway
-                    pass
+                except Exception as exc:  # noqa: BLE001 - the children get SIGTERM anyway
+                    log.warning("could not write %s on interrupt: %s", STOP_KEY, exc)
                 raise
             finally:
                 self.sup.stop(names=self._node_names())

@@ -244,8 +244,8 @@ class NetnsHosts:
             try:
                 fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
                 os.close(self._lock_fd)
-            except OSError:
-                pass
+            except OSError as exc:  # the lock goes with the descriptor anyway
+                log.debug("releasing the netns lock: %s", exc)
             self._lock_fd = None
 
     def __enter__(self) -> NetnsHosts:

@@ -72,8 +72,8 @@ def stop_children(children: Sequence[Child], *, grace: float = 5.0) -> None:
         if c.alive():
             try:
                 c.proc.send_signal(signal.SIGTERM)
-            except ProcessLookupError:
-                pass
+            except ProcessLookupError:  # it exited between poll() and the signal
+                log.debug("node %s already gone", c.name)
     deadline = time.monotonic() + grace
     for c in children:
         try:

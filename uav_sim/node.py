@@ -1,4 +1,4 @@
-"""Vehicle and control-centre nodes: uav_sim's only contact with the blackboard (issue 6 §5-6).
+"""Vehicle and control-centre nodes: uav_sim's only contact with the blackboard (docs/sim.md).
 
 :class:`SimulationNode` runs a :class:`~uav_sim.world.World` and publishes what each vehicle
 senses *through that vehicle's own blackboard node* (one writer per slot, as the key space

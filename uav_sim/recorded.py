@@ -1,4 +1,4 @@
-"""Real input (issue 6 §4): recorded frames plus a pose log become the simulator's Frame messages.
+"""Real input (docs/sim.md): recorded frames plus a pose log become the simulator's Frame messages.
 
 A recorded flight (a video file or a folder of images, and a CSV pose log) is replayed as the
 same :class:`~comets_core.messages.Frame` messages the simulator publishes, so AIIP processes it

@@ -74,7 +74,7 @@ def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict
 
 
 def assert_same_outcome(launched: dict[str, Any], embedded: dict[str, Any]) -> None:
-    """Same alarms and statuses, positions within 0.2 m (issue 7 §3)."""
+    """Same alarms and statuses, positions within 0.2 m (docs/deploy.md)."""
     assert launched["end"] == embedded["end"] == "observation done"
     ids = [a["id"] for a in embedded["alarms"]]
     assert [a["id"] for a in launched["alarms"]] == ids
