@@ -1,4 +1,4 @@
-"""Camera renderer: casts every pixel's ray onto the DEM and fills the scene layers (docs/sim.md, "Renderer").
+"""Camera renderer: casts every pixel's ray onto the DEM and fills the scene layers (docs/sim.md).
 
 Geometry uses the project's frame conventions (:mod:`comets_core.frames`: the camera pose
 ``(R_world_cam, C_world)`` and the OpenCV pinhole + distortion model) but has its *own* ray code
