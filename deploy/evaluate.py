@@ -268,11 +268,17 @@ def evaluate(
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     children = np.random.SeedSequence(seed).spawn(runs)
     outcomes: list[RunOutcome | None] = [None] * runs
+
+    def done(i: int, outcome: RunOutcome) -> None:
+        outcomes[i] = outcome
+        if out is not None:  # metrics so far: an evaluation cut short still says what it saw
+            _write(out, _metrics(outcomes, seed, base.name, settings, runs))
+        if on_run is not None:
+            on_run(i, outcome)
+
     if jobs == 1:
         for i, child in enumerate(children):
-            outcomes[i] = run_one(i, child, base, settings, out)
-            if on_run is not None:
-                on_run(i, outcomes[i])
+            done(i, run_one(i, child, base, settings, out))
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
@@ -281,15 +287,27 @@ def evaluate(
                 for i, child in enumerate(children)
             }
             for fut in as_completed(futures):
-                i = futures[fut]
-                outcomes[i] = fut.result()
-                if on_run is not None:
-                    on_run(i, outcomes[i])
-    metrics = aggregate([o for o in outcomes if o is not None])
-    metrics["seed"] = seed
-    metrics["scenario"] = base.name
-    metrics["settings"] = settings.__dict__
+                done(futures[fut], fut.result())
+    metrics = _metrics(outcomes, seed, base.name, settings, runs)
     if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        (Path(out) / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        _write(out, metrics)
     return metrics
+
+
+def _metrics(
+    outcomes: list[RunOutcome | None], seed: int, name: str, settings: EvalSettings, runs: int
+) -> dict[str, Any]:
+    metrics = aggregate([o for o in outcomes if o is not None])
+    metrics["runs_requested"] = runs
+    metrics["completed_runs"] = [i for i, o in enumerate(outcomes) if o is not None]
+    metrics["seed"] = seed
+    metrics["scenario"] = name
+    metrics["settings"] = settings.__dict__
+    return metrics
+
+
+def _write(out: Path, metrics: dict[str, Any]) -> None:
+    Path(out).mkdir(parents=True, exist_ok=True)
+    tmp = Path(out) / "metrics.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=2) + "\n")
+    tmp.replace(Path(out) / "metrics.json")

@@ -192,6 +192,7 @@ def test_evaluate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
         assert key in metrics, key
     run = metrics["per_run"][0]
     assert metrics["runs"] == 1 and run["detected"] + sum(run["misses"].values()) == run["fires"]
+    assert metrics["runs_requested"] == 1 and metrics["completed_runs"] == [0]
     assert main(["evaluate", "--runs", "0"]) == 2
     assert main(["evaluate", "--jobs", "0"]) == 2
 
