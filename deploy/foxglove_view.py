@@ -91,7 +91,8 @@ def quaternion_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
         w = (R[k, j] - R[j, k]) / s
         x, y, z = q
     n = math.sqrt(w * w + x * x + y * y + z * z)
-    return (x / n + 0.0, y / n + 0.0, z / n + 0.0, w / n + 0.0)
+    # plain floats (the declared type), and + 0.0 turns -0.0 into 0.0
+    return (float(x / n) + 0.0, float(y / n) + 0.0, float(z / n) + 0.0, float(w / n) + 0.0)
 
 
 def _stamp(ns: int) -> fm.Timestamp:
