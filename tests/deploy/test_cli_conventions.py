@@ -52,6 +52,8 @@ def _truncated_recording(tmp_path: Path) -> Path:
 def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> None:
     existing = tmp_path / "existing_file"
     existing.write_text("x")
+    not_image = tmp_path / "notimage.png"
+    not_image.write_text("not an image, not a model")
     no_router = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
     import socket
 
@@ -72,6 +74,11 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
         (["aiip", "--frames", "x.mp4"], 2, ["comets aiip:", "--poses"]),
         (["aiip", "--json"], 2, ["comets aiip:", "--frames"]),
         (["dacle", "--scenario", "nosuch"], 2, ["comets dacle:", "nosuch"]),
+        (
+            ["characterize", "--model", str(not_image), "--sensor", "ir"],
+            2,
+            ["comets characterize:", "notimage.png"],
+        ),
         (["mission", "--no-such-option"], 2, ["unrecognized arguments"]),
         (
             [
