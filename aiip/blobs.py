@@ -18,15 +18,18 @@ class Blob:
 
     Attributes
     ----------
-    centroid : (2,) float
+    centroid
+        (2,) float
         Mean pixel position ``(u, v)``: the image measure m of the alarm (paper §3.2).
-    covariance : (2, 2) float
+    covariance
+        (2, 2) float
         Covariance of the region's pixel positions, C_o of paper §3.2 (the object's extent as an
         uncertainty on where in the region the fire point is), plus 1/12 px² per axis for the
         pixel's own extent so a one-pixel blob still has a positive-definite covariance.
     area : int
         Number of pixels.
-    bbox : (u0, v0, width, height)
+    bbox
+        (u0, v0, width, height)
         Bounding box in pixels.
     """
 
@@ -44,11 +47,13 @@ def extract_blobs(mask: np.ndarray, *, min_area: int = 1, connectivity: int = 8)
 
     Parameters
     ----------
-    mask : HxW bool (non-zero = fire)
+    mask
+        HxW bool (non-zero = fire)
         Corrected segmentation.
     min_area : int
         Regions with fewer pixels are dropped.
-    connectivity : 4 or 8
+    connectivity
+        4 or 8
         Pixel adjacency.
 
     Returns

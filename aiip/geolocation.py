@@ -113,13 +113,20 @@ def geolocate_blob(
 
     Parameters
     ----------
-    pixel : [u, v] of the blob point to geolocate (see :func:`blob_base_pixel`).
-    C_o : 2×2 pixel covariance (px²).
-    pose : navigation estimate with its 8×8 covariance C_s (``pose.cov``).
-    camera : intrinsics and mount; dem : the map D with its ``height_std``.
-    max_range : metres along the ray beyond which nothing counts as a hit.
-    alpha, beta, kappa : UT scaling (defaults keep C_m SPD, module docstring).
-    min_std : eigenvalue floor of C_m, in metres.
+    pixel
+        [u, v] of the blob point to geolocate (see :func:`blob_base_pixel`).
+    C_o
+        2×2 pixel covariance (px²).
+    pose
+        navigation estimate with its 8×8 covariance C_s (``pose.cov``).
+    camera
+        intrinsics and mount; dem : the map D with its ``height_std``.
+    max_range
+        metres along the ray beyond which nothing counts as a hit.
+    alpha, beta, kappa
+        UT scaling (defaults keep C_m SPD, module docstring).
+    min_std
+        eigenvalue floor of C_m, in metres.
 
     Returns
     -------
@@ -249,7 +256,8 @@ def blob_base_pixel(
 
     Parameters
     ----------
-    pixels : (N, 2) ``[u, v]`` of the blob's pixels, or an ``H×W`` boolean mask.
+    pixels
+        (N, 2) ``[u, v]`` of the blob's pixels, or an ``H×W`` boolean mask.
     """
     pix = np.asarray(pixels)
     if pix.dtype == bool and pix.ndim == 2:

@@ -210,15 +210,20 @@ def find_homography(
 
     Parameters
     ----------
-    method : ``"lmeds+fair"`` (the paper's §3.3.2 estimator: :func:`lmeds_homography` then
+    method
+        ``"lmeds+fair"`` (the paper's §3.3.2 estimator: :func:`lmeds_homography` then
         :func:`fair_refine`, module docstring), ``"lmeds"``
         (``cv2.findHomography(..., cv2.LMEDS)`` alone), ``"ransac"`` or ``"magsac"``
         (``cv2.USAC_MAGSAC``) with reprojection ``threshold`` px, for comparison.
-    inlier_sigmas : matches whose transfer error is below this many robust σ are inliers.
-    seed : RNG seed (LMedS and RANSAC sample at random).
-    lmeds_samples : random 4-point samples of :func:`lmeds_homography` (fewer suffice when the
+    inlier_sigmas
+        matches whose transfer error is below this many robust σ are inliers.
+    seed
+        RNG seed (LMedS and RANSAC sample at random).
+    lmeds_samples
+        random 4-point samples of :func:`lmeds_homography` (fewer suffice when the
         cluster constraint has already removed most outliers).
-    refine_rounds : at most this many rounds of Fair refinement on the inliers, each round
+    refine_rounds
+        at most this many rounds of Fair refinement on the inliers, each round
         re-selecting the inliers of the refined H (stops when they no longer change).
 
     Returns

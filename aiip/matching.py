@@ -114,16 +114,22 @@ def cluster_filter(
 
     Parameters
     ----------
-    src : (N, 2) window positions in image A.
-    cand : (N, K, 2) candidate positions in image B (NaN: no candidate).
-    cost : (N, K) residual of each candidate (lower is better; inf: none).
-    neighbours : (N, M) cluster members from :func:`cluster_neighbours` (computed if None;
+    src
+        (N, 2) window positions in image A.
+    cand
+        (N, K, 2) candidate positions in image B (NaN: no candidate).
+    cost
+        (N, K) residual of each candidate (lower is better; inf: none).
+    neighbours
+        (N, M) cluster members from :func:`cluster_neighbours` (computed if None;
         a video keeps its keyframe's clusters, so it passes them once computed).
 
     Returns
     -------
-    choice : (N,) index of the chosen candidate, -1 where no valid cluster supports any.
-    support : (N,) number of valid clusters voting for the chosen candidate.
+    choice
+        (N,) index of the chosen candidate, -1 where no valid cluster supports any.
+    support
+        (N,) number of valid clusters voting for the chosen candidate.
     """
     n, k = cost.shape
     choice = np.full(n, -1)

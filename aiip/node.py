@@ -37,13 +37,19 @@ class AiipNode:
 
     Parameters
     ----------
-    bb : the node's :class:`blackboard.Blackboard`.
-    uav, cam : which camera this AIIP serves.
-    processor : the pure per-frame processing.
-    barrier : optional lockstep with the simulator (``upstream`` = the vehicle node).
-    on_result : optional callback ``(FrameResult) -> None`` (the mission collects frames for its
+    bb
+        the node's :class:`blackboard.Blackboard`.
+    uav, cam
+        which camera this AIIP serves.
+    processor
+        the pure per-frame processing.
+    barrier
+        optional lockstep with the simulator (``upstream`` = the vehicle node).
+    on_result
+        optional callback ``(FrameResult) -> None`` (the mission collects frames for its
         report with it).
-    frame_queue : frames kept waiting while one is processed (default: the blackboard's
+    frame_queue
+        frames kept waiting while one is processed (default: the blackboard's
         bound). Free-running missions use 1: a frame nobody read yet is replaced by a fresher
         one, so a slow AIIP works on the newest image instead of a growing backlog.
     """

@@ -112,15 +112,21 @@ class FrameProcessor:
 
     Parameters
     ----------
-    detector : the trained detector of this camera's sensor, with its characterization table.
-    dem : the mission's map D (eq. 1).
-    max_range : metres; blobs farther along the ray are not geolocated.
-    view_range : metres; the range the detector's P_D / P_F hold at (they were characterized on
+    detector
+        the trained detector of this camera's sensor, with its characterization table.
+    dem
+        the mission's map D (eq. 1).
+    max_range
+        metres; blobs farther along the ray are not geolocated.
+    view_range
+        metres; the range the detector's P_D / P_F hold at (they were characterized on
         frames of the mission's slant ranges, 20-120 m, ``uav_sim.imagesets``). The view
         claims no farther: a fire beyond it may be too few pixels to detect, so a frame that
         misses it is no negative information (eq. 12).
-    max_blobs : at most this many (largest) blobs per frame become measures.
-    pose_quality : timing-error model; each blob is geolocated with ``C_s`` inflated by the
+    max_blobs
+        at most this many (largest) blobs per frame become measures.
+    pose_quality
+        timing-error model; each blob is geolocated with ``C_s`` inflated by the
         pose's rates, and frames taken while the line of sight turns too fast are dropped
         (:mod:`aiip.pose_quality`). None: ``C_s`` as sent, nothing dropped (the paper).
     """

@@ -93,10 +93,13 @@ def unscented_transform(
 
     Parameters
     ----------
-    f : vectorized function: ``(2n+1, n)`` sigma points → ``(2n+1, m)`` images (one call, no
+    f
+        vectorized function: ``(2n+1, n)`` sigma points → ``(2n+1, m)`` images (one call, no
         Python loop over sigma points).
-    mean : (n,), cov : (n, n) symmetric positive semi-definite.
-    alpha, beta, kappa : sigma-point scaling (module docstring for the defaults).
+    mean
+        (n,), cov : (n, n) symmetric positive semi-definite.
+    alpha, beta, kappa
+        sigma-point scaling (module docstring for the defaults).
 
     Returns
     -------

@@ -381,9 +381,12 @@ def intersect_rays(
 
     Parameters
     ----------
-    origins, directions : (N, 3) ENU; directions need not be unit (they are normalized).
-    max_range : metres along the ray beyond which a hit is not sought.
-    height_offset : (N,) or scalar, added to the terrain for each ray (the DEM height-error
+    origins, directions
+        (N, 3) ENU; directions need not be unit (they are normalized).
+    max_range
+        metres along the ray beyond which a hit is not sought.
+    height_offset
+        (N,) or scalar, added to the terrain for each ray (the DEM height-error
         sigma points of the Unscented Transform).
 
     Returns

@@ -160,15 +160,21 @@ def camera_pose(
 
     Parameters
     ----------
-    position : (..., 3) vehicle position, ENU m.
-    attitude : (..., 3) ``[roll, pitch, yaw]`` rad.
-    pan, tilt : (...) gimbal encoder angles, rad.
-    camera_info : supplies ``mount`` and ``mount_offset`` (identity / zero if ``None``).
+    position
+        (..., 3) vehicle position, ENU m.
+    attitude
+        (..., 3) ``[roll, pitch, yaw]`` rad.
+    pan, tilt
+        (...) gimbal encoder angles, rad.
+    camera_info
+        supplies ``mount`` and ``mount_offset`` (identity / zero if ``None``).
 
     Returns
     -------
-    R_world_cam : (..., 3, 3) camera optical → world rotation.
-    C_world : (..., 3) camera centre in world.
+    R_world_cam
+        (..., 3, 3) camera optical → world rotation.
+    C_world
+        (..., 3) camera centre in world.
     """
     pos = _as_float(position, "position")
     _last_dim(pos, 3, "position")
@@ -293,15 +299,21 @@ def project(
 
     Parameters
     ----------
-    points_world : (..., N, 3) ENU m.
-    R_world_cam : (..., 3, 3) camera optical → world; leading dims broadcast with the points'.
-    C_world : (..., 3) camera centre.
-    K : 3×3 intrinsics; dist : ``(k1, k2, p1, p2, k3)`` or ``None``.
+    points_world
+        (..., N, 3) ENU m.
+    R_world_cam
+        (..., 3, 3) camera optical → world; leading dims broadcast with the points'.
+    C_world
+        (..., 3) camera centre.
+    K
+        3×3 intrinsics; dist : ``(k1, k2, p1, p2, k3)`` or ``None``.
 
     Returns
     -------
-    uv : (..., N, 2) pixels; NaN for points not in front of the camera.
-    in_front : (..., N) bool, ``Z_c > 0``.
+    uv
+        (..., N, 2) pixels; NaN for points not in front of the camera.
+    in_front
+        (..., N) bool, ``Z_c > 0``.
     """
     P = _as_float(points_world, "points_world")
     _last_dim(P, 3, "points_world")

@@ -45,10 +45,14 @@ class StepBarrier:
 
     Parameters
     ----------
-    bb : the node's blackboard (a :class:`blackboard.Board`).
-    node : this node's name (its progress slot is ``progress/<node>``).
-    upstream : nodes whose step ``k`` must be complete before this node's step ``k`` is.
-    consumes : key-expression test; only upstream outputs on keys this node consumes must be
+    bb
+        the node's blackboard (a :class:`blackboard.Board`).
+    node
+        this node's name (its progress slot is ``progress/<node>``).
+    upstream
+        nodes whose step ``k`` must be complete before this node's step ``k`` is.
+    consumes
+        key-expression test; only upstream outputs on keys this node consumes must be
         processed before it acknowledges (a callable ``key -> bool``; default: all).
     """
 

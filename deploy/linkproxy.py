@@ -71,12 +71,17 @@ class LinkParams:
 
     Parameters
     ----------
-    rate_bps : bits per second, or None for unlimited.
-    delay_s : one-way delay (s).
-    jitter_s : extra delay, uniform in [0, jitter_s] (s); it never reorders.
-    burst_bytes : token bucket depth (bytes); default: 50 ms of the rate, at least 1 KiB and at
+    rate_bps
+        bits per second, or None for unlimited.
+    delay_s
+        one-way delay (s).
+    jitter_s
+        extra delay, uniform in [0, jitter_s] (s); it never reorders.
+    burst_bytes
+        token bucket depth (bytes); default: 50 ms of the rate, at least 1 KiB and at
         most 16 KiB.
-    outage_mode : what an outage does to the connections: ``"hold"`` or ``"reset"``.
+    outage_mode
+        what an outage does to the connections: ``"hold"`` or ``"reset"``.
     """
 
     rate_bps: float | None = None
@@ -317,14 +322,22 @@ class LinkProxy:
 
     Parameters
     ----------
-    upstream : ``(host, port)`` or a Zenoh endpoint ``tcp/host:port`` (the router).
-    params : the link's behaviour (:class:`LinkParams`).
-    listen : ``(host, port)`` to listen on (port 0: a free one; see :attr:`endpoint`).
-    schedule : outages as ``(start, end)`` wall seconds after :meth:`start`.
-    random_outages : random outages (:class:`RandomOutages`), besides the schedule.
-    hosts : names for source addresses, for :meth:`partition` by name.
-    name : for logs.
-    seed : jitter's random stream.
+    upstream
+        ``(host, port)`` or a Zenoh endpoint ``tcp/host:port`` (the router).
+    params
+        the link's behaviour (:class:`LinkParams`).
+    listen
+        ``(host, port)`` to listen on (port 0: a free one; see :attr:`endpoint`).
+    schedule
+        outages as ``(start, end)`` wall seconds after :meth:`start`.
+    random_outages
+        random outages (:class:`RandomOutages`), besides the schedule.
+    hosts
+        names for source addresses, for :meth:`partition` by name.
+    name
+        for logs.
+    seed
+        jitter's random stream.
     """
 
     def __init__(

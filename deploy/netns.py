@@ -97,9 +97,12 @@ class NetnsHosts:
 
     Parameters
     ----------
-    hosts : host names; ``"ground"`` gets 10.77.0.2, the others 10.77.0.10, .11, ...
-    lock_timeout : seconds to wait for another netns launch on this machine to finish.
-    link_delay_ms, link_rate_mbit : optional air-link emulation (``tc``) on each vehicle
+    hosts
+        host names; ``"ground"`` gets 10.77.0.2, the others 10.77.0.10, .11, ...
+    lock_timeout
+        seconds to wait for another netns launch on this machine to finish.
+    link_delay_ms, link_rate_mbit
+        optional air-link emulation (``tc``) on each vehicle
         host's link, both directions: one-way delay (ms, needs the kernel's netem) and rate
         (Mbit/s). The ground station's link (its LAN) is left as is.
     """

@@ -41,11 +41,13 @@ class McapRecorder:
 
     Parameters
     ----------
-    path : str or Path or None
+    path
+        str or Path or None
         The MCAP file to write (must not exist); ``None``: no file (live view only).
     metadata : dict, optional
         Written as the ``mission`` metadata record, with the time base added.
-    area : uav_sim.scenario.Area, optional
+    area
+        uav_sim.scenario.Area, optional
         The local frame's UTM origin and zone, for ``LocationFix`` (none without it).
     live_port : int, optional
         Serve a Foxglove WebSocket on ``127.0.0.1:live_port`` (0: any free port, see

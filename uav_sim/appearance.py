@@ -99,16 +99,21 @@ class SceneLayers:
 
     Attributes
     ----------
-    cover : uint8 HxW
+    cover
+        uint8 HxW
         Land cover at the ground point: 0 grass, 1 trees, 2 concrete/apron, 3 bare soil/rock,
         255 sky / no terrain hit.
-    texture : float32 HxW in [0, 1]
+    texture
+        float32 HxW in [0, 1]
         Terrain texture sampled at the ground point (brightness variation within a cover class).
-    fire : float32 HxW in [0, 1]
+    fire
+        float32 HxW in [0, 1]
         Flame occupancy / intensity; ``fire > 0`` is the ground-truth fire mask.
-    distractor : uint8 HxW
+    distractor
+        uint8 HxW
         0 none, 1 red/orange object (visual), 2 sun-heated rock/roof (infrared), 3 both.
-    shade : float32 HxW, about [0.5, 1.2]
+    shade
+        float32 HxW, about [0.5, 1.2]
         Illumination factor (sun incidence and shadows); it also heats surfaces in infrared.
     """
 
@@ -218,7 +223,8 @@ def render_visual(
     ----------
     layers : SceneLayers
         Per-pixel maps of the frame.
-    rng : numpy.random.Generator
+    rng
+        numpy.random.Generator
         Source of flicker, paint choice and sensor noise.
     noise : float
         Standard deviation of the additive sensor noise, in digital levels.
@@ -278,7 +284,8 @@ def render_ir(
     ----------
     layers : SceneLayers
         Per-pixel maps of the frame.
-    rng : numpy.random.Generator
+    rng
+        numpy.random.Generator
         Source of gain, flicker, sun level and noise.
     noise : float
         Standard deviation of the sensor noise, in digital levels.
@@ -327,7 +334,8 @@ def jpeg_roundtrip(img: np.ndarray, quality: int) -> np.ndarray:
 
     Parameters
     ----------
-    img : uint8 HxWx3 RGB or uint8 HxW grey
+    img
+        uint8 HxWx3 RGB or uint8 HxW grey
         Frame to compress.
     quality : int
         JPEG quality 1..100.

@@ -87,10 +87,14 @@ class ControlCentre:
 
     Parameters
     ----------
-    area : the search area.
-    ground_height : terrain height function ``(e, n) -> h``.
-    vehicles : vehicle name → type (``marvin``/``heliv``/``karma``), those present at start.
-    config : the planning parameters (:class:`uav_sim.control_config.ControlCentreConfig`,
+    area
+        the search area.
+    ground_height
+        terrain height function ``(e, n) -> h``.
+    vehicles
+        vehicle name → type (``marvin``/``heliv``/``karma``), those present at start.
+    config
+        the planning parameters (:class:`uav_sim.control_config.ControlCentreConfig`,
         units and defaults there).
 
     Notes

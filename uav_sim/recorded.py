@@ -162,13 +162,19 @@ class RecordedFrames:
 
     Parameters
     ----------
-    source : a video file (anything ``cv2.VideoCapture`` reads) or a folder of images (sorted
+    source
+        a video file (anything ``cv2.VideoCapture`` reads) or a folder of images (sorted
         by name).
-    pose_log : a :class:`PoseLog` or the path of its CSV.
-    camera : intrinsics of the camera that took the frames (its size must match the images).
-    uav, cam : names used in the messages (and hence in the keys).
-    quality : JPEG quality of the channel.
-    fps, t0 : frame timing when the log has no ``frame`` column (``fps`` defaults to the
+    pose_log
+        a :class:`PoseLog` or the path of its CSV.
+    camera
+        intrinsics of the camera that took the frames (its size must match the images).
+    uav, cam
+        names used in the messages (and hence in the keys).
+    quality
+        JPEG quality of the channel.
+    fps, t0
+        frame timing when the log has no ``frame`` column (``fps`` defaults to the
         video's rate; ``t0`` to the log's first time).
     """
 

@@ -256,12 +256,18 @@ class Renderer:
 
     Parameters
     ----------
-    terrain : the scenario's rasters (:func:`uav_sim.terrain.build_terrain`).
-    fires : fires placed on the terrain (:func:`place_fires`).
-    camera : intrinsics; ``camera.kind`` selects visual (``visual``/``photo``) or ``ir``.
-    coarse : pixel spacing of the coarse ray grid.
-    newton : Newton iterations of the fine stage.
-    tol : metres of height residual above which a pixel is marched individually.
+    terrain
+        the scenario's rasters (:func:`uav_sim.terrain.build_terrain`).
+    fires
+        fires placed on the terrain (:func:`place_fires`).
+    camera
+        intrinsics; ``camera.kind`` selects visual (``visual``/``photo``) or ``ir``.
+    coarse
+        pixel spacing of the coarse ray grid.
+    newton
+        Newton iterations of the fine stage.
+    tol
+        metres of height residual above which a pixel is marched individually.
     """
 
     def __init__(

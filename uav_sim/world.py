@@ -41,17 +41,26 @@ class World:
 
     Parameters
     ----------
-    scenario : a :class:`Scenario` or the name/path of one (``"lousa"``).
-    seed : overrides the scenario's seed (every random stream derives from it).
-    cameras : ``True`` renders every camera, ``False`` none, or a set of ``"uav/cam"`` names.
-    pose_period, physics_dt : seconds.
-    idle_cameras : ``False``: a vehicle whose task is ``idle`` sends no frames (its camera
+    scenario
+        a :class:`Scenario` or the name/path of one (``"lousa"``).
+    seed
+        overrides the scenario's seed (every random stream derives from it).
+    cameras
+        ``True`` renders every camera, ``False`` none, or a set of ``"uav/cam"`` names.
+    pose_period, physics_dt
+        seconds.
+    idle_cameras
+        ``False``: a vehicle whose task is ``idle`` sends no frames (its camera
         stream costs link bandwidth and ground processing for nothing).
-    stream_tasks : if given, cameras send frames only while their vehicle's task kind is one
+    stream_tasks
+        if given, cameras send frames only while their vehicle's task kind is one
         of these (the mission: images to confirm and observe, none during the UV sweep).
-    models : optional vehicle models by vehicle name (default: the presets of their types).
-    terrain : prebuilt rasters of this scenario (saves rebuilding them).
-    exposure : camera exposure time (s) for motion blur; 0 disables it.
+    models
+        optional vehicle models by vehicle name (default: the presets of their types).
+    terrain
+        prebuilt rasters of this scenario (saves rebuilding them).
+    exposure
+        camera exposure time (s) for motion blur; 0 disables it.
     """
 
     def __init__(
