@@ -86,6 +86,7 @@ class Blackboard:
         self._watch_lock = threading.Lock()
         self._covered: set[str] = set()
         self._received_gone = [0] * CHANNEL_COUNT  # receive counts of closed watches
+        self._ledger_gone: dict[str, dict[str, list[Any]]] = {}  # deliveries of closed watches
         self._missed = 0
         self._claim_lock = threading.Lock()
         self._incarnation = secrets.randbits(63)
@@ -310,6 +311,10 @@ class Blackboard:
                 self._watches.remove(w)
                 for n in range(CHANNEL_COUNT):
                     self._received_gone[n] += w.received[n]
+                if w._deliver:  # the ledger keeps what a closed watch delivered
+                    into = self._ledger_gone.setdefault(w.keyexpr, {})
+                    for key, (ch, n) in w.ledger().items():
+                        into[key] = [ch, into.get(key, [ch, 0])[1] + n]
             self._covered = {k for k in self._covered if k in self._slots}
 
     def query(self, keyexpr: str, timeout: float = 2.0) -> list[Record]:
@@ -408,6 +413,23 @@ class Blackboard:
             "slots": len(self._replica),
             "nodes": sorted(self._members.nodes()),
         }
+
+    def ledger(self) -> dict[str, Any]:
+        """Per-slot counts for delivery accounting (``summary.json``'s ``expected``/``lost``):
+        ``written`` = {key: [channel, records this node wrote]}, ``watches`` = {key expression
+        of each delivering watch: {key: [channel, records it delivered]}}."""
+        written = {
+            k: [s.channel.name.lower(), s.sent] for k, s in list(self._slots.items()) if s.sent
+        }
+        with self._watch_lock:
+            watches = {e: {k: list(v) for k, v in d.items()} for e, d in self._ledger_gone.items()}
+            for w in self._watches:
+                if not w._deliver:
+                    continue
+                into = watches.setdefault(w.keyexpr, {})
+                for key, (ch, n) in w.ledger().items():
+                    into[key] = [ch, into.get(key, [ch, 0])[1] + n]
+        return {"written": written, "watches": watches}
 
     def close(self) -> None:
         """Undeclare everything and close the session (idempotent)."""

@@ -96,11 +96,18 @@ def declare_publisher(session: zenoh.Session, full_key: str, channel: Channel) -
 
 def declare_watch_subscriber(session: zenoh.Session, full_keyexpr: str, ring: int) -> Any:
     """The AdvancedSubscriber of a watch: a drop-oldest ring of ``ring`` samples, the current
-    value of every matching slot first (late joiners), heartbeat-driven gap recovery."""
+    value of every matching slot first (late joiners), heartbeat-driven gap recovery.
+
+    History asks a late-detected publisher for as many samples as the control cache holds: a
+    reader whose link was cut (a partition, a router restart) is a "late joiner" again and gets
+    back every control record it missed; the watch drops those it had by sequence number, and
+    the other classes cache only their last sample anyway."""
     return zext.declare_advanced_subscriber(
         session,
         full_keyexpr,
         zenoh.handlers.RingChannel(ring),
-        history=zext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+        history=zext.HistoryConfig(
+            detect_late_publishers=True, max_samples=QOS[Channel.CONTROL].cache_samples
+        ),
         recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True),
     )

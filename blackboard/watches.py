@@ -68,6 +68,7 @@ class Watch:
         self.gaps = 0
         self.out_of_order = 0
         self.duplicates = 0
+        self.delivered: dict[str, int] = {}  # per slot: records handed to the callback/queue
         self._thread: threading.Thread | None = None
         self._undeclare: list[Any] = []  # Zenoh entities to undeclare on close
         self._pending: list[Record] = []  # replica records offered before the thread starts
@@ -128,6 +129,7 @@ class Watch:
         if len(recs) > self.maxsize:  # a batch bigger than the watch's bound: freshest wins
             self.overflow += len(recs) - self.maxsize
             recs = recs[-self.maxsize :]
+        self.delivered[first.key] = self.delivered.get(first.key, 0) + len(recs)
         q = self._queue
         if q is None:
             cb = self._callback
@@ -145,11 +147,21 @@ class Watch:
         for rec in recs:
             if q.qsize() >= self.maxsize:
                 try:
-                    q.get_nowait()
+                    dropped = q.get_nowait()
                     self.overflow += 1
+                    if dropped is not _STOP:
+                        self.delivered[dropped.key] -= 1
                 except queue.Empty:
                     pass
             q.put(rec)
+
+    def ledger(self) -> dict[str, list[Any]]:
+        """Per slot ``[channel, records delivered]`` (delivery accounting, ``Board.ledger``)."""
+        out = {}
+        for key, n in list(self.delivered.items()):
+            last = self._last.get(key)
+            out[key] = [last.channel.name.lower() if last is not None else "control", n]
+        return out
 
     def get(self, timeout: float | None = None) -> Record | None:
         """Next record of an iterator watch, or ``None`` after ``timeout`` s or on close."""
