@@ -43,6 +43,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from deploy.delivery import final_counters
+from deploy.faults import FaultActions, build_injector
 from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
 from deploy.node_process import STATS_PREFIX, STOP_KEY, STOPPED_PREFIX, open_board
@@ -66,6 +68,7 @@ class LaunchOptions:
     out: Path | None = None
     speed: float | None = None
     realtime: bool = False  # free-running (docs/deploy.md): the world keeps the wall clock
+    faults: str | None = None  # --faults PROFILE: links on every UAV and/or node faults
     mission: str | None = None  # blackboard mission name (default: unique per run)
     connect: str | None = None  # role ground/vehicle: the router
     listen: str | None = None  # the router's endpoint
@@ -110,6 +113,16 @@ class Launcher:
         if options.role is not None and options.role not in roles:
             raise ValueError(f"--role must be one of {', '.join(roles)}, got {options.role!r}")
         self.sup = Supervisor()
+        self.injector = build_injector(
+            mf,
+            self.specs,
+            options.faults,
+            realtime=options.realtime,
+            remote=options.role is not None,
+            speed=self.speed or 1.0,
+            seed=self.seed,
+        )
+        self.actions = FaultActions(self.sup, self.specs)
         self.stalled: str | None = None
         self._last_checkpoint = -1e9
         self._ckpt_args: tuple | None = None
@@ -279,6 +292,12 @@ class Launcher:
             if not wait_listening(listen, timeout=30.0, alive=self.sup.check):
                 raise RuntimeError(f"the router did not listen on {listen} (see {logs}/router.log)")
             connect = listen.replace("0.0.0.0", "127.0.0.1")
+            inj = self.injector
+            if inj is not None:  # one link proxy per UAV (TLS crosses it untouched)
+                from deploy.linkproxy import parse_endpoint
+
+                inj.open_links(parse_endpoint(connect), listen_host=router_ip, proto=proto)
+                stack.callback(inj.close)
             mon_bb = open_board(mission, "monitor", connect=connect, config=monitor_config)
             stack.callback(mon_bb.close)
             meta = recording_metadata(mf.scenario, self.scenario, self.seed)
@@ -313,12 +332,15 @@ class Launcher:
                     if spec.host == GROUND and self.certs is None:
                         ip = net.address(GROUND) if net else "127.0.0.1"
                         node_listen = f"tcp/{ip}:0"
-                    cmd = self._command(spec, connect, mission, node_listen)
+                    via = inj.endpoint(spec.host) if inj is not None else None
+                    cmd = self._command(spec, via or connect, mission, node_listen)
                     wrap = net.wrap(spec.host) if net else ()
                     log_path = logs / f"{spec.name}.log"
                     self.sup.add(spec.name, cmd, log_path=log_path, wrap=wrap)
             try:
                 if self._wait_join(mon_bb):
+                    if inj is not None:
+                        self.actions.start(inj, monitor.sim_time)
                     end = monitor.supervise(
                         observe_time=mf.observe_time,
                         max_sim_time=mf.max_time,
@@ -353,7 +375,7 @@ class Launcher:
                 self.sup.stop(names=self._node_names())
                 with self._stats_lock:
                     stats = dict(self.stats)
-                stats["monitor"] = mon_bb.stats()
+                stats["monitor"] = final_counters(mon_bb)
                 self._finish(world, monitor, recorder, stats, wall0, end, opts.hosts)
         return self.summary
 
@@ -400,6 +422,8 @@ class Launcher:
         )
         summary["end"] = end
         summary["supervision"] = self.sup.summary()
+        if self.injector is not None:  # the links and the faults applied, with their times
+            summary |= self.injector.summary()
         return summary
 
     def _checkpoint(self, every: float = 5.0) -> None:
@@ -424,7 +448,8 @@ class Launcher:
         away = self.sup.restarting(grace) | {ROUTER}
         if ROUTER in self.sup.restarting(grace):
             return True  # everyone reconnects after a router restart
-        gone = self.expected_boards() - bb.nodes()
+        present = bb.nodes()
+        gone = self.expected_boards() - present - self.actions.suspended(present)
         gone -= {b for s in self.specs if s.name in away for b in s.boards}
         # a local process that is alive but silent is not "gone": the stall watch decides
         alive = {c.name for c in self.children if c.alive()}

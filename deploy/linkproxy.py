@@ -57,9 +57,9 @@ log = logging.getLogger(__name__)
 #: Bytes read from a socket at a time (also the token bucket's largest take).
 CHUNK = 2048
 #: Kernel socket buffer asked for on both sides of the proxy (Linux doubles it).
-SOCKET_BUFFER = 4096
+SOCKET_BUFFER = 2048
 #: Bytes in flight per direction when the bandwidth-delay product is smaller than this.
-MIN_INFLIGHT = 4096
+MIN_INFLIGHT = 2048
 #: Bytes in flight per direction at most (an unlimited rate with a long delay).
 MAX_INFLIGHT = 1 << 20
 OUTAGE_MODES = ("hold", "reset")
@@ -129,7 +129,7 @@ class LinkParams:
         if self.rate_bps is None:
             return MAX_INFLIGHT if self.delay_s + self.jitter_s > 0 else MIN_INFLIGHT
         bdp = self.rate_bps / 8 * (self.delay_s + self.jitter_s)
-        return int(min(MAX_INFLIGHT, max(MIN_INFLIGHT, 1.25 * bdp + CHUNK)))
+        return int(min(MAX_INFLIGHT, max(MIN_INFLIGHT, 1.25 * bdp + self.depth)))
 
 
 @dataclass(frozen=True)
@@ -617,8 +617,8 @@ class LinkProxy:
 
 
 def parse_endpoint(endpoint: str) -> tuple[str, int]:
-    """``tcp/host:port`` or ``host:port`` → ``(host, port)``."""
-    text = endpoint.split("/", 1)[1] if endpoint.startswith("tcp/") else endpoint
+    """``tcp/host:port``, ``tls/host:port`` or ``host:port`` → ``(host, port)``."""
+    text = endpoint.split("/", 1)[1] if endpoint.startswith(("tcp/", "tls/")) else endpoint
     host, sep, port = text.rpartition(":")
     if not sep or not host or not port.isdigit():
         raise ValueError(f"not a tcp endpoint host:port: {endpoint!r}")

@@ -30,6 +30,7 @@ from typing import Any
 
 from blackboard import Mesh
 from deploy import nodes
+from deploy.delivery import final_counters
 from deploy.monitor import MissionMonitor, format_table
 from deploy.recording import McapRecorder
 from uav_sim.scenario import Scenario, load_scenario
@@ -128,6 +129,7 @@ class Mission:
         recorder = None
         end = "not started"
         interrupted = False
+        dacle = None
         try:
             mon_bb = mesh.node("monitor")
             if self.opts.record or self.opts.live_port is not None:
@@ -186,7 +188,10 @@ class Mission:
                     log.exception("stopping a node failed")
             if recorder is not None:
                 recorder.close()
-            stats = {name: bb.stats() for name, bb in mesh.nodes.items()}
+            stats = {
+                name: final_counters(bb, dacle if name == nodes.DACLE else None)
+                for name, bb in mesh.nodes.items()
+            }
             mesh.close()
         summary = monitor.summary(
             world.fire_positions(),

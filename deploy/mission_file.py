@@ -6,6 +6,9 @@ The file is declared once, as :class:`MissionDocument` (pydantic, ``extra="forbi
 table, add a field there (a :class:`comets_core.config.StrictModel` with its keys, units and
 docs) and carry what the launcher needs into :class:`MissionFile` in :func:`load_mission_file`;
 the parsed document also stays on ``MissionFile.document``.
+
+``[links.<uav>]`` and ``[[faults]]`` (issue 12: each UAV's emulated link, the faults to inject)
+are validated by :mod:`deploy.links` (a profile name with overrides needs the profile first).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from comets_core.config import (
     parse_document,
     read_toml,
 )
+from deploy.links import Fault, LinkConfigError, LinkSpec, parse_fault, parse_link
 
 __all__ = ["AiipPlacement", "MissionDocument", "MissionFile", "MissionFileError", "MissionTable"]
 
@@ -72,6 +76,14 @@ class MissionDocument(StrictModel):
 
     mission: MissionTable
     aiip: list[AiipPlacement] = Field(default_factory=list, description="AIIP placements")
+    links: dict[str, dict] = Field(
+        default_factory=dict,
+        description="[links.<uav>]: profile and/or rate_bps, delay_s, ... (deploy.links.LinkSpec)",
+    )
+    faults: list[dict] = Field(
+        default_factory=list,
+        description="[[faults]]: kill = NODE, t, restart_after | partition = [UAVs], t, until",
+    )
 
     @model_validator(mode="after")
     def _each_camera_once(self) -> MissionDocument:
@@ -97,6 +109,8 @@ class MissionFile:
     step: float = 1.0
     on_board: dict[tuple[str, str], bool] = field(default_factory=dict)
     document: MissionDocument | None = None  # the validated file, every table of it
+    links: dict[str, LinkSpec] = field(default_factory=dict)
+    faults: tuple[Fault, ...] = ()
 
 
 def load_mission_file(path: str | Path) -> MissionFile:
@@ -106,6 +120,11 @@ def load_mission_file(path: str | Path) -> MissionFile:
         doc = parse_document(MissionDocument, read_toml(path), str(path))
     except ConfigError as exc:
         raise MissionFileError(str(exc)) from None
+    try:
+        links = {u: parse_link(f"links.{u}", t) for u, t in doc.links.items()}
+        faults = tuple(parse_fault(f"faults #{i + 1}", f) for i, f in enumerate(doc.faults))
+    except LinkConfigError as exc:
+        raise MissionFileError(f"{path}: {exc}") from None
     m = doc.mission
     scenario = m.scenario
     if scenario.endswith(".toml"):
@@ -122,4 +141,6 @@ def load_mission_file(path: str | Path) -> MissionFile:
         step=m.step,
         on_board={(a.uav, a.cam): a.on_board for a in doc.aiip},
         document=doc,
+        links=links,
+        faults=faults,
     )

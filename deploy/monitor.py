@@ -25,6 +25,7 @@ import numpy as np
 from comets_core import keys
 from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
+from deploy.delivery import delivery
 from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
 from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
 from deploy.video import write_h264
@@ -305,6 +306,8 @@ class MissionMonitor:
             }
             for i, ch in enumerate(CHANNELS)
         }
+        for ch, acct in delivery(stats).items():  # expected / lost per class and consumer
+            messages[ch].update(acct)
         return {
             "format": SUMMARY_FORMAT,
             "format_version": SUMMARY_VERSION,

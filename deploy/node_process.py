@@ -30,6 +30,8 @@ STOP_KEY = "launch/stop"
 STOPPED_PREFIX = "launch/stopped"
 #: Each node's final blackboard counters (writer: that node).
 STATS_PREFIX = "stats"
+#: Free-running: wall seconds a vehicle waits for its consumers before it starts anyway.
+CONSUMER_TIMEOUT = 120.0
 
 
 def _die_with_parent() -> None:
@@ -175,9 +177,24 @@ class NodeProcess:
             )
         first = next(iter(self.boards.values()))
         first.watch(STOP_KEY, self._on_stop)
+        if o.realtime and self.uav is not None:
+            self._wait_for_consumers(first, nodes, topo)
         self._node.start()
         log.info("%s: running (mission %s, seed %d)", kind, o.mission, self.seed)
         return self
+
+    def _wait_for_consumers(self, bb: Any, nodes: Any, topo: Any) -> None:
+        """Free-running, nobody waits once the world moves: a vehicle starts only when DACLE,
+        the control centre and its AIIPs are there (the lockstep's first step does the same)."""
+        want = {nodes.DACLE, nodes.CONTROL} | {
+            nodes.aiip_name(u, c) for u, c in topo.cameras if u == self.uav
+        }
+        deadline = time.monotonic() + CONSUMER_TIMEOUT
+        while not want <= bb.nodes() and time.monotonic() < deadline:
+            if self.all_stop.wait(0.1):
+                return
+        if not want <= bb.nodes():
+            log.warning("%s: starting without %s", self.opts.kind, sorted(want - bb.nodes()))
 
     def wait(self) -> None:
         """Run until ``launch/stop`` says ``all`` (or :meth:`request_stop`)."""
@@ -205,9 +222,11 @@ class NodeProcess:
                 self._node.stop()
             except Exception:  # noqa: BLE001 - the counters and the close must still happen
                 log.exception("%s: stop failed", self.opts.kind)
+        from deploy.delivery import final_counters
+
         for name, bb in self.boards.items():
             try:
-                stats = bb.stats()
+                stats = final_counters(bb)  # with the ledger: summary.json's expected/lost
                 durable = getattr(self._node, "durable", None)  # DACLE: what it fused
                 if durable is not None and name == self.opts.kind:
                     stats["dacle"] = durable.core.stats()

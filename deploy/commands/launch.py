@@ -36,6 +36,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the nodes keep up; default: lockstep (deterministic)",
     )
     p.add_argument(
+        "--faults",
+        default=None,
+        metavar="PROFILE",
+        help="links and faults for every UAV: wifi, degraded-wifi, radio-modem-64k, blackouts, "
+        "kill-dacle, kill-aiip, kill-router, partition (docs/deploy.md, 'Links')",
+    )
+    p.add_argument(
         "--role",
         default=None,
         help="run only one host's part: router (router + monitor, writes the outputs), "
@@ -103,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         out=args.out,
         speed=args.speed,
         realtime=args.realtime,
+        faults=args.faults,
         mission=args.mission,
         connect=args.connect,
         listen=args.listen,

@@ -58,6 +58,10 @@ def test_small_mission_free_running_at_high_speed(tmp_path: Path) -> None:
     # beyond the fixed start-up (asserted on the simulator's own progress, not the machine)
     assert summary["sim_time_s"] >= 20
     assert summary["messages"]["bulk"]["sent"] >= summary["messages"]["bulk"]["received"] > 0
+    # free-running loses no control record: every consumer got all it watches
+    control = summary["messages"]["control"]
+    assert control["expected"] > 0 and control["lost"] == 0, control
+    assert {"dacle", "control", "aiip-heliv-ir"} <= set(control["consumers"])
 
 
 def test_realtime_speed_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
