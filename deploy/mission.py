@@ -175,7 +175,7 @@ class Mission:
                 stop_at=lambda t: setattr(sim, "stop_at", t),
                 say=say,
             )
-            sim.stop()  # no new step; let the last one run through DACLE and the control centre
+            sim.halt()  # no new step; let the last one run through DACLE and the control centre
             if not monitor.settle(nodes.settling_nodes(lockstep), until=world.t):
                 log.warning("the last step did not complete within 10 s")
         except KeyboardInterrupt:

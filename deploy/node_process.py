@@ -200,7 +200,7 @@ class NodeProcess:
         """Run until ``launch/stop`` says ``all`` (or :meth:`request_stop`)."""
         while not self.all_stop.wait(0.2):
             if self.uav is not None and self.vehicles_stop.is_set() and self._node is not None:
-                self._node.stop()  # no new step; the others finish the last one
+                self._node.halt()  # no new step; the others finish the last one
                 self.vehicles_stop.clear()
                 self._report_stopped()
 

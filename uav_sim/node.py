@@ -107,10 +107,15 @@ class SimulationNode:
         self._thread.start()
         return self
 
-    def stop(self) -> None:
+    def halt(self) -> None:
+        """Stop stepping but keep listening: tasks written while the others finish the last
+        step still reach the vehicles (and are counted as delivered)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+
+    def stop(self) -> None:
+        self.halt()
         for w in self._watches + list(self._views.values()):
             try:
                 w.close()
