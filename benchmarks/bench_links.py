@@ -8,6 +8,9 @@
   keeps its real figures (64 kbit/s, 100 ms one way).
 - **Liveliness under saturation**: how often the reader saw the saturated UAV's liveliness
   token vanish (a live node looking dead), with and without the assignment.
+- **Failover**: a UAV with two links (each its own proxy, both in its connect endpoints); the
+  one in use dies, reset (connections refused) or silent (held); seconds until control records
+  arrive through the other.
 - **Bytes/s per UAV, AIIP on the ground vs on board** (the trade-off of the paper's Figure 3):
   Heliv observing the fire for a few simulated seconds; the records that cross its link are the
   JPEG frames (AIIP on the ground) or only the measures and views (AIIP on board). Sizes are the
@@ -121,6 +124,44 @@ def saturated_control_latency(assigned: bool, seconds: float) -> dict[str, float
     }
 
 
+def failover_time(mode: str) -> float:
+    """Seconds from the death of a UAV's active link (of two: Wi-Fi and a modem, each its own
+    proxy, both in its connect endpoints) to the first control record through the other."""
+    from blackboard import Blackboard, Channel
+
+    conf, listen = build_config("router")
+    router = zenoh.open(conf)
+    up = parse_endpoint(listen[0])
+    wifi = LinkProxy(up, LinkParams(rate_bps=6e6, delay_s=0.005), name="wifi").start()
+    modem = LinkProxy(up, LinkParams(rate_bps=RATE, delay_s=DELAY), name="modem").start()
+    got: list[float] = []
+    try:
+        ground = Blackboard.open("bench-failover", "ground", mode="client", connect=listen[0])
+        uav = Blackboard.open(
+            "bench-failover", "uav", mode="client", connect=[wifi.endpoint, modem.endpoint]
+        )
+        ground.watch("uav/x/alarm", lambda r: got.append(time.monotonic()))
+        time.sleep(1.5)
+        active = wifi if wifi.stats()["open_connections"] else modem
+        cut = 0.0
+        for i in range(120):
+            uav.write("uav/x/alarm", {"i": i}, Channel.CONTROL)
+            time.sleep(0.05)
+            if i == 10:
+                cut = time.monotonic()
+                active.down(mode)
+        time.sleep(2.0)
+        uav.close()
+        ground.close()
+    finally:
+        wifi.close()
+        modem.close()
+        router.close()
+    # a record written at the cut arrives over the other link: the gap in arrivals is failover
+    after = [t for t in got if t > cut + 0.05]
+    return (after[0] - cut) if after else float("nan")
+
+
 def aiip_placement_bytes(steps: int) -> dict[str, float]:
     """Bytes per simulated second over Heliv's link: JPEG frames vs measures + views."""
     from aiip.detector import FireDetector
@@ -193,6 +234,15 @@ def run(quick: bool) -> list[Row]:
             "bit/s",
             "link rate",
             RATE,
+        )
+    )
+    rows.append(
+        Row.compare(
+            "links.failover_s_link_reset",
+            failover_time("reset"),
+            "s",
+            "link silent (held): the 2 s lease decides",
+            failover_time("hold"),
         )
     )
     placement = aiip_placement_bytes(4 if quick else 15)
