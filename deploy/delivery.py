@@ -53,6 +53,34 @@ def key_matches(expr: str, key: str) -> bool:
     return go(0, 0)
 
 
+def wait_quiet(bb: Any, keyexpr: str, *, quiet: float = 1.0, timeout: float = 15.0) -> bool:
+    """Free-running end: wait until no record on ``keyexpr`` arrived for ``quiet`` wall
+    seconds (measures of frames still crossing a slow link, still to reach DACLE before the
+    nodes stop); False if it was still busy after ``timeout``."""
+    import threading
+    import time
+
+    last = [time.monotonic()]
+    lock = threading.Lock()
+
+    def seen(_rec: Any) -> None:
+        with lock:
+            last[0] = time.monotonic()
+
+    w = bb.watch(keyexpr, seen)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with lock:
+                idle = time.monotonic() - last[0]
+            if idle >= quiet:
+                return True
+            time.sleep(0.05)
+        return False
+    finally:
+        w.close()
+
+
 def final_counters(bb: Any, node: Any = None) -> dict[str, Any]:
     """A node's final counters: its blackboard's stats and ledger, and the node's own stats
     (DACLE's journal-backed counts) when it has them."""

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from deploy.delivery import final_counters
+from deploy.delivery import final_counters, wait_quiet
 from deploy.faults import FaultActions, build_injector
 from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
@@ -362,6 +362,8 @@ class Launcher:
                         nodes.settling_nodes(not opts.realtime), until=until, timeout=15.0
                     ):
                         log.warning("the last step did not complete within 15 s")
+                    if opts.realtime:  # measures of frames still on a slow link reach DACLE
+                        wait_quiet(mon_bb, "aiip/*/*/measures")
                 mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)
                 self._wait_stopped(timeout=20.0 if end != NODE_LOST else 5.0)
             except KeyboardInterrupt:

@@ -30,7 +30,7 @@ from typing import Any
 
 from blackboard import Mesh
 from deploy import nodes
-from deploy.delivery import final_counters
+from deploy.delivery import final_counters, wait_quiet
 from deploy.monitor import MissionMonitor, format_table
 from deploy.recording import McapRecorder
 from uav_sim.scenario import Scenario, load_scenario
@@ -178,6 +178,8 @@ class Mission:
             sim.halt()  # no new step; let the last one run through DACLE and the control centre
             if not monitor.settle(nodes.settling_nodes(lockstep), until=world.t):
                 log.warning("the last step did not complete within 10 s")
+            if self.opts.realtime:  # measures of frames still in flight reach DACLE
+                wait_quiet(mon_bb, "aiip/*/*/measures")
         except KeyboardInterrupt:
             end, interrupted = "interrupted", True
         finally:
