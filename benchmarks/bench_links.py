@@ -150,7 +150,9 @@ def failover_time(mode: str) -> float:
             if i == 10:
                 cut = time.monotonic()
                 active.down(mode)
-        time.sleep(2.0)
+        deadline = time.monotonic() + 30.0  # a silent link: the lease, then the other one
+        while time.monotonic() < deadline and not any(t > cut + 0.05 for t in got):
+            time.sleep(0.05)
         uav.close()
         ground.close()
     finally:
