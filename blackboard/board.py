@@ -40,6 +40,10 @@ class Board(Protocol):
         """Publish ``value`` to slot ``key``; its sequence number."""
         ...
 
+    def delete(self, key: str) -> int:
+        """Delete slot ``key`` (this node writes it); the deletion's seq."""
+        ...
+
     def read(self, key: str) -> Record | None:
         """The replica's current record of slot ``key``, or ``None``; never blocks."""
         ...

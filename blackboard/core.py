@@ -22,13 +22,13 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-import msgpack
 import zenoh
 
 from blackboard.channel import CHANNEL_COUNT, Channel
 from blackboard.config import build_config
 from blackboard.errors import BlackboardError, RecordError, SecondWriterError
-from blackboard.keys import check_chunk, check_key, mission_prefix, stats_key
+from blackboard.identity import Authenticate, Identities
+from blackboard.keys import check_chunk, check_key, mission_prefix
 from blackboard.lifecycle import close_at_exit, undeclare
 from blackboard.membership import Membership
 from blackboard.ownership import Ownership
@@ -37,6 +37,7 @@ from blackboard.receive import Receiver
 from blackboard.record import Record
 from blackboard.rejections import Rejections
 from blackboard.replica import Replica
+from blackboard.serve import Server
 from blackboard.validators import Check, Validators
 from blackboard.values import DEFAULT_LIMITS, Limits, validate_value
 from blackboard.watches import Watch
@@ -68,6 +69,7 @@ class Blackboard:
         announce: bool = True,
         claim_timeout: float = 1.0,
         batching: Batching = DEFAULT_BATCHING,
+        authenticate: Authenticate | None = None,
     ) -> None:
         self.mission = check_chunk(mission, "mission")
         self.node = check_chunk(node, "node")
@@ -93,20 +95,31 @@ class Blackboard:
         self._born = self._now()
 
         self._members = Membership(self._session, self.prefix, self.node, announce=announce)
+        self._identities = Identities(
+            self._session, self.prefix, self.node, self._incarnation, authenticate=authenticate
+        )
         self._ownership = Ownership(
             self._session,
             self.prefix,
             self.node,
             claim_timeout=self.claim_timeout,
-            alive=self._members.alive,
+            max_future=self.max_future,
+            alive=self._alive,
             held=self._held,
         )
         self._lost = self._ownership.lost  # read on the write hot path
-        self._replica = Replica(self._ownership.may_take_over)
+        self._replica = Replica(self._ownership.may_take_over, self._alive, limits.max_slots)
         self._rejections = Rejections(self.node)
         self._validators = Validators(self.prefix)
         self._receiver = Receiver(
-            self.prefix, limits, self.max_future, self._replica, self._validators, self._rejections
+            self.prefix,
+            limits,
+            self.max_future,
+            self._replica,
+            self._validators,
+            self._rejections,
+            self._identities.check,
+            self._forgotten,
         )
         self._records = self._replica.records
         self._writer = Writer(
@@ -118,11 +131,8 @@ class Blackboard:
             limits,
             batching,
         )
-        self._queryable = self._session.declare_queryable(
-            f"{self.prefix}**", self._on_query, complete=False
-        )
-        self._stats_q = self._session.declare_queryable(
-            stats_key(self.prefix, self.node), self._on_stats_query
+        self._server = Server(
+            self._session, self.prefix, self.node, self._slots, self._writer, self.stats
         )
 
     @classmethod
@@ -144,7 +154,9 @@ class Blackboard:
         ``max_future`` (s, default 1.0), ``limits`` (:class:`~blackboard.codec.Limits`),
         ``announce`` (hold a node liveliness token, default true), ``claim_timeout`` (s),
         ``batching`` (:class:`~blackboard.writer.Batching`; ``NO_BATCHING`` sends every
-        record alone).
+        record alone), ``authenticate`` (a :data:`~blackboard.identity.Authenticate` hook: the
+        node name an authenticated session speaks for; records of another writer from it are
+        refused as ``impersonation``).
         """
         return cls(mission, node, mode, connect, listen, config_file, **kwargs)
 
@@ -165,6 +177,10 @@ class Blackboard:
     def _now(self) -> float:
         return self._session.new_timestamp().get_time_as_ntp64().as_secs_f64()
 
+    def _alive(self, node: str) -> bool:
+        """Whether ``node`` is alive: a member, or a writer holding its identity token."""
+        return self._members.alive(node) or self._identities.alive(node)
+
     def _held(self, key: str) -> Record | None:
         return self._records.get(key)
 
@@ -182,6 +198,20 @@ class Blackboard:
         if slot is None or slot.channel is not channel or self._lost or self._closed:
             slot = self._write_slot(key, value, channel)
         return slot.send(value)
+
+    def delete(self, key: str) -> int:
+        """Delete slot ``key``, which this node writes; the deletion's seq.
+
+        Replicas, late joiners and queries see the slot gone (``read`` gives ``None``; watch
+        callbacks are not called for a deletion). A delete by anyone else than the slot's
+        writer is refused (``delete``). A later write brings the slot back.
+        """
+        slot = self._slots.get(key)
+        if slot is None or self._closed:
+            raise BlackboardError(
+                f"node {self.node!r} does not write slot {key!r}: cannot delete it"
+            )
+        return self._writer.delete(slot)
 
     def flush(self) -> None:
         """Send this node's pending batch now (it would leave within ``batching.delay``)."""
@@ -293,14 +323,19 @@ class Blackboard:
             self._watches.append(w)
         # records already in the replica are this watch's starting state
         initial = self._replica.matching(lambda key: ke.intersects(zenoh.KeyExpr(prefix + key)))
-        sub = declare_watch_subscriber(self._session, prefix + keyexpr, w.maxsize)
-        entities = [sub]
-        try:
-            entities.insert(0, sub.sample_miss_listener(self._on_miss))
-        except Exception as exc:  # the miss listener is an extra, never fatal
-            log.debug("no sample miss listener: %s", exc)
-        w.start(sub.handler.recv, initial, entities)
+        recv, entities = declare_watch_subscriber(
+            self._session, prefix + keyexpr, w.maxsize, self._on_miss
+        )
+        w.start(recv, initial, entities)
         return w
+
+    def _forgotten(self, keys: list[str]) -> None:
+        """The receive path forgot ``keys``: so do the watches."""
+        with self._watch_lock:
+            watches = list(self._watches)
+            self._covered.difference_update(k for k in keys if k not in self._slots)
+        for w in watches:
+            w.forget(keys)
 
     def _on_miss(self, miss: Any) -> None:
         self._missed += int(miss.nb)  # one miss listener thread per watch: close enough
@@ -331,7 +366,8 @@ class Blackboard:
         for reply in replies:
             if reply.ok is None:
                 continue
-            recs = self._receiver.accept(reply.ok)
+            replier = getattr(reply.replier_id, "zid", None)
+            recs = self._receiver.accept(reply.ok, None, None if replier is None else str(replier))
             if recs is not None:
                 key = recs[-1].key
                 current = self._records.get(key)
@@ -346,23 +382,6 @@ class Blackboard:
         """
         check_key(keyexpr, pattern=True)
         self._validators.register(keyexpr, fn)
-
-    def _on_query(self, query: zenoh.Query) -> None:
-        try:
-            ke = query.key_expr
-            for slot in list(self._slots.values()):
-                if ke.intersects(zenoh.KeyExpr(slot.full)):
-                    current = self._writer.current(slot)
-                    if current is not None:
-                        query.reply(slot.full, current[0], attachment=current[1])
-        except Exception:
-            log.exception("blackboard %s: query failed", self.node)
-
-    def _on_stats_query(self, query: zenoh.Query) -> None:
-        try:
-            query.reply(query.key_expr, msgpack.packb(self.stats(), use_bin_type=True))
-        except Exception:
-            log.exception("blackboard %s: stats query failed", self.node)
 
     # ------------------------------------------------------------------ membership
     def nodes(self) -> set[str]:
@@ -437,6 +456,7 @@ class Blackboard:
             return
         self._closed = True  # from now on write() raises and membership events are dropped
         self._members.stop()
+        self._identities.stop()
         self._ownership.stop()
         try:
             self._writer.close()  # a pending batch still leaves
@@ -448,8 +468,8 @@ class Blackboard:
             undeclare(slot.pub, f"publisher of {slot.key}")
             undeclare(slot.token, f"claim of {slot.key}")
         self._members.close()
-        undeclare(self._queryable, "queryable")
-        undeclare(self._stats_q, "stats queryable")
+        self._identities.close()
+        self._server.close()
         try:
             self._session.close()
         except Exception as exc:  # closing twice (at exit, after the caller did) is harmless

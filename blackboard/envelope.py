@@ -22,6 +22,7 @@ decoder that reads it fast, are in :mod:`blackboard.fixedlayout`.
 
 from __future__ import annotations
 
+import io
 import threading
 from typing import Any, NamedTuple
 
@@ -29,11 +30,23 @@ import msgpack
 
 from blackboard.channel import MAX_CHANNEL
 from blackboard.errors import RecordError
-from blackboard.values import DEFAULT_LIMITS, Limits, check_value, default, ext_hook, validate_value
+from blackboard.keys import MAX_NAME_LEN, NAME_FORBIDDEN
+from blackboard.values import (
+    DEFAULT_LIMITS,
+    DELETED,
+    Limits,
+    check_value,
+    default,
+    ext_hook,
+    validate_value,
+)
 
 _unpackb = msgpack.unpackb
 
 ENVELOPE_VERSION = 1
+#: incarnations and sequence numbers are below this (uint63: they fit any signed 64-bit int)
+SEQ_END = 1 << 63
+_NAME_BAD = frozenset(NAME_FORBIDDEN)
 
 
 def new_packer() -> msgpack.Packer:
@@ -147,7 +160,15 @@ def _fields(env: Any, limits: Limits) -> tuple:
         raise RecordError("version", f"envelope version {version!r}, expected {ENVELOPE_VERSION}")
     if type(writer) is not str or not writer:
         raise RecordError("envelope", "writer (element 1) missing or not a string")
-    if type(inc) is not int or type(seq) is not int or seq < 1 or type(ch) is not int:
+    if len(writer) > MAX_NAME_LEN or not _NAME_BAD.isdisjoint(writer):
+        raise RecordError("envelope", f"writer {writer[:64]!r} is not a node name (a key chunk)")
+    if (
+        type(inc) is not int
+        or type(seq) is not int
+        or type(ch) is not int
+        or not 0 <= inc < SEQ_END
+        or not 1 <= seq < SEQ_END
+    ):
         raise RecordError("envelope", f"bad incarnation/seq/channel ({inc!r}, {seq!r}, {ch!r})")
     if ch < 0 or ch > MAX_CHANNEL:
         raise RecordError("envelope", f"unknown channel {ch}")
@@ -162,6 +183,8 @@ def _fields(env: Any, limits: Limits) -> tuple:
         ts = float(ts)
     if ts - ts != 0 or born - born != 0:
         raise RecordError("envelope", "born/timestamp not finite")
+    if ts <= 0.0 or born <= 0.0:
+        raise RecordError("envelope", f"born/timestamp not after the epoch ({born}, {ts})")
     check_value(value, limits)
     return writer, inc, born, seq, ts, ch, value
 
@@ -179,7 +202,7 @@ def check_entry(entry: Any, last_seq: int, limits: Limits) -> tuple[int, float, 
     if type(entry) is not list or len(entry) != 3:
         raise RecordError("envelope", "batch entry is not a [seq, t, value] array")
     seq, ts, value = entry
-    if type(seq) is not int or seq <= last_seq:
+    if type(seq) is not int or seq <= last_seq or seq >= SEQ_END:
         raise RecordError("envelope", f"batch entry seq {seq!r} does not follow {last_seq}")
     tt = type(ts)
     if tt is not float:
@@ -188,8 +211,23 @@ def check_entry(entry: Any, last_seq: int, limits: Limits) -> tuple[int, float, 
         ts = float(ts)
     if ts - ts != 0:
         raise RecordError("envelope", "batch entry timestamp not finite")
+    if ts <= 0.0:
+        raise RecordError("envelope", f"batch entry timestamp {ts} not after the epoch")
     check_value(value, limits)
     return seq, ts, value
+
+
+def _batch_length(payload: bytes) -> int:
+    """The number of entries a batch's header announces (0 if it cannot be read: the general
+    decode then says what is wrong). Reads the header only, a few KiB at most."""
+    unpacker = msgpack.Unpacker(io.BytesIO(payload), read_size=4096)
+    try:
+        unpacker.read_array_header()
+        for _ in range(5):  # version, writer, incarnation, born, channel
+            unpacker.skip()
+        return int(unpacker.read_array_header())
+    except Exception:  # any malformed header: left to the general path
+        return 0
 
 
 def decode_sample(
@@ -206,6 +244,12 @@ def decode_sample(
     """
     if attachment is not None:
         env = _unpack(attachment, limits)
+        if type(env) is list and len(env) == 8 and env[7] is DELETED:
+            if payload:
+                raise RecordError("envelope", "a deletion carries no payload")
+            env[7] = None
+            writer, inc, born, seq, ts, ch, _ = _fields(env, limits)
+            return writer, inc, born, ch, [(seq, ts, DELETED)], _NO_ERRORS
         if type(env) is not list or len(env) != 8 or env[7] is not None:
             raise RecordError("envelope", "blob envelope is not an 8-element array with nil value")
         if len(payload) > limits.max_bin_len:
@@ -213,15 +257,25 @@ def decode_sample(
         env[7] = payload
         writer, inc, born, seq, ts, ch, value = _fields(env, limits)
         return writer, inc, born, ch, [(seq, ts, value)], _NO_ERRORS
+    if payload[:1] == b"\x96":  # a batch: count its entries before building them
+        n = _batch_length(payload)
+        if n > limits.max_batch_entries:
+            raise RecordError(
+                "too_large", f"batch of {n} entries (limit {limits.max_batch_entries})"
+            )
     env = _unpack(payload, limits)
     if type(env) is list and len(env) == 6:
         version, writer, inc, born, ch, entries = env
         # the header is checked as the envelope of a record without value
         writer, inc, born, _, _, ch, _ = _fields(
-            [version, writer, inc, born, 1, 0.0, ch, None], limits
+            [version, writer, inc, born, 1, 1.0, ch, None], limits
         )
         if type(entries) is not list or not entries:
             raise RecordError("envelope", "batch without entries")
+        if len(entries) > limits.max_batch_entries:  # a header in another msgpack layout
+            raise RecordError(
+                "too_large", f"batch of {len(entries)} entries (limit {limits.max_batch_entries})"
+            )
         out: list[tuple[int, float, Any]] = []
         errors: list[RecordError] = []
         last = 0
@@ -234,8 +288,9 @@ def decode_sample(
                 tv = type(value)
                 if (
                     type(seq) is int
-                    and seq > last
+                    and last < seq < SEQ_END
                     and type(ts) is float
+                    and ts > 0.0
                     and ts - ts == 0.0
                     and (
                         (tv is bytes and len(value) <= max_bin)

@@ -18,8 +18,8 @@ from typing import Any
 import msgpack
 
 from blackboard.channel import MAX_CHANNEL
-from blackboard.envelope import _NO_ERRORS, ENVELOPE_VERSION, decode_sample
-from blackboard.values import DEFAULT_LIMITS, Limits, check_value, ext_hook
+from blackboard.envelope import _NO_ERRORS, ENVELOPE_VERSION, SEQ_END, decode_sample
+from blackboard.values import DEFAULT_LIMITS, DELETED_PACKED, Limits, check_value, ext_hook
 
 _unpackb = msgpack.unpackb
 
@@ -52,6 +52,11 @@ def pack_head(prefix: bytes, seq: int, t: float, channel: int) -> bytes:
     return prefix + _HEAD.pack(0xCF, seq, 0xCB, t, channel)
 
 
+def pack_deletion(prefix: bytes, seq: int, t: float, channel: int) -> bytes:
+    """A deletion's envelope (the attachment of a Zenoh delete): its value is ext type 2."""
+    return prefix + _HEAD.pack(0xCF, seq, 0xCB, t, channel) + DELETED_PACKED
+
+
 def pack_blob_head(prefix: bytes, seq: int, t: float, channel: int) -> bytes:
     """A blob record's envelope (nil value), in the fixed layout."""
     return prefix + _BLOB_HEAD.pack(0xCF, seq, 0xCB, t, channel, 0xC0)
@@ -71,6 +76,11 @@ class SampleDecoder:
         self.limits = limits
         self._known: dict[str, tuple[bytes, str, int, float]] = {}
 
+    def forget(self, keys: list[str]) -> None:
+        """Forget the writer prefixes of ``keys``."""
+        for key in keys:
+            self._known.pop(key, None)
+
     def decode(
         self, key: str, payload: bytes, attachment: bytes | None
     ) -> tuple[str, int, float, int, list[tuple[int, float, Any]], Any]:
@@ -86,7 +96,8 @@ class SampleDecoder:
                         and cb == 0xCB
                         and nil == 0xC0
                         and ch <= MAX_CHANNEL
-                        and seq >= 1
+                        and 1 <= seq < SEQ_END
+                        and t > 0.0
                         and t - t == 0.0
                         and len(payload) <= self.limits.max_bin_len
                     ):
@@ -96,14 +107,21 @@ class SampleDecoder:
                 and n + _HEAD_LEN < len(payload) <= self.limits.max_record_bytes
             ):
                 cf, seq, cb, t, ch = _HEAD.unpack_from(payload, n)
-                if cf == 0xCF and cb == 0xCB and ch <= MAX_CHANNEL and seq >= 1 and t - t == 0.0:
+                if (
+                    cf == 0xCF
+                    and cb == 0xCB
+                    and ch <= MAX_CHANNEL
+                    and 1 <= seq < SEQ_END
+                    and t > 0.0
+                    and t - t == 0.0
+                ):
                     value = _value_at(payload, n + _HEAD_LEN, self.limits)
                     if value is not _UNKNOWN:
                         return writer, inc, born, ch, [(seq, t, value)], _NO_ERRORS
         out = decode_sample(payload, attachment, self.limits)
         writer, inc, born = out[0], out[1], out[2]
         if known is None or known[1:] != (writer, inc, born):
-            if 0 <= inc < 1 << 64 and len(self._known) < MAX_KNOWN_SLOTS:
+            if len(self._known) < MAX_KNOWN_SLOTS:  # (the general path checked inc)
                 self._known[key] = (record_prefix(writer, inc, born), writer, inc, born)
         return out
 

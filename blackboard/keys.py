@@ -8,11 +8,15 @@ from __future__ import annotations
 
 #: the verbatim chunk under which the blackboard's own keys live
 INFRA = "@bb"
+#: characters a mission or node name (one key chunk) may not hold
+NAME_FORBIDDEN = "/*$?#@ "
+#: the longest node name a record may carry
+MAX_NAME_LEN = 255
 
 
 def check_chunk(name: str, what: str) -> str:
     """``name`` if it is one key chunk (a mission or node name); ``ValueError`` otherwise."""
-    if not isinstance(name, str) or not name or any(c in name for c in "/*$?#@ "):
+    if not isinstance(name, str) or not name or any(c in name for c in NAME_FORBIDDEN):
         raise ValueError(f"{what} must be a non-empty key chunk without / * $ ? # @, got {name!r}")
     return name
 
@@ -54,6 +58,22 @@ def parse_claim(prefix: str, full: str) -> tuple[str, int, str]:
     rest = full[len(prefix) + len(INFRA) + len("/claim/") :]
     node, t, key = rest.split("/", 2)
     return node, int(t), key
+
+
+def identity_token(prefix: str, node: str, incarnation: int, zid: str) -> str:
+    """The liveliness token binding ``node``'s ``incarnation`` to its session's Zenoh id."""
+    return f"{prefix}{INFRA}/id/{node}/{incarnation}/{zid}"
+
+
+def identity_tokens(prefix: str) -> str:
+    """The key expression of every identity token."""
+    return f"{prefix}{INFRA}/id/*/*/*"
+
+
+def parse_identity(prefix: str, full: str) -> tuple[str, int, str]:
+    """``(node, incarnation, zid)`` of an identity token's key; ``ValueError`` otherwise."""
+    node, inc, zid = full[len(prefix) + len(INFRA) + len("/id/") :].split("/")
+    return node, int(inc), zid
 
 
 def stats_key(prefix: str, node: str) -> str:

@@ -166,6 +166,16 @@ class MemoryBoard:
             self.bus._publish(rec)
         return seq
 
+    def delete(self, key: str) -> int:
+        """Delete slot ``key``, which this board writes: every board forgets it."""
+        with self.bus.lock:
+            if self.closed or self.bus._owner.get(key) != self.node:
+                raise BlackboardError(f"node {self.node!r} does not write slot {key!r}")
+            seq = self._seq[key] = self._seq[key] + 1
+            for b in list(self.bus.boards.values()):
+                b._replica.pop(key, None)
+        return seq
+
     def _receive(self, rec: Record) -> None:
         for pattern, fn in self._validators:
             if key_matches(pattern, rec.key):

@@ -36,6 +36,7 @@ class Ownership:
         node: str,
         *,
         claim_timeout: float,
+        max_future: float,
         alive: Callable[[str], bool],
         held: Callable[[str], Record | None],
     ) -> None:
@@ -43,6 +44,10 @@ class Ownership:
         self._prefix = prefix
         self.node = node
         self.claim_timeout = claim_timeout
+        # an earlier claim wins only within a race: a claim older than the owner's by more than
+        # this was not there when the owner asked (its time is implausible: a squatted token)
+        self._race_ns = int((claim_timeout + max_future) * 1e9)
+        self._future_ns = int(max_future * 1e9)
         self._alive = alive
         self._held = held
         self._claims: dict[str, dict[str, int]] = {}  # key -> {node: t_ns} of live tokens
@@ -63,14 +68,19 @@ class Ownership:
                 claims_of(self._prefix, key), timeout=self.claim_timeout
             )
             for reply in replies:
-                if reply.ok is not None:
-                    node = parse_claim(self._prefix, str(reply.ok.key_expr))[0]
-                    if node != self.node:
-                        others.add(node)
+                if reply.ok is None:
+                    continue
+                try:
+                    node, t, _ = parse_claim(self._prefix, str(reply.ok.key_expr))
+                except ValueError:  # not a claim token of ours
+                    continue
+                if node != self.node and self._counts(node, t):
+                    others.add(node)
         except zenoh.ZError as exc:
             log.debug("claim query for %s failed: %s", key, exc)
         with self._lock:
-            others.update(n for n in self._claims.get(key, {}) if n != self.node)
+            held_claims = dict(self._claims.get(key, {}))
+        others.update(n for n, t in held_claims.items() if n != self.node and self._counts(n, t))
         held = self._held(key)
         if held is not None and held.writer != self.node and self._alive(held.writer):
             others.add(held.writer)
@@ -95,9 +105,17 @@ class Ownership:
         if not claims:
             return False
         t_writer, t_owner = claims.get(writer), claims.get(owner)
-        if t_writer is None or t_owner is None:
+        if t_writer is None or t_owner is None or not self._counts(writer, t_writer):
             return False
-        return (t_writer, writer) < (t_owner, owner)
+        return self._wins((t_writer, writer), (t_owner, owner))
+
+    def _counts(self, node: str, t_ns: int) -> bool:
+        """Whether a claim token counts: its node is alive and its time is not in the future."""
+        return self._alive(node) and t_ns <= time.time_ns() + self._future_ns
+
+    def _wins(self, claim: tuple[int, str], other: tuple[int, str]) -> bool:
+        """Whether ``claim`` beats ``other`` in a race (earliest wins, within the race window)."""
+        return claim < other and other[0] - claim[0] <= self._race_ns
 
     def _on_claim(self, sample: zenoh.Sample) -> None:
         try:
@@ -114,7 +132,13 @@ class Ownership:
                 if not claims:
                     self._claims.pop(key, None)
             mine = self._mine.get(key)
-            lost = put and mine is not None and node != self.node and (t, node) < (mine, self.node)
+            lost = (
+                put
+                and mine is not None
+                and node != self.node
+                and self._counts(node, t)
+                and self._wins((t, node), (mine, self.node))
+            )
             if lost:
                 self.lost[key] = node
         if lost:

@@ -20,6 +20,8 @@ record at once; priority alone puts vital data first when links are busy.
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +31,8 @@ import zenoh.ext as zext
 from blackboard.channel import Channel
 
 __all__ = ["QOS", "Channel", "QoS", "declare_publisher", "declare_watch_subscriber"]
+
+log = logging.getLogger("blackboard")
 
 
 @dataclass(frozen=True)
@@ -94,15 +98,19 @@ def declare_publisher(session: zenoh.Session, full_key: str, channel: Channel) -
     )
 
 
-def declare_watch_subscriber(session: zenoh.Session, full_keyexpr: str, ring: int) -> Any:
+def declare_watch_subscriber(
+    session: zenoh.Session, full_keyexpr: str, ring: int, on_miss: Callable[[Any], Any]
+) -> tuple[Callable[[], Any], list[Any]]:
     """The AdvancedSubscriber of a watch: a drop-oldest ring of ``ring`` samples, the current
-    value of every matching slot first (late joiners), heartbeat-driven gap recovery.
+    value of every matching slot first (late joiners), heartbeat-driven gap recovery, and
+    ``on_miss`` told of samples lost for good. Returns the ring's ``recv`` and the entities
+    to undeclare on close.
 
     History asks a late-detected publisher for as many samples as the control cache holds: a
     reader whose link was cut (a partition, a router restart) is a "late joiner" again and gets
     back every control record it missed; the watch drops those it had by sequence number, and
     the other classes cache only their last sample anyway."""
-    return zext.declare_advanced_subscriber(
+    sub = zext.declare_advanced_subscriber(
         session,
         full_keyexpr,
         zenoh.handlers.RingChannel(ring),
@@ -111,3 +119,9 @@ def declare_watch_subscriber(session: zenoh.Session, full_keyexpr: str, ring: in
         ),
         recovery=zext.RecoveryConfig(periodic_queries=None, heartbeat=True),
     )
+    entities = [sub]
+    try:
+        entities.insert(0, sub.sample_miss_listener(on_miss))
+    except Exception as exc:  # the miss listener is an extra, never fatal
+        log.debug("no sample miss listener: %s", exc)
+    return sub.handler.recv, entities

@@ -1,7 +1,8 @@
 """The receive path: a Zenoh sample of a slot becomes the records the replica accepted.
 
 ``accept(sample)`` decodes (:mod:`blackboard.fixedlayout`, falling back on
-:mod:`blackboard.envelope`), refuses what claims a time beyond ``max_future``, runs the
+:mod:`blackboard.envelope`), checks the writer's identity (:mod:`blackboard.identity`),
+refuses what claims a time (or ``born``) beyond ``max_future``, runs the
 registered validators, and applies the records to the :class:`~blackboard.replica.Replica`
 (ownership and order). What it returns is handed to the watch whose sample it was; every
 refusal is counted by :class:`~blackboard.rejections.Rejections`. It runs on the watch's own
@@ -23,14 +24,12 @@ from blackboard.record import Record
 from blackboard.rejections import Rejections
 from blackboard.replica import Replica
 from blackboard.validators import Check, Validators
-from blackboard.values import Limits
+from blackboard.values import DELETED, Limits
 
 _PUT = zenoh.SampleKind.PUT
+#: how often (s) the receive path looks for slots to forget
+SWEEP_PERIOD = 10.0
 _tuple_new = tuple.__new__
-
-#: ``accept(sample, key=None)``: the accepted records of a sample (``None`` when none were);
-#: ``key`` is the slot's key when the caller knows it (a watch on one slot)
-Accept = Callable[[zenoh.Sample, "str | None"], "Sequence[Record] | None"]
 
 
 class Receiver:
@@ -44,23 +43,37 @@ class Receiver:
         replica: Replica,
         validators: Validators,
         reject: Rejections,
+        identify: Callable[[str, int, str | None], str | None],
+        forgotten: Callable[[list[str]], None] = lambda keys: None,
     ) -> None:
         self._plen = len(prefix)
+        self._limits = limits
+        self._forgotten = forgotten
+        self._next_sweep = time.time() + SWEEP_PERIOD
+        self._identify = identify
         self.max_future = max_future
         self._replica = replica
         self._validators = validators
         self._reject = reject
-        self._decode = SampleDecoder(limits).decode  # knows each slot's writer prefix
+        self._decoder = SampleDecoder(limits)
+        self._decode = self._decoder.decode  # knows each slot's writer prefix
 
-    def accept(self, sample: zenoh.Sample, key: str | None = None) -> Sequence[Record] | None:
-        """Decode, check and apply one sample (a record or a batch of one writer's records)."""
+    def accept(
+        self, sample: zenoh.Sample, key: str | None = None, source: str | None = None
+    ) -> Sequence[Record] | None:
+        """Decode, check and apply one sample (a record or a batch of one writer's records).
+
+        ``key`` is the slot's key when the caller knows it; ``source`` the Zenoh id of the
+        session that sent it, when the sample's timestamp does not tell (a query reply).
+        """
         data = sample.payload.to_bytes()
-        if not data and sample.kind != _PUT:  # a delete has no payload; no record is empty
-            return None
         if key is None:
             key = str(sample.key_expr)[self._plen :]
         att = sample.attachment
         reject = self._reject
+        if sample.kind != _PUT and att is None:
+            reject("delete", "a delete without a deletion envelope", "unknown writer", key)
+            return None
         try:
             writer, inc, born, ch, entries, bad = self._decode(
                 key, data, None if att is None else att.to_bytes()
@@ -73,10 +86,30 @@ class Receiver:
                 reject(exc.reason, exc.detail, writer, key)
             if not entries:
                 return None
-        if entries[-1][1] > time.time() + self.max_future:
+        if source is None:
+            stamp = sample.timestamp
+            if stamp is not None:  # "<ntp64>/<zid>": cheaper than str(stamp.get_id())
+                source = str(stamp)
+                source = source[source.find("/") + 1 :]
+        why = self._identify(writer, inc, source)
+        if why is not None:
+            reject("impersonation", why, writer, key)
+            return None
+        now = time.time()
+        if now >= self._next_sweep:
+            self.sweep(now)
+        bound = now + self.max_future
+        if born > bound:
+            detail = f"born {born - now:.3f} s ahead (bound {self.max_future} s)"
+            reject("future_timestamp", detail, writer, key)
+            return None
+        if entries[-1][1] > bound:
             entries = self._drop_future(entries, writer, key)
             if not entries:
                 return None
+        if entries[0][2] is DELETED or sample.kind != _PUT:
+            self._deletion(key, writer, inc, born, ch, entries)
+            return None
         validators = self._validators.for_key(key)
         if validators:
             entries = [e for e in entries if self._validate(validators, e[2], writer, key)]
@@ -99,6 +132,30 @@ class Receiver:
             reject(refused[0], refused[1], writer, key)
             return None
         return recs
+
+    def sweep(self, now: float) -> list[str]:
+        """Forget the slots nobody writes any more (their writer is not alive and they were
+        not written for ``limits.forget_after`` s): per-slot state stays bounded."""
+        self._next_sweep = now + SWEEP_PERIOD
+        keys = self._replica.stale(now, self._limits.forget_after)
+        if keys:
+            self._replica.forget(keys)
+            self._decoder.forget(keys)
+            self._validators.forget(keys)
+            self._forgotten(keys)
+        return keys
+
+    def _deletion(
+        self, key: str, writer: str, inc: int, born: float, ch: int, entries: list
+    ) -> None:
+        seq, ts, value = entries[0]
+        if value is not DELETED or len(entries) != 1:
+            self._reject("delete", "a delete whose envelope is not a deletion", writer, key)
+            return
+        deletion = _tuple_new(Record, (key, None, writer, seq, ts, CHANNELS[ch], inc, born))
+        refused = self._replica.delete(key, deletion)
+        if refused is not None:
+            self._reject(refused[0], refused[1], writer, key)
 
     def _drop_future(self, entries: list, writer: str, key: str) -> list:
         """The entries whose timestamps are within ``max_future`` (the others are rejected)."""

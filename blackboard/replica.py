@@ -56,10 +56,19 @@ class Replica:
     atomic); this node's writer stores its own records there directly.
     """
 
-    def __init__(self, may_take_over: Callable[[str, str, str], bool]) -> None:
+    def __init__(
+        self,
+        may_take_over: Callable[[str, str, str], bool],
+        alive: Callable[[str], bool] = lambda node: True,
+        max_slots: int = 1 << 16,
+    ) -> None:
         self.records: dict[str, Record] = {}
+        self._alive = alive
+        self.max_slots = max_slots
         self._owner: dict[str, str] = {}
         self._may_take_over = may_take_over
+        #: deleted slots: their deletion, so that an older record cannot bring one back
+        self.tombstones: dict[str, Record] = {}
         self.lock = threading.Lock()
         self.restarts = 0
         self.takeovers = 0
@@ -81,6 +90,11 @@ class Replica:
             owner = self._owner.get(key)
             if owner != writer:
                 if owner is None:
+                    if len(self._owner) >= self.max_slots and not self._alive(writer):
+                        return (
+                            "too_many_slots",
+                            f"{len(self._owner)} slots held; {writer!r} is not a live node",
+                        )
                     self._owner[key] = writer
                 elif self._may_take_over(key, owner, writer):
                     self._owner[key] = writer
@@ -90,11 +104,14 @@ class Replica:
                         "second_writer",
                         f"slot {key!r} is owned by {owner!r}; records from {writer!r} refused",
                     )
-            verdict = order(
-                self.records.get(key), writer, newest.incarnation, newest.born, newest.seq
-            )
+            prev = self.records.get(key)
+            if prev is None and self.tombstones:
+                prev = self.tombstones.get(key)
+            verdict = order(prev, writer, newest.incarnation, newest.born, newest.seq)
             if verdict <= RESTART:
                 self.records[key] = newest
+                if self.tombstones:
+                    self.tombstones.pop(key, None)
                 if verdict == RESTART:
                     self.restarts += 1
             elif verdict == REPLAY:
@@ -103,6 +120,43 @@ class Replica:
                     f"record of an older incarnation of {writer!r} (seq {newest.seq})",
                 )
         return None
+
+    def delete(self, key: str, deletion: Record) -> tuple[str, str] | None:
+        """Apply the deletion of slot ``key`` by ``deletion.writer`` (its seq orders it like a
+        record). Only the slot's owner may delete it; ``None`` when applied or moot."""
+        writer = deletion.writer
+        with self.lock:
+            owner = self._owner.get(key)
+            if owner is None:
+                return None  # a slot this node never held: nothing to delete
+            if owner != writer:
+                return (
+                    "delete",
+                    f"slot {key!r} is written by {owner!r}; {writer!r} may not delete it",
+                )
+            prev = self.records.get(key) or self.tombstones.get(key)
+            verdict = order(prev, writer, deletion.incarnation, deletion.born, deletion.seq)
+            if verdict == REPLAY:
+                return ("replay", f"deletion by an older incarnation of {writer!r}")
+            if verdict <= RESTART:
+                self.records.pop(key, None)
+                self.tombstones[key] = deletion
+        return None
+
+    def stale(self, now: float, forget_after: float) -> list[str]:
+        """Slots whose writer is not alive and that were not written for ``forget_after`` s."""
+        with self.lock:
+            held = list(self.records.items()) + list(self.tombstones.items())
+        alive = self._alive
+        return [k for k, r in held if now - r.timestamp > forget_after and not alive(r.writer)]
+
+    def forget(self, keys: list[str]) -> None:
+        """Forget everything held of ``keys`` (records, deletions, owners)."""
+        with self.lock:
+            for key in keys:
+                self.records.pop(key, None)
+                self.tombstones.pop(key, None)
+                self._owner.pop(key, None)
 
     def matching(self, includes: Callable[[str], bool]) -> list[Record]:
         """The records held of the slots whose key satisfies ``includes``."""

@@ -9,6 +9,8 @@ from typing import Any
 import zenoh
 
 Check = Callable[[Any], Any]
+#: how many slot keys the look-up cache holds
+MAX_CACHED_KEYS = 1 << 16
 
 
 class Validators:
@@ -26,6 +28,12 @@ class Validators:
             self._all.append((zenoh.KeyExpr(self._prefix + keyexpr), keyexpr, fn))
             self._cache = {}
 
+    def forget(self, keys: list[str]) -> None:
+        """Drop the cached look-ups of ``keys``."""
+        cache = self._cache
+        for key in keys:
+            cache.pop(key, None)
+
     def for_key(self, key: str) -> tuple[tuple[str, Check], ...]:
         """``(keyexpr, fn)`` of the checks that apply to slot ``key`` (often none)."""
         found = self._cache.get(key)
@@ -33,5 +41,7 @@ class Validators:
             full = zenoh.KeyExpr(self._prefix + key)
             with self._lock:
                 found = tuple((k, fn) for ke, k, fn in self._all if ke.intersects(full))
+                if len(self._cache) >= MAX_CACHED_KEYS:  # bounded: start afresh
+                    self._cache = {}
                 self._cache[key] = found
         return found

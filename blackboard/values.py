@@ -27,6 +27,23 @@ import numpy as np
 from blackboard.errors import RecordError
 
 EXT_NDARRAY = 1
+#: msgpack ext type of the value of a deletion's envelope (no data): see :data:`DELETED`
+EXT_DELETED = 2
+
+
+class _Deleted:
+    """The value of a deletion's envelope: the slot's writer deleted the slot."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "DELETED"
+
+
+#: what the decoder returns for the value of a deletion (never a value of a record)
+DELETED = _Deleted()
+#: the packed value of a deletion: ext 8 of type 2, no data
+DELETED_PACKED = b"\xc7\x00\x02"
 
 #: dtypes allowed in an array (kind + itemsize); object/void/str arrays never travel.
 ALLOWED_DTYPES = frozenset(
@@ -67,6 +84,9 @@ class Limits:
     max_bin_len: int = 32 * 1024 * 1024
     max_items: int = 1 << 20  # per list / map
     max_ndim: int = 8
+    max_batch_entries: int = 4096  # records in one batch sample (a writer sends <= 512)
+    max_slots: int = 1 << 16  # slots held of writers that are not alive (a live one: no bound)
+    forget_after: float = 600.0  # s: a slot of a writer not alive, unwritten this long, goes
 
 
 DEFAULT_LIMITS = Limits()
@@ -110,6 +130,8 @@ def _ext_hook_for(limits: Limits) -> Callable[[int, bytes], Any]:
 
 
 def _ndarray(code: int, data: bytes, max_ndim: int) -> Any:
+    if code == EXT_DELETED and not data:
+        return DELETED  # a value check refuses it anywhere but in a deletion's envelope
     if code != EXT_NDARRAY:
         raise RecordError("type", f"unknown msgpack ext type {code}")
     try:
@@ -232,7 +254,7 @@ def validate_value(value: Any, limits: Limits = DEFAULT_LIMITS) -> None:
         elif isinstance(v, np.floating):
             if not math.isfinite(float(v)):
                 raise _bad("not_finite", path, f"{v} is not finite")
-        else:
+        else:  # (a DELETED marker too: it is no value)
             raise _bad("type", path, f"{type(v).__name__} is not a blackboard value")
 
 

@@ -163,6 +163,11 @@ class Watch:
             out[key] = [last.channel.name.lower() if last is not None else "control", n]
         return out
 
+    def forget(self, keys: list[str]) -> None:
+        """Forget this watch's view of ``keys`` (slots nobody writes any more)."""
+        for key in keys:
+            self._last.pop(key, None)
+
     def get(self, timeout: float | None = None) -> Record | None:
         """Next record of an iterator watch, or ``None`` after ``timeout`` s or on close."""
         if self._queue is None:

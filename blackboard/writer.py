@@ -31,6 +31,7 @@ from blackboard.fixedlayout import (
     array_header,
     pack_batch_prefix,
     pack_blob_head,
+    pack_deletion,
     pack_head,
     record_prefix,
 )
@@ -172,7 +173,8 @@ class Writer:
         replica, limits = self._replica, self.limits
         max_bin, max_str, max_rec = limits.max_bin_len, limits.max_str_len, limits.max_record_bytes
         cfg = self.batching
-        window, delay, max_n = cfg.window, cfg.delay, cfg.records
+        window, delay = cfg.window, cfg.delay
+        max_n = min(cfg.records, limits.max_batch_entries)  # what readers accept
         max_bytes = min(cfg.bytes, max_rec - 64)  # a batch is a record for the reader's limits
         batch, flush = self._batch, self._flush_locked
         head = self._head
@@ -278,6 +280,20 @@ class Writer:
             return seq
 
         return send
+
+    def delete(self, slot: Slot) -> int:
+        """Delete ``slot``: a Zenoh delete whose attachment is the deletion's envelope (its
+        seq follows the slot's last record); the local replica forgets the slot."""
+        with self._lock:
+            if self._batch.owner is not None:
+                self._flush_locked()  # never let the deletion overtake a record
+            ts = self._new_timestamp()
+            t = ts.get_time_as_ntp64().as_secs_f64()
+            seq = slot.seq + 1
+            slot.pub.delete(attachment=pack_deletion(self._head, seq, t, slot.ch), timestamp=ts)
+            slot.seq = seq
+            self._replica.pop(slot.key, None)
+        return seq
 
     # ------------------------------------------------------------------ batches
     def _flush_locked(self) -> None:

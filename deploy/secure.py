@@ -17,10 +17,11 @@ Built on Zenoh's own mechanisms (checked on eclipse-zenoh 1.10.2, docs/security.
   declare liveliness tokens only on its own keys. A vehicle writes ``uav/<uav>/…`` (not its
   task), an AIIP ``aiip/<uav>/<cam>/…``, DACLE ``dacle/…``, the control centre the tasks, the
   launcher ``launch/stop``; each node its own ``progress/``, ``stats/`` and blackboard
-  infrastructure tokens (``@bb/node/<node>``, ``@bb/claim/<node>/…``), which also keeps anyone
-  from squatting another node's claim or faking its liveliness. A denied message is dropped
-  at the router (the sender sees no error). Subjects are the certificate's common name *and*
-  the user name, so a stolen password without the certificate (or the reverse) writes nothing.
+  infrastructure tokens (``@bb/node/<node>``, ``@bb/claim/<node>/…``, ``@bb/id/<node>/…``),
+  which also keeps anyone from squatting another node's claim or faking its liveliness. A
+  denied message is dropped at the router (the sender sees no error). Subjects are the
+  certificate's common name *and* the user name, so a stolen password without the certificate
+  (or the reverse) writes nothing.
 
 :func:`write_profile` writes the Zenoh json5 files for a mission plan into a certificate folder:
 ``router.json5`` and ``<node>.json5`` per node process (``comets certs``, ``comets launch
@@ -113,6 +114,7 @@ def _own_keys(p: Principal) -> list[str]:
         keys += [
             f"{PREFIX}@bb/node/{b}",
             f"{PREFIX}@bb/claim/{b}/**",
+            f"{PREFIX}@bb/id/{b}/**",
             f"{PREFIX}@bb/stats/{b}",
         ]
     return keys

@@ -105,3 +105,14 @@ def test_board_types_records_and_channels_import_without_zenoh():
         "assert 'zenoh' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_the_writer_deletes_its_slot():
+    bus = MemoryBus()
+    a, b = bus.board("a"), bus.board("b")
+    a.write("s", 1)
+    with pytest.raises(BlackboardError):
+        b.delete("s")
+    assert a.delete("s") == 2
+    assert a.read("s") is None and b.read("s") is None
+    assert a.write("s", 3) == 3 and b.read("s").value == 3

@@ -52,7 +52,7 @@ def test_rejections_are_counted_and_the_watch_lives(payloads):
             if reason is not None:
                 want[reason] += 1
             raw.put(key, p)
-        raw.put("comets/fuzzlive/fuzz/last", raw_record({"ok": True}, writer="raw-src", seq=1))
+        raw.put("comets/fuzzlive/fuzz/last", raw_record({"ok": True}, writer="fuzzer", seq=1))
         assert wait_for(lambda: any(r.key == "fuzz/last" for r in got), timeout=20)
         time.sleep(0.2)
         rejected = reader.stats()["rejected"]
@@ -74,7 +74,7 @@ def test_type_confused_messages_are_counted_by_the_validator(values):
         for i, v in enumerate(values):
             feed("live message")
             try:
-                data = raw_record(v, writer="raw-src", validate=True)
+                data = raw_record(v, writer="fuzzer", validate=True)
             except (codec.RecordError, TypeError, ValueError, OverflowError):
                 continue  # the codec would refuse it on the wire too
             try:
@@ -82,7 +82,7 @@ def test_type_confused_messages_are_counted_by_the_validator(values):
             except ValueError:
                 bad += 1
             raw.put(f"comets/fuzzval/uav/u{i}/pose", data)
-        good = raw_record(samples.pose().to_dict(), writer="raw-src")
+        good = raw_record(samples.pose().to_dict(), writer="fuzzer")
         raw.put("comets/fuzzval/uav/last/pose", good)
         assert wait_for(lambda: any(r.key == "uav/last/pose" for r in got), timeout=20)
         time.sleep(0.2)

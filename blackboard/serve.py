@@ -1,0 +1,62 @@
+"""What a node answers: the current values of the slots it writes, and its counters.
+
+Each node declares a queryable on ``comets/<mission>/**`` that replies with the last record of
+each of its slots matching the query (``Blackboard.query`` and ``comets bb get`` ask it), and
+one on ``@bb/stats/<node>`` that replies with its ``stats()`` as a msgpack map.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import msgpack
+import zenoh
+
+from blackboard.keys import stats_key
+from blackboard.lifecycle import undeclare
+from blackboard.writer import Slot, Writer
+
+log = logging.getLogger("blackboard")
+
+
+class Server:
+    """The queryables of one node."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        prefix: str,
+        node: str,
+        slots: Mapping[str, Slot],
+        writer: Writer,
+        stats: Callable[[], dict[str, Any]],
+    ) -> None:
+        self.node = node
+        self._slots = slots
+        self._writer = writer
+        self._stats = stats
+        self._values = session.declare_queryable(f"{prefix}**", self._on_query, complete=False)
+        self._stats_q = session.declare_queryable(stats_key(prefix, node), self._on_stats_query)
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            ke = query.key_expr
+            for slot in list(self._slots.values()):
+                if ke.intersects(zenoh.KeyExpr(slot.full)):
+                    current = self._writer.current(slot)
+                    if current is not None:
+                        query.reply(slot.full, current[0], attachment=current[1])
+        except Exception:  # a query must never take the node down: say what failed
+            log.exception("blackboard %s: query failed", self.node)
+
+    def _on_stats_query(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, msgpack.packb(self._stats(), use_bin_type=True))
+        except Exception:  # as above
+            log.exception("blackboard %s: stats query failed", self.node)
+
+    def close(self) -> None:
+        undeclare(self._values, "queryable")
+        undeclare(self._stats_q, "stats queryable")
