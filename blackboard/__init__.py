@@ -9,64 +9,26 @@ It knows nothing of fires: slots, replicas, codec, QoS channel classes and livel
 
 The application's seams are typed with :class:`Board`; :class:`Channel`, :class:`Record`,
 :class:`Board`, the errors and :class:`MemoryBoard` (for pure unit tests) import without Zenoh.
-The Zenoh-backed names (``Blackboard``, ``Mesh``, ``open_router``, ``QOS``) are imported on
-first use. See docs/blackboard.md for the record envelope, key space and QoS mapping.
+Every name is loaded on first use (``lazy_loader``, the package-facade style of the project);
+only ``Blackboard``, ``Mesh``, ``open_router`` and ``QOS`` import Zenoh. See docs/blackboard.md
+for the record envelope, key space and QoS mapping.
 """
 
-from __future__ import annotations
+import lazy_loader as lazy
 
-import importlib
-from typing import TYPE_CHECKING, Any
-
-from blackboard.board import Board, WatchHandle
-from blackboard.channel import CHANNEL_COUNT, Channel
-from blackboard.errors import BlackboardError, RecordError, SecondWriterError
-from blackboard.memory import MemoryBoard, MemoryBus
-from blackboard.record import Record
-from blackboard.values import Limits
-from blackboard.watches import Watch
-from blackboard.writer import NO_BATCHING, Batching
-
-if TYPE_CHECKING:
-    from blackboard.core import Blackboard
-    from blackboard.mesh import Mesh, open_router
-    from blackboard.qos import QOS
-
-#: names whose modules import Zenoh: loaded when first asked for
-_LAZY = {
-    "Blackboard": "blackboard.core",
-    "Mesh": "blackboard.mesh",
-    "open_router": "blackboard.mesh",
-    "QOS": "blackboard.qos",
-}
-
-
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'blackboard' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-__all__ = [
-    "CHANNEL_COUNT",
-    "NO_BATCHING",
-    "QOS",
-    "Batching",
-    "Blackboard",
-    "BlackboardError",
-    "Board",
-    "Channel",
-    "Limits",
-    "MemoryBoard",
-    "MemoryBus",
-    "Mesh",
-    "Record",
-    "RecordError",
-    "SecondWriterError",
-    "Watch",
-    "WatchHandle",
-    "open_router",
-]
+__getattr__, __dir__, __all__ = lazy.attach(
+    __name__,
+    submod_attrs={
+        "board": ["Board", "WatchHandle"],
+        "channel": ["CHANNEL_COUNT", "Channel"],
+        "core": ["Blackboard"],  # imports zenoh
+        "errors": ["BlackboardError", "RecordError", "SecondWriterError"],
+        "memory": ["MemoryBoard", "MemoryBus"],
+        "mesh": ["Mesh", "open_router"],  # imports zenoh
+        "qos": ["QOS"],  # imports zenoh
+        "record": ["Record"],
+        "values": ["Limits"],
+        "watches": ["Watch"],
+        "writer": ["NO_BATCHING", "Batching"],
+    },
+)
