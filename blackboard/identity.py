@@ -57,6 +57,10 @@ class Identities:
         # writer -> {incarnation: zid} of its live tokens, in the order they appeared
         self._live: dict[str, OrderedDict[tuple[int, str], None]] = {}
         self._first: OrderedDict[tuple[str, int], str | None] = OrderedDict()
+        # (writer, incarnation) -> (source id object, epoch) of the last record found genuine;
+        # the epoch moves with every token change, so a cached verdict never outlives one
+        self._verified: dict[tuple[str, int], tuple[object, int]] = {}
+        self._epoch = 0
         self._lock = threading.Lock()
         live = session.liveliness()
         self._sub = live.declare_subscriber(identity_tokens(prefix), self._on_token, history=True)
@@ -66,9 +70,21 @@ class Identities:
         """Whether ``node`` holds an identity token (announced or not as a member)."""
         return node in self._live
 
-    def check(self, writer: str, incarnation: int, source: str | None) -> str | None:
-        """Why a record of ``writer``/``incarnation`` sent by session ``source`` is refused as
-        impersonation, or ``None`` when it is not."""
+    def check(self, writer: str, incarnation: int, source: object | None) -> str | None:
+        """Why a record of ``writer``/``incarnation`` sent by session ``source`` (a Zenoh id,
+        or the ``TimestampId`` of its sample) is refused as impersonation, or ``None``."""
+        key = (writer, incarnation)
+        seen = self._verified.get(key)
+        if seen is not None and seen[1] == self._epoch and seen[0] == source:
+            return None  # the same source as the last genuine record (the hot path)
+        why = self._check(writer, incarnation, None if source is None else str(source))
+        if why is None and source is not None:
+            if len(self._verified) >= MAX_UNANNOUNCED:
+                self._verified.clear()
+            self._verified[key] = (source, self._epoch)
+        return why
+
+    def _check(self, writer: str, incarnation: int, source: str | None) -> str | None:
         if self._authenticate is not None:
             name = None if source is None else self._authenticate(source)
             if name != writer:
@@ -102,6 +118,7 @@ class Identities:
         except ValueError:
             return
         with self._lock:
+            self._epoch += 1
             tokens = self._live.setdefault(node, OrderedDict())
             if sample.kind == zenoh.SampleKind.PUT:
                 tokens[(inc, zid)] = None

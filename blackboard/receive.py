@@ -43,7 +43,7 @@ class Receiver:
         replica: Replica,
         validators: Validators,
         reject: Rejections,
-        identify: Callable[[str, int, str | None], str | None],
+        identify: Callable[[str, int, object | None], str | None],
         forgotten: Callable[[list[str]], None] = lambda keys: None,
     ) -> None:
         self._plen = len(prefix)
@@ -71,7 +71,8 @@ class Receiver:
             key = str(sample.key_expr)[self._plen :]
         att = sample.attachment
         reject = self._reject
-        if sample.kind != _PUT and att is None:
+        put = sample.kind == _PUT  # (each getter costs on the hot path: read once)
+        if not put and att is None:
             reject("delete", "a delete without a deletion envelope", "unknown writer", key)
             return None
         try:
@@ -87,11 +88,10 @@ class Receiver:
             if not entries:
                 return None
         if source is None:
-            stamp = sample.timestamp
-            if stamp is not None:  # "<ntp64>/<zid>": cheaper than str(stamp.get_id())
-                source = str(stamp)
-                source = source[source.find("/") + 1 :]
-        why = self._identify(writer, inc, source)
+            stamp = sample.timestamp  # stamped by the sender's session (or its router)
+            why = self._identify(writer, inc, None if stamp is None else stamp.get_id())
+        else:
+            why = self._identify(writer, inc, source)
         if why is not None:
             reject("impersonation", why, writer, key)
             return None
@@ -107,7 +107,7 @@ class Receiver:
             entries = self._drop_future(entries, writer, key)
             if not entries:
                 return None
-        if entries[0][2] is DELETED or sample.kind != _PUT:
+        if not put or entries[0][2] is DELETED:
             self._deletion(key, writer, inc, born, ch, entries)
             return None
         validators = self._validators.for_key(key)
