@@ -3,15 +3,9 @@
 BBCS is "a master-less distributed shared memory kept coherent by a real-time-aware protocol".
 Here each node owns a Zenoh session; a slot is a key; its single writer publishes records through
 an AdvancedPublisher (cache for late joiners and gap recovery); readers keep a replica of the
-slots they watch, fed by AdvancedSubscribers. :class:`Blackboard` is the facade over the rooms
-that do the work (see docs/blackboard.md for the rules):
-
-* :mod:`blackboard.writer` -- sequence numbers, envelopes, batches of bursts;
-* :mod:`blackboard.ownership` -- one writer per slot (claim tokens, second writers);
-* :mod:`blackboard.membership` -- live nodes (liveliness tokens);
-* :mod:`blackboard.receive` -- a sample becomes accepted records: decode, clock bound
-  (``max_future``), validators, then :mod:`blackboard.replica` (ownership and order);
-* :mod:`blackboard.watches` -- a thread per watch, delivering what is new to it.
+slots they watch, fed by AdvancedSubscribers. :class:`Blackboard` is the facade that wires the
+rooms doing the work (writer, ownership, membership, identity, receive, replica, watches, serve);
+docs/blackboard.md ("Inside") lists them and follows a record from ``write`` to a callback.
 """
 
 from __future__ import annotations
@@ -40,7 +34,7 @@ from blackboard.replica import Replica
 from blackboard.serve import Server
 from blackboard.validators import Check, Validators
 from blackboard.values import DEFAULT_LIMITS, Limits, validate_value
-from blackboard.watches import Watch
+from blackboard.watches import Watch, add_to_ledger, watch_totals
 from blackboard.writer import Batching, Slot, Writer
 
 __all__ = ["Blackboard", "BlackboardError", "Record", "RecordError", "SecondWriterError", "Watch"]
@@ -346,10 +340,7 @@ class Blackboard:
                 self._watches.remove(w)
                 for n in range(CHANNEL_COUNT):
                     self._received_gone[n] += w.received[n]
-                if w._deliver:  # the ledger keeps what a closed watch delivered
-                    into = self._ledger_gone.setdefault(w.keyexpr, {})
-                    for key, (ch, n) in w.ledger().items():
-                        into[key] = [ch, into.get(key, [ch, 0])[1] + n]
+                add_to_ledger(self._ledger_gone, w)  # what a closed watch delivered stays
             self._covered = {k for k in self._covered if k in self._slots}
 
     def query(self, keyexpr: str, timeout: float = 2.0) -> list[Record]:
@@ -404,15 +395,7 @@ class Blackboard:
         for slot in list(self._slots.values()):
             sent[slot.channel] += slot.sent
         with self._watch_lock:
-            recv = list(self._received_gone)
-            overflow = gaps = ooo = dups = 0
-            for w in self._watches:
-                for n in range(CHANNEL_COUNT):
-                    recv[n] += w.received[n]
-                overflow += w.overflow
-                gaps += w.gaps
-                ooo += w.out_of_order
-                dups += w.duplicates
+            recv, overflow, gaps, ooo, dups = watch_totals(self._watches, self._received_gone)
         rejected = self._rejections.counts()
         return {
             "node": self.node,
@@ -443,11 +426,7 @@ class Blackboard:
         with self._watch_lock:
             watches = {e: {k: list(v) for k, v in d.items()} for e, d in self._ledger_gone.items()}
             for w in self._watches:
-                if not w._deliver:
-                    continue
-                into = watches.setdefault(w.keyexpr, {})
-                for key, (ch, n) in w.ledger().items():
-                    into[key] = [ch, into.get(key, [ch, 0])[1] + n]
+                add_to_ledger(watches, w)
         return {"written": written, "watches": watches}
 
     def close(self) -> None:

@@ -212,3 +212,29 @@ class Watch:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def add_to_ledger(ledger: dict[str, dict[str, list[Any]]], w: Watch) -> None:
+    """Add what ``w`` delivered to ``ledger`` ({key expression: {key: [channel, records]}})."""
+    if not w._deliver:
+        return
+    into = ledger.setdefault(w.keyexpr, {})
+    for key, (ch, n) in w.ledger().items():
+        into[key] = [ch, into.get(key, [ch, 0])[1] + n]
+
+
+def watch_totals(
+    watches: list[Watch], received_gone: list[int]
+) -> tuple[list[int], int, int, int, int]:
+    """``(received per channel, overflow, gaps, out_of_order, duplicates)`` over ``watches``
+    (``received_gone``: what closed watches had received)."""
+    recv = list(received_gone)
+    overflow = gaps = ooo = dups = 0
+    for w in watches:
+        for n in range(CHANNEL_COUNT):
+            recv[n] += w.received[n]
+        overflow += w.overflow
+        gaps += w.gaps
+        ooo += w.out_of_order
+        dups += w.duplicates
+    return recv, overflow, gaps, ooo, dups
