@@ -49,6 +49,7 @@ from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
 from deploy.node_process import STATS_PREFIX, STOP_KEY, STOPPED_PREFIX, open_board
 from deploy.plan import GROUND, ROUTER, NodeSpec, hosts_of, plan
+from deploy.ratelimit import DEFAULT_FREQ, RECORDED, router_config_with_limits
 from deploy.supervise import Child, Supervisor, spawn, stop_children, wait_listening
 
 log = logging.getLogger(__name__)
@@ -79,6 +80,7 @@ class LaunchOptions:
     progress: Callable[[str], None] | None = print
     secure: bool = False  # the secure profile (deploy/secure.py): TLS, mTLS, passwords, ACL
     certs: Path | None = None  # its certificate folder (default: a fresh CA in OUT/certs)
+    rate_limit: float = DEFAULT_FREQ  # puts/s per source on each consumed key (0: none)
     stall_timeout: float = 120.0  # s of wall time without lockstep progress: the mission ends
     live_port: int | None = None  # serve the Foxglove live view on 127.0.0.1:live_port
 
@@ -284,6 +286,10 @@ class Launcher:
                 )
             # the router is its own process (supervised: restarted on the same endpoint if it
             # dies), so neither a router crash nor this process's monitor takes the other down
+            if opts.rate_limit:
+                router_config = router_config_with_limits(
+                    router_config, self.out / "router.json5", self.specs, opts.rate_limit
+                )
             router_cmd = ["comets", "router", "--config", str(router_config)]
             for ep in router_eps:
                 router_cmd += ["--listen", ep]
@@ -310,7 +316,8 @@ class Launcher:
             stack.callback(recorder.close)
             if say and recorder.live_port is not None:
                 say(f"live view: Foxglove WebSocket ws://127.0.0.1:{recorder.live_port}")
-            recorder.attach(mon_bb, "**")
+            for family in RECORDED:  # not "**": junk keys must not reach the monitor
+                recorder.attach(mon_bb, family)
             monitor.attach(mon_bb)
             from deploy.stall import StallWatch
 

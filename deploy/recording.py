@@ -100,7 +100,7 @@ class McapRecorder:
                     self._writer.close()
                 raise OSError(f"live view on 127.0.0.1:{live_port}: {exc}") from None
         self._lock = threading.Lock()
-        self._watch: WatchHandle | None = None
+        self._watches: list[WatchHandle] = []
         self.count = 0
         self.refused = 0  # records not recorded at all
         self.unviewed = 0  # records kept raw whose Foxglove message could not be made
@@ -145,12 +145,13 @@ class McapRecorder:
 
     def attach(self, bb: Board, keyexpr: str = "**") -> McapRecorder:
         """Record everything ``bb`` sees on ``keyexpr`` from now on."""
-        self._watch = bb.watch(keyexpr, self.record)
+        self._watches.append(bb.watch(keyexpr, self.record))  # may be called per key family
         return self
 
     def close(self) -> None:
-        if self._watch is not None:
-            self._watch.close()
+        for w in self._watches:
+            w.close()
+        self._watches.clear()
         with self._lock:
             if self.closed:
                 return

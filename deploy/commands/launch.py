@@ -65,6 +65,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--live-port", type=int, default=8765, help="port of the live view")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument(
+        "--rate-limit",
+        type=float,
+        default=200.0,
+        help="puts/s the router lets one source send on each key the lockstep consumes "
+        "(Zenoh downsampling; 0: no limit)",
+    )
+    p.add_argument(
         "--stall-timeout",
         type=float,
         default=120.0,
@@ -121,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else print,
         secure=args.secure,
         stall_timeout=args.stall_timeout,
+        rate_limit=args.rate_limit,
         certs=args.certs,
         live_port=args.live_port if args.live else None,
     )

@@ -113,3 +113,25 @@ def uav_attacks(session: zenoh.Session, mission: str, *, alarm_ids: list[int]) -
 
 def principal_names(specs: Any) -> list[str]:
     return secure.principal_names(specs)
+
+
+def flood(endpoint: str, key: str, *, seconds: float = 10.0, cap: int = 5_000_000) -> dict:
+    """Put garbage on ``key`` as fast as one raw client can, for at most ``seconds`` and
+    ``cap`` puts (loopback only); returns the count and the rate reached."""
+    assert endpoint.split("/", 1)[1].startswith("127."), "floods stay on loopback"
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    try:
+        pub = session.declare_publisher(key)
+        payload, n, t0 = b"\x93\x01garbage", 0, time.monotonic()
+        while n < cap and time.monotonic() - t0 < seconds:
+            for _ in range(1000):
+                pub.put(payload)
+            n += 1000
+        dt = time.monotonic() - t0
+    finally:
+        session.close()
+    return {"key": key, "puts": n, "seconds": round(dt, 2), "rate": round(n / dt)}

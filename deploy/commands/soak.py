@@ -1,0 +1,64 @@
+"""``comets soak MISSION.toml --minutes 30 --out DIR``: one long launch, memory and queues sampled.
+
+See :mod:`deploy.soak` and docs/deploy.md ("Soak").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "soak",
+        help="run one long launched mission, sampling every node's RSS and queue counters",
+        description="Launches MISSION.toml so that it never ends by itself, samples every "
+        "process's resident memory and every node's blackboard counters every --every s for "
+        "--minutes, then stops the launch and writes OUT/soak.jsonl and OUT/soak.json (growth "
+        "of RSS after the warm-up, per process).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("mission_file", type=Path, metavar="MISSION.toml")
+    p.add_argument("--minutes", type=float, default=30.0, help="how long")
+    p.add_argument("--every", type=float, default=10.0, help="s between samples")
+    p.add_argument("--speed", type=float, default=4.0, help="mission time per wall second")
+    p.add_argument("--warmup", type=float, default=None, help="s ignored (default 20 %%)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--json", action="store_true", help="print soak.json on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from deploy.errors import RunFailure, UsageError
+    from deploy.soak import run_soak
+
+    if not args.minutes > 0 or not args.every > 0 or not args.speed > 0:
+        raise UsageError("--minutes, --every and --speed must be positive")
+    if not args.mission_file.is_file():
+        raise UsageError(f"no mission file {args.mission_file}")
+    say = None if args.json else (lambda s: print(s, file=sys.stderr))
+    result = run_soak(
+        args.mission_file,
+        args.out,
+        minutes=args.minutes,
+        every=args.every,
+        speed=args.speed,
+        warmup=args.warmup,
+        say=say,
+    )
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for name, g in result["processes"].items():
+            print(
+                f"{name:>20}: {g['rss_after_warmup_mib']:7.1f} MiB after warm-up, "
+                f"{g['rss_end_mib']:7.1f} at the end (peak {g['rss_peak_mib']:.1f}), "
+                f"{g['growth_pct']:+.1f} %",
+                file=sys.stderr,
+            )
+    if result["ended_early"]:
+        raise RunFailure(f"the launch ended before the soak did (see {args.out}/run/)")
+    return 0

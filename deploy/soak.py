@@ -1,0 +1,205 @@
+"""``comets soak``: one long launched mission, sampling every node's memory and queues.
+
+The mission file is copied with ``observe_time`` and ``max_time`` out of reach, so the mission
+runs (at ``speed`` × real time) until the soak stops it (SIGINT: the launcher stops the nodes in
+order and writes its summary). Every ``every`` seconds it samples, for each process of the
+launch (the router, every node, the launcher itself), the resident memory (``VmRSS`` from
+``/proc``), and from the blackboard each node's counters (``slots``: per-key state held,
+``watch_overflow``: records its watch queues dropped, received counts, rejections). Samples go
+to ``OUT/soak.jsonl``; ``OUT/soak.json`` gives per process the RSS after the warm-up, at the end,
+the peak, and the growth in percent. Durations count from the moment every node answers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+
+def rss_kib(pid: int) -> int | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def launch_processes(launcher_pid: int) -> dict[str, int]:
+    """``name → pid`` of the launcher and its children (router, nodes)."""
+    out = {"launcher": launcher_pid}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid != launcher_pid:
+                continue
+            argv = [a.decode() for a in (entry / "cmdline").read_bytes().split(b"\0") if a]
+        except (OSError, ValueError, IndexError):
+            continue
+        if "node" in argv:
+            out[argv[argv.index("node") + 1]] = int(entry.name)
+        elif "router" in argv:
+            out["router"] = int(entry.name)
+    return out
+
+
+def board_counters(bb: Any, timeout: float = 2.0) -> dict[str, dict[str, Any]]:
+    """Each live node's blackboard counters (its ``@bb/stats`` queryable)."""
+    import msgpack
+    import zenoh
+
+    out = {}
+    for reply in bb.session.get(
+        f"{bb.prefix}@bb/stats/*",
+        target=zenoh.QueryTarget.ALL,
+        consolidation=zenoh.ConsolidationMode.NONE,
+        timeout=timeout,
+    ):
+        if reply.ok is None:
+            continue
+        try:
+            st = msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+        except Exception:  # noqa: BLE001 - a garbled answer is skipped, not fatal
+            continue
+        keep = ("slots", "watch_overflow", "rejected_total", "gaps", "missed")
+        out[st["node"]] = {k: st.get(k) for k in keep}
+        out[st["node"]]["received"] = sum((st.get("received") or {}).values())
+    return out
+
+
+def growth(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, dict[str, float]]:
+    """Per process: RSS (MiB) after the warm-up (samples with ``t`` ≥ ``warmup_s``), at the end,
+    the peak, growth in percent."""
+    out: dict[str, dict[str, float]] = {}
+    names = {n for s in samples for n in s["rss_kib"]}
+    for n in sorted(names):
+        series = [(s["t"], s["rss_kib"][n]) for s in samples if s["rss_kib"].get(n)]
+        after = [r for t, r in series if t >= warmup_s]
+        if len(after) < 2:
+            continue
+        first, last = after[0], after[-1]
+        out[n] = {
+            "rss_after_warmup_mib": round(first / 1024, 1),
+            "rss_end_mib": round(last / 1024, 1),
+            "rss_peak_mib": round(max(after) / 1024, 1),
+            "growth_pct": round(100.0 * (last - first) / first, 2),
+        }
+    return out
+
+
+def soak_mission_file(mission_file: Path, out: Path) -> Path:
+    """A copy of ``mission_file`` whose mission never ends by itself."""
+    import tomllib
+
+    doc = tomllib.loads(Path(mission_file).read_text())
+    m = doc["mission"]
+    m["observe_time"] = 1.0e7
+    m["max_time"] = 1.0e7
+    if str(m["scenario"]).endswith(".toml") and not Path(m["scenario"]).is_absolute():
+        m["scenario"] = str((Path(mission_file).parent / m["scenario"]).resolve())
+    lines = ["[mission]"]
+    lines += [f"{k} = {json.dumps(v)}" for k, v in m.items()]
+    for a in doc.get("aiip", []):
+        lines += ["[[aiip]]", *(f"{k} = {json.dumps(v)}" for k, v in a.items())]
+    path = out / "soak_mission.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run_soak(
+    mission_file: Path,
+    out: Path,
+    *,
+    minutes: float,
+    every: float = 10.0,
+    speed: float = 4.0,
+    warmup: float | None = None,
+    startup_timeout: float = 300.0,
+    say: Callable[[str], None] | None = print,
+) -> dict[str, Any]:
+    """Run the soak (module docstring); ``minutes`` and ``warmup`` count from the moment
+    every node answers on the blackboard; returns what ``soak.json`` holds."""
+    from blackboard import Blackboard
+    from blackboard.config import free_port
+
+    out.mkdir(parents=True, exist_ok=True)
+    path = soak_mission_file(mission_file, out)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    mission = f"soak{os.getpid()}"
+    cmd = [sys.executable, "-m", "deploy", "launch", str(path), "--out", str(out / "run")]
+    cmd += ["--listen", endpoint, "--mission", mission, "--no-report", "--quiet"]
+    cmd += ["--speed", repr(float(speed))]
+    duration = 60.0 * minutes
+    warmup_s = duration * 0.2 if warmup is None else warmup
+    samples: list[dict[str, Any]] = []
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    t0 = time.monotonic()
+    started: float | None = None  # when every node answered: the soak's clock starts there
+    bb = None
+    try:
+        with open(out / "soak.jsonl", "w") as log:
+            while proc.poll() is None:
+                if started is None and time.monotonic() - t0 > startup_timeout:
+                    break
+                if started is not None and time.monotonic() - started >= duration:
+                    break
+                time.sleep(every)
+                if bb is None:
+                    try:
+                        bb = Blackboard.open(
+                            mission, "soak", mode="client", connect=(endpoint,), announce=False
+                        )
+                    except Exception:  # noqa: BLE001 - the router may not be up yet
+                        bb = None
+                procs = launch_processes(proc.pid)
+                boards = board_counters(bb) if bb is not None else {}
+                nodes = set(procs) - {"launcher", "router"}
+                if started is None:
+                    if not (nodes and nodes <= set(boards)):
+                        continue  # still starting: not sampled
+                    started = time.monotonic()
+                sample = {
+                    "t": round(time.monotonic() - started, 1),
+                    "rss_kib": {n: rss_kib(p) for n, p in procs.items()},
+                    "boards": boards,
+                }
+                samples.append(sample)
+                log.write(json.dumps(sample) + "\n")
+                log.flush()
+                if say:
+                    total = sum(v or 0 for v in sample["rss_kib"].values()) / 1024
+                    say(f"soak t={sample['t']:.0f} s: {len(procs)} processes, {total:.0f} MiB")
+    finally:
+        if bb is not None:
+            bb.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=120)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    result = {
+        "minutes": minutes,
+        "every_s": every,
+        "speed": speed,
+        "warmup_s": warmup_s,
+        "samples": len(samples),
+        "launch_exit": proc.returncode,
+        "startup_s": None if started is None else round(started - t0, 1),
+        "ended_early": started is None or time.monotonic() - started < duration - every,
+        "processes": growth(samples, warmup_s),
+        "boards_last": samples[-1]["boards"] if samples else {},
+    }
+    (out / "soak.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
