@@ -18,7 +18,11 @@ settings.register_profile(
     "comets-fuzz",
     max_examples=EXAMPLES,
     deadline=None,  # a shared 2-core machine: timing is not the property
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    suppress_health_check=[
+        HealthCheck.too_slow,
+        HealthCheck.data_too_large,
+        HealthCheck.large_base_example,  # the live tests draw one list of N samples
+    ],
     derandomize=EXAMPLES <= 150,  # the default suite is reproducible; long runs explore
     database=None,
 )
