@@ -154,6 +154,8 @@ class Launcher:
             )
             if missing:
                 raise ValueError(f"certificate folder {self.certs} lacks {', '.join(missing)}")
+        if any(s.name == "dacle" and s.host == role for s in self.specs):
+            self._refuse_mixed_runs()
         for name, cmd in self.role_commands(role, self.opts.connect, self.opts.mission):
             self._role_children.append(spawn(name, cmd, log_path=None))
         try:
@@ -236,6 +238,8 @@ class Launcher:
 
         opts, mf = self.opts, self.mission_file
         wall0 = time.monotonic()
+        if opts.role is None:
+            self._refuse_mixed_runs()
         self.out.mkdir(parents=True, exist_ok=True)
         logs = self.out / "logs"
         mission = opts.mission or mission_name(self.seed)
@@ -417,6 +421,17 @@ class Launcher:
             dem=world.dem,
         )
         self.summary = summary
+
+    def _refuse_mixed_runs(self) -> None:
+        """A launch always starts the vehicles at t = 0: DACLE state left in ``OUT`` by an
+        earlier run would be fused with the new one (issue 13: 791 readings instead of 492).
+        Within a run, a restarted DACLE resumes from it (:data:`deploy.supervise.POLICIES`)."""
+        state = self.out / "dacle_state"
+        if state.is_dir() and any(state.iterdir()):
+            raise ValueError(
+                f"{state} holds DACLE state of an earlier run: a new launch starts the vehicles "
+                "at t = 0 and would fuse both runs; give another --out (or remove that folder)"
+            )
 
     def _node_names(self) -> list[str]:
         return [s.name for s in self.specs]

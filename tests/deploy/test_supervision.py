@@ -243,3 +243,16 @@ def test_killing_the_launcher_still_leaves_a_summary(tmp_path):
     while mission_processes(mission) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert mission_processes(mission) == []
+
+
+def test_a_launch_refuses_to_mix_runs(tmp_path):
+    """Old DACLE state in OUT would be fused with a new run starting at t = 0."""
+    out = tmp_path / "run"
+    (out / "dacle_state").mkdir(parents=True)
+    (out / "dacle_state" / "journal.1.log").write_bytes(b"old")
+    cmd = [sys.executable, "-m", "deploy", "launch", str(small_mission(tmp_path)), "--quiet"]
+    res = subprocess.run([*cmd, "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "dacle_state" in lines[0] and "earlier run" in lines[0]
+    assert not (out / "logs").exists()  # nothing was started
