@@ -29,7 +29,9 @@ def _common() -> argparse.ArgumentParser:
     )
     p.add_argument("--listen", action="append", metavar="ENDPOINT", help="listen endpoint(s)")
     p.add_argument("--mission", default="lousa", help="mission name (default: lousa)")
-    p.add_argument("--mode", choices=("client", "peer"), default="client")
+    p.add_argument(
+        "--mode", choices=("client", "peer"), default="client", help="Zenoh session mode"
+    )
     p.add_argument("--config", metavar="FILE", help="Zenoh json5 file overriding defaults")
     p.add_argument("--node", help="node name (default cli-<pid>, not announced)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -44,13 +46,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     put = sub.add_parser("put", parents=[common], help="write VALUE (JSON, else a string) to KEY")
     put.add_argument("key")
     put.add_argument("value")
-    put.add_argument("--channel", choices=("control", "telemetry", "bulk"), default="control")
+    put.add_argument(
+        "--channel",
+        choices=("control", "telemetry", "bulk"),
+        default="control",
+        help="QoS channel class of the record",
+    )
     put.add_argument("--linger", type=float, default=0.5, help="seconds to stay for late joiners")
     put.set_defaults(func=cmd_put)
 
     get = sub.add_parser("get", parents=[common], help="query current values of KEYEXPR")
     get.add_argument("keyexpr")
-    get.add_argument("--timeout", type=float, default=2.0)
+    get.add_argument("--timeout", type=float, default=2.0, help="s to wait for the record")
     get.set_defaults(func=cmd_get)
 
     watch = sub.add_parser("watch", parents=[common], help="print records of KEYEXPR as they come")
@@ -64,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     nodes.set_defaults(func=cmd_nodes)
 
     stats = sub.add_parser("stats", parents=[common], help="counters of every live node")
-    stats.add_argument("--timeout", type=float, default=2.0)
+    stats.add_argument("--timeout", type=float, default=2.0, help="s to wait for the counters")
     stats.set_defaults(func=cmd_stats)
 
 

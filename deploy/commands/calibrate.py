@@ -17,7 +17,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("images", nargs="+", metavar="IMAGE", help="chessboard images")
     p.add_argument("--pattern", default="9x6", help="inner corners COLSxROWS (default 9x6)")
     p.add_argument("--square", type=float, default=0.025, help="square size in metres")
-    p.add_argument("--kind", default="visual", choices=("visual", "ir", "photo"))
+    p.add_argument(
+        "--kind", default="visual", choices=("visual", "ir", "photo"), help="camera kind"
+    )
     p.add_argument(
         "--out", required=True, help="camera file to write (TOML, read by aiip/sim --camera)"
     )

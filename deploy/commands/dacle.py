@@ -21,7 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("dacle", help="run the DACLE node (alarm detection and fusion)")
     p.add_argument("--mission", default="lousa", help="mission name (key prefix comets/<m>/)")
     p.add_argument("--node", default="dacle", help="blackboard node name")
-    p.add_argument("--mode", default="client", choices=("peer", "client", "router"))
+    p.add_argument(
+        "--mode", default="client", choices=("peer", "client", "router"), help="Zenoh mode"
+    )
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh json5 file")

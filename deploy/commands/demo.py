@@ -17,7 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("demo", help="blackboard demo: nodes exchanging slots, then exit")
     p.add_argument("--nodes", type=int, default=3, help="number of nodes (default 3)")
     p.add_argument("--duration", type=float, default=3.0, help="seconds of traffic (default 3)")
-    p.add_argument("--mission", default="demo")
+    p.add_argument("--mission", default="demo", help="mission name (blackboard key prefix)")
     p.add_argument("--quiet", action="store_true", help="only the summary")
     p.set_defaults(func=run)
 

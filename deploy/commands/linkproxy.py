@@ -74,7 +74,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mean-up", type=float, default=None, help="random outages: mean up time (s)")
     p.add_argument("--mean-down", type=float, default=None, help="random outages: mean down (s)")
-    p.add_argument("--outage-mode", choices=("hold", "reset"), default="hold")
+    p.add_argument(
+        "--outage-mode",
+        choices=("hold", "reset"),
+        default="hold",
+        help="during an outage: hold the connection (stall it) or reset it",
+    )
     p.add_argument("--speed", type=float, default=1.0, help="scale: rates x S, times / S")
     p.add_argument("--seed", type=int, default=0, help="seed of jitter and random outages")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")

@@ -29,7 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="lousa", help="built-in name or TOML file")
     p.add_argument("--mission", default=None, help="mission name (default: the scenario's)")
     p.add_argument("--node", default="sim", help="node name of the simulator clock")
-    p.add_argument("--mode", default="client", choices=("peer", "client", "router"))
+    p.add_argument(
+        "--mode", default="client", choices=("peer", "client", "router"), help="Zenoh mode"
+    )
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh json5 file")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")

@@ -137,6 +137,8 @@ def test_every_help_shows_the_defaults() -> None:
             if action.default == [] or isinstance(action, argparse._VersionAction):
                 continue
             help_text = " ".join((action.help or "").split())
+            # an option without help shows no default (and Python 3.10's formatter fails on it)
+            assert action.help is not None, f"{path} {action.option_strings[0]}: no help"
             assert "default" in (parser.formatter_class(path)._get_help_string(action) or ""), (
                 f"{path} {action.option_strings[0]}: {help_text!r} does not show its default"
             )
