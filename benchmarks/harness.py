@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 
-GROUPS = ("blackboard", "segmentation", "geometry", "dacle", "sim", "links", "realdata")
+GROUPS = ("blackboard", "segmentation", "geometry", "dacle", "sim", "links")
 
 
 @dataclass(frozen=True)

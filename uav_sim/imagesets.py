@@ -180,15 +180,14 @@ def agc_jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """An 8-bit infrared frame as a camera's automatic gain control (AGC) might have scaled it.
 
     The frame's range (its 1st percentile to its maximum) is mapped linearly to a random
-    ``[lo, hi]`` with ``lo`` in 0..160 and ``hi`` from ``lo + 60`` up to 280, clipped to 0..255:
-    dark and bright, compressed (60 levels) and stretched frames, some with the top of their
-    range clipped (a real AGC's gain depends on what is in view, so the fire is nowhere near a
-    fixed level).
+    ``[lo, hi]`` with ``lo`` in 0..160 and ``hi`` from ``lo + 60`` up to 330, clipped to 0..255:
+    dark and bright, compressed and stretched frames, a quarter of them saturating their top
+    (a real AGC's gain depends on what is in view, so the fire is nowhere near a fixed level).
     """
     g = np.asarray(img, np.float32)
     src_lo, src_hi = float(np.percentile(g, 1.0)), float(g.max())
     lo = rng.uniform(0.0, 160.0)
-    hi = rng.uniform(lo + 60.0, 280.0)
+    hi = rng.uniform(lo + 60.0, 330.0)
     gain = (hi - lo) / max(src_hi - src_lo, 1.0)
     return np.clip(np.round(lo + gain * (g - src_lo)), 0, 255).astype(np.uint8)
 

@@ -44,9 +44,7 @@ def test_pipeline_geolocates_the_fire(ir_frames: tuple[World, list]) -> None:
     seen = 0
     for k, frame in enumerate(frames):
         result = proc.process(frame, k)
-        # the characterized pair the measures carry (shipped IR model: P_D 0.82 at this
-        # quality on simulated frames, docs/segmentation.md)
-        assert 0.7 < result.measures.pd < 1.0 and 0.0 < result.measures.pf < 0.1
+        assert 0.9 < result.measures.pd < 1.0 and 0.0 < result.measures.pf < 0.1
         assert result.view.frame_seq == k and result.view.camera.kind == "ir"
         for m in result.measures.measures:
             err = m.position - fire

@@ -70,14 +70,11 @@ def test_shipped_models_detect_fire_and_carry_their_table(held_out: dict) -> Non
         det = FireDetector.load(sensor)
         assert det.sensor == sensor
         pd, pf = det.probabilities(JPEG_QUALITY_FLOOR)
-        # stored tables at the floor: visual 0.88 / 0.025, IR 0.79 / 0.02 (docs/segmentation.md)
-        assert 0.75 < pd <= 1 and 0 <= pf < 0.1
+        assert 0.8 < pd <= 1 and 0 <= pf < 0.1
         images, masks = held_out[sensor]
         frames = [jpeg_roundtrip(i, JPEG_QUALITY_FLOOR) for i in images]
         c = characterize(frames, masks, det.mask, sensor=sensor)
-        # visual 0.84, IR 0.70 here: the shipped tables trade simulated P_D for real
-        # photos and for AGC frames (docs/segmentation.md, "Results")
-        assert c.pd > 0.6 and c.pf < 0.1
+        assert c.pd > 0.85 and c.pf < 0.1
         k = int(np.argmax([m.sum() for m in masks]))
         blobs = det.detect(frames[k])
         assert blobs and (blobs[0].bbox[2] > 0)
@@ -102,7 +99,7 @@ def test_ir_region_confirmation_cuts_false_alarms_of_hot_roofs() -> None:
     model = load_model("ir")
     with_conf = characterize(images, masks, FireDetector(model).mask, sensor="ir")
     without = characterize(
-        images, masks, FireDetector(replace(model, core_min=0, core_share=0.0)).mask, sensor="ir"
+        images, masks, FireDetector(replace(model, core_min=0)).mask, sensor="ir"
     )
     assert with_conf.pf < without.pf
     assert without.pf > 0.1  # the distractors really fool the bare threshold
@@ -126,10 +123,7 @@ def test_detector_errors_are_clear(tmp_path) -> None:
 def test_tiny_strided_and_uniform_frames() -> None:
     # OpenCV reads 1x1 / 4x1 arrays as scalars: the pipeline must not
     det = FireDetector.load("visual")
-    # a colour both tables call fire (segmentation and flame core), so uniform patches confirm
-    cells = np.argwhere(det.model.table & det.model.core_table)
-    r, g, b = cells[len(cells) // 2]
-    flame = (int(r) * 8 + 4, int(g) * 4 + 2, int(b) * 8 + 4)
+    flame = (255, 220, 110)
     for shape in ((1, 1), (4, 1), (1, 4), (6, 6)):
         m = det.mask(np.full((*shape, 3), flame, np.uint8))
         assert m.shape == shape
@@ -155,15 +149,11 @@ def test_ignore_mask_drops_burned_in_graphics() -> None:
     ignore[:20, :40] = True
     plain = FireDetector.load("ir")
     masked = FireDetector.load("ir", ignore=ignore)
-    fooled = 0
     for img in images:
         logo = img.copy()
         logo[4:16, 4:36] = 255
-        fooled += bool(plain.mask(logo).any())
-        # once ignored, the logo changes nothing: not in the masks, not in the statistics
-        np.testing.assert_array_equal(masked.mask(logo), masked.mask(img))
-        assert not masked.mask(logo)[ignore].any()
-    assert fooled >= 1  # without the ignore mask the logo does pose as fire
+        assert plain.mask(logo).any()
+        assert not masked.mask(logo).any()
     with pytest.raises(ValueError, match="ignore"):
         FireDetector.load("visual", ignore=np.zeros((3, 3), bool)).mask(
             np.zeros((5, 5, 3), np.uint8)
