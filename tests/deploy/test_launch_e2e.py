@@ -90,7 +90,8 @@ def assert_same_outcome(launched: dict[str, Any], embedded: dict[str, Any]) -> N
 
 def assert_clean_run(out: Path, mission: str) -> None:
     logs = {p.stem for p in (out / "logs").glob("*.log")}
-    assert logs == NODES
+    assert logs == NODES | {"router"}  # the router runs in its own process, with its own log
+    assert "Traceback" not in (out / "logs" / "router.log").read_text()
     for name in NODES:
         text = (out / "logs" / f"{name}.log").read_text()
         assert f"{name}: stopped" in text, text[-2000:]
