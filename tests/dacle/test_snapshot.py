@@ -7,6 +7,7 @@ import os
 import pickle
 import struct
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -106,17 +107,22 @@ def test_a_version_1_state_folder_still_restores(tmp_path, story, uninterrupted)
 
 
 class _Exploit:
+    """Unpickling this would create ``marker``: the test checks that it never exists."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
     def __reduce__(self):
-        return (os.system, ("touch /tmp/comets-dacle-pwned",))
+        return (os.system, (f"touch {self.marker}",))
 
 
 def test_a_pickle_that_names_code_is_refused_not_run(tmp_path) -> None:
     (tmp_path / LEGACY_SNAPSHOT).write_bytes(
-        pickle.dumps({"core": _Exploit(), "segment": 0, "published": 0})
+        pickle.dumps({"core": _Exploit(tmp_path / "pwned"), "segment": 0, "published": 0})
     )
     with pytest.raises(snap.SnapshotError, match="refused"):
         DurableCore.open(tmp_path, fsync=False)
-    assert not os.path.exists("/tmp/comets-dacle-pwned")
+    assert not (tmp_path / "pwned").exists()
 
 
 def test_corrupt_or_foreign_snapshots_are_one_clear_error(tmp_path) -> None:
