@@ -99,7 +99,7 @@ def growth(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, dict[str
 
 def soak_mission_file(mission_file: Path, out: Path) -> Path:
     """A copy of ``mission_file`` whose mission never ends by itself."""
-    import tomllib
+    from comets_core.config import tomllib
 
     doc = tomllib.loads(Path(mission_file).read_text())
     m = doc["mission"]

@@ -32,7 +32,8 @@ def main() -> None:
     while not w.vehicles["marvin"].task_done and (args.until is None or w.t < args.until):
         out = w.step(2.0)  # Sensed: poses, FireSensorReading, Frame
         for p in out.poses:
-            cc.on_pose(p)
+            for task in cc.on_pose(p):  # revisits, resumed search, sweep end
+                w.set_task(task)
         for r in out.readings:
             seq += 1
             rec = Inbound(f"uav/{r.uav}/firesensor", r.to_dict(), r.uav, seq)

@@ -234,7 +234,9 @@ class ControlCentre:
     def on_pose(self, pose: Pose) -> list[Task]:
         """Track vehicle positions (viewpoints, search progress).
 
-        Returns tasks only with ``sweep_first``, when the sweep just ended with alarms queued.
+        Returns the tasks a position triggers: the end of a sweep (confirmation of queued alarms,
+        the next patrol, observation or idle), the start of a patrol pass, and a confirmer's next
+        viewpoint or, after ``max_looks``, the resumed search. The caller must apply them.
         """
         self.positions[pose.uav] = np.asarray(pose.position, np.float64)
         if self.stage == "search" and pose.uav == self.searcher and self.search_path is not None:

@@ -84,7 +84,8 @@ def _sweep(args: argparse.Namespace) -> int:
     while w.t < 7200 and not w.vehicles[searcher].task_done:
         out = w.step(2.0)
         for p in out.poses:
-            cc.on_pose(p)
+            for task in cc.on_pose(p):  # revisits, resumed search, sweep end
+                w.set_task(task)
         readings += out.readings
     det = [r for r in readings if r.detection]
     print(f"{s.name}: {len(readings)} fire-sensor readings in {w.t:.0f} s, {len(det)} detections")

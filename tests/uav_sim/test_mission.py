@@ -48,7 +48,8 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
         out = w.step(1.0)
         records = [(keys.uav_firesensor(r.uav), r.to_dict(), r.uav) for r in out.readings]
         for p in out.poses:
-            cc.on_pose(p)
+            for task in cc.on_pose(p):  # revisits, resumed search, sweep end
+                w.set_task(task)
         for f in out.frames:
             res = proc.process(f, seq)
             writer = f"aiip-{f.uav}-{f.cam}"

@@ -22,7 +22,8 @@ def sweep():
     while w.t < 2000 and not w.vehicles["marvin"].task_done:
         out = w.step(2.0)
         for p in out.poses:
-            cc.on_pose(p)
+            for task in cc.on_pose(p):  # revisits, resumed search, sweep end
+                w.set_task(task)
         readings += out.readings
     return w, readings
 
