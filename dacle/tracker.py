@@ -105,8 +105,8 @@ class TrackerConfig:
     detectability: Detectability = Field(
         default_factory=Detectability, description="[tracker.detectability]: P_D^geo parameters"
     )
-    witness_unit: Literal["vehicle", "look"] = Field(
-        "vehicle", description="what counts as one confirmation witness (docs/dacle.md)"
+    witness_unit: Literal["viewpoint", "vehicle", "look"] = Field(
+        "viewpoint", description="what counts as one confirmation witness (docs/dacle.md)"
     )
 
     @classmethod
@@ -178,6 +178,27 @@ class Look:
         self.y = self.y + other.y
 
 
+def _distinct_viewpoints(positive: list[tuple[str, Look]], min_angle: float) -> int:
+    """Count ``(uav, look)`` pairs whose directions are ``min_angle`` rad apart per UAV.
+
+    Greedy in the looks' order: a look is a new viewpoint when its direction is at least
+    ``min_angle`` from every viewpoint of its UAV counted so far; a look without a direction
+    (a view-less frame) counts once per UAV.
+    """
+    seen: dict[str, list[np.ndarray | None]] = {}
+    cos_min = math.cos(min_angle)
+    for uav, look in positive:
+        kept = seen.setdefault(uav, [])
+        d = look.direction
+        if d is None:
+            if not any(k is None for k in kept):
+                kept.append(None)
+            continue
+        if all(k is None or float(d @ k) < cos_min for k in kept) or min_angle <= 0:
+            kept.append(d)
+    return sum(len(v) for v in seen.values())
+
+
 @dataclass
 class GridComponent:
     """The latest fire-sensor estimate ``[x, C, p]`` of a track (replaced, not fused)."""
@@ -207,7 +228,8 @@ class Track:
     cov: np.ndarray = field(default_factory=lambda: np.eye(3))
     p: float = 0.5
     shared_error: float = 0.0  # TrackerConfig.shared_error
-    witness_unit: str = "vehicle"  # TrackerConfig.witness_unit
+    witness_unit: str = "viewpoint"  # TrackerConfig.witness_unit
+    witness_angle: float = 0.0  # TrackerConfig.look_min_angle: viewpoints this close are one
 
     def _camera_information(self) -> tuple[np.ndarray, np.ndarray]:
         """Information of the looks, per UAV with a shared error (eqs. 9-10 generalized).
@@ -260,24 +282,30 @@ class Track:
     def witnesses(self) -> int:
         """Independent positive witnesses for confirmation.
 
-        ``witness_unit = "vehicle"`` (default): the vehicles with a positive look or a positive
-        grid component. Two cameras on one UAV (and its fire sensor) share its navigation and
-        timing errors, so a ghost of one vehicle's pose error can appear in both: they are one
-        witness. (Eq. 11 itself still fuses every camera as the paper's independent measures.)
-        ``"look"``: every positive look and the grid count (one camera's new viewpoints too).
+        ``witness_unit = "viewpoint"`` (default): per vehicle, its positive looks (any of its
+        cameras) whose viewing directions lie ``witness_angle`` or more apart, plus a positive
+        grid component. Two cameras of one vehicle at one moment share its navigation and timing
+        errors, so a pose error during a fast turn puts both on the same ghost: one witness. The
+        same vehicle from another side has another error, so a lone confirmer can still confirm
+        (the paper's single-UAV perception). ``"vehicle"``: the vehicles with a positive look or
+        grid component. ``"look"``: every positive look and the grid. (Eq. 11 itself still
+        fuses every camera as the paper's independent measures.)
         """
         grid_positive = self.grid is not None and self.grid.p > 0.5
-        if self.witness_unit == "look":
-            n = sum(1 for looks in self.looks.values() for look in looks if look.llr > 0)
-            return n + int(grid_positive)
-        who = {
-            source.split("/", 1)[0]
+        positive = [
+            (source.split("/", 1)[0], look)
             for source, looks in self.looks.items()
-            if any(look.llr > 0 for look in looks)
-        }
-        if grid_positive:
-            who.add(self.grid.source.split("/", 1)[0])
-        return len(who)
+            for look in looks
+            if look.llr > 0
+        ]
+        if self.witness_unit == "look":
+            return len(positive) + int(grid_positive)
+        if self.witness_unit == "vehicle":
+            who = {uav for uav, _ in positive}
+            if grid_positive:
+                who.add(self.grid.source.split("/", 1)[0])
+            return len(who)
+        return _distinct_viewpoints(positive, self.witness_angle) + int(grid_positive)
 
     @property
     def active(self) -> bool:
@@ -334,6 +362,7 @@ class AlarmTracker:
             t=t,
             shared_error=self.config.shared_error,
             witness_unit=self.config.witness_unit,
+            witness_angle=self.config.look_min_angle,
         )
         self._next_id += 1
         self.tracks[track.id] = track

@@ -66,9 +66,9 @@ def test_ir_pd_one_neither_confirms_on_first_frame_nor_zeroes_on_a_miss() -> Non
 
 
 def test_independent_viewpoints_confirm_a_real_fire() -> None:
-    """Viewpoints of one vehicle are witnesses with witness_unit="look"; by default a second
-    vehicle is needed (one vehicle's cameras share its navigation and timing errors)."""
-    for unit in ("look", "vehicle"):
+    """A lone vehicle's viewpoints are witnesses by default ("viewpoint") and with "look"; with
+    witness_unit="vehicle" a second vehicle is needed."""
+    for unit in ("viewpoint", "look", "vehicle"):
         tr = AlarmTracker(TrackerConfig(witness_unit=unit))
         rng = np.random.default_rng(0)
         types = []
@@ -77,14 +77,29 @@ def test_independent_viewpoints_confirm_a_real_fire() -> None:
             types += [e.type for e in ev]
         active = [t for t in tr.tracks.values() if t.active]
         assert len(active) == 1 and active[0].p > 0.9
-        if unit == "look":
+        if unit != "vehicle":
             assert active[0].status == "confirmed" and types.count("confirmed") == 1
             continue
         assert active[0].status == "tentative" and active[0].witnesses() == 1
-        frame(tr, 12.0, [FIRE], orbit_view(12.0, 0.0, 12, cam="visual"))  # same vehicle
+        frame(tr, 12.0, [FIRE], orbit_view(12.0, 0.0, 12, cam="visual"), cam="visual")  # same UAV
         assert active[0].status == "tentative"
         ev, _ = frame(tr, 13.0, [FIRE + 0.3], None, uav="karma", cam="left")  # another one
         assert active[0].status == "confirmed" and "confirmed" in [e.type for e in ev]
+
+
+def test_two_cameras_of_one_vehicle_from_one_viewpoint_are_one_witness() -> None:
+    """The fast-turn ghost: Heliv's IR and visual frames of one moment share its pose error."""
+    tr = AlarmTracker()
+    for k in range(3):
+        frame(tr, float(k), [FIRE], orbit_view(float(k), 0.01 * k, k))
+        view = orbit_view(float(k), 0.01 * k, k, cam="visual")
+        frame(tr, float(k) + 0.5, [FIRE + 0.2], view, cam="visual")
+    (track,) = [t for t in tr.tracks.values() if t.active]
+    assert track.p > 0.9 and len(track.looks) == 2  # two cameras, each with a positive look
+    assert track.witnesses() == 1 and track.status == "tentative"
+    # the same vehicle from 40° round: another navigation error, a second witness
+    frame(tr, 5.0, [FIRE + 0.1], orbit_view(5.0, math.radians(40), 5))
+    assert track.witnesses() == 2 and track.status == "confirmed"
 
 
 def test_persistent_distractor_seen_by_one_camera_is_not_confirmed() -> None:

@@ -49,15 +49,24 @@ def _final_alarms(endpoint: str, mission: str) -> list[dict]:
     return [r["value"] for r in json.loads(res.stdout)]
 
 
+def _near(a: dict, b: dict) -> bool:
+    """Within 15 m, or one alarm within the other's uncertainty (χ²₂ 99.9 %: d² ≤ 13.8).
+
+    A false alarm discarded on the fire sensor's grid alone keeps σ ≈ 8 m; where the two runs'
+    timings let the cameras refine it first, it moved by more than 15 m but not by more than
+    the two covariances allow.
+    """
+    d = np.array(a["position"][:2]) - np.array(b["position"][:2])
+    if np.hypot(*d) < 15.0:
+        return True
+    C = np.array(a["cov"])[:2, :2] + np.array(b["cov"])[:2, :2]
+    return float(d @ np.linalg.solve(C, d)) <= 13.8
+
+
 def _match(live: list[dict], embedded: list[dict]) -> None:
     """Each embedded alarm has a walk-through alarm of the same status near it."""
     for want in embedded:
-        near = [
-            a
-            for a in live
-            if a["status"] == want["status"]
-            and np.hypot(*(np.array(a["position"][:2]) - want["position"][:2])) < 15.0
-        ]
+        near = [a for a in live if a["status"] == want["status"] and _near(a, want)]
         assert near, f"no {want['status']} alarm near {want['position']}: {live}"
 
 
