@@ -59,12 +59,12 @@ def launch_flooded(tmp_path: Path, key: str | None) -> tuple[dict, dict | None, 
 
 
 @pytest.mark.slow
-def test_floods_neither_abort_the_launch_nor_change_the_outcome(tmp_path):
+@pytest.mark.parametrize("key", ["junk/flood", "uav/marvin/firesensor"])
+def test_a_flood_neither_aborts_the_launch_nor_changes_the_outcome(tmp_path, key):
+    """One flooded launch per key (a nobody-consumes key, a DACLE key) against the embedded
+    mission; the fault-free launch is test_supervision's and test_launch_e2e's."""
     embedded = embedded_summary(tmp_path / "embedded")
-    base, _, base_wall = launch_flooded(tmp_path, None)
-    assert_fault_free(base, embedded)
-    for key in ("junk/flood", "uav/marvin/firesensor"):
-        summary, report, wall = launch_flooded(tmp_path, key)
-        assert report["puts"] > 10_000, report
-        assert_fault_free(summary, embedded)
-        print(f"flood on {key}: {report}; wall {wall:.1f} s vs {base_wall:.1f} s fault-free")
+    summary, report, wall = launch_flooded(tmp_path, key)
+    assert report["puts"] > 10_000, report
+    assert_fault_free(summary, embedded)
+    print(f"flood on {key}: {report}; wall {wall:.1f} s")

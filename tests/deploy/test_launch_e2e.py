@@ -3,6 +3,7 @@ embedded mission's outcome for the same seed; Ctrl-C leaves no process behind.""
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import signal
@@ -43,11 +44,17 @@ def small_mission(tmp_path: Path) -> Path:
     return path
 
 
+_EMBEDDED: dict[int, dict[str, Any]] = {}
+
+
 def embedded_summary(out: Path, seed: int = SEED) -> dict[str, Any]:
+    """The in-process mission's summary on the small scenario (seeded, so run once per seed)."""
     from deploy.mission import Mission, MissionOptions
 
-    opts = MissionOptions(scenario=str(SMALL), seed=seed, out=out, report=False, progress=None)
-    return Mission(opts).run()
+    if seed not in _EMBEDDED:
+        opts = MissionOptions(scenario=str(SMALL), seed=seed, out=out, report=False, progress=None)
+        _EMBEDDED[seed] = Mission(opts).run()
+    return copy.deepcopy(_EMBEDDED[seed])
 
 
 def mission_processes(mission: str) -> list[int]:
