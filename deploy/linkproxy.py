@@ -24,7 +24,9 @@ link pushes back into the sender's TCP socket and from there into Zenoh's priori
 vital records overtake bulk frames; a deep proxy buffer would hide that and queue everything
 first-come first-served.
 
-It is written on asyncio's low-level socket calls (``sock_recv``/``sock_sendall``) so no
+The parts: :mod:`deploy.link_params` holds the parameters and counters,
+:mod:`deploy.link_pipe` one connection's pumps; this module the listener, outages and
+partitions. It is written on asyncio's low-level socket calls (``sock_recv``/``sock_sendall``) so no
 stream buffer reads ahead of the token bucket. One event-loop thread serves every connection.
 
 Examples
@@ -39,282 +41,36 @@ True
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
 import logging
-import math
 import random
 import socket
-import struct
 import threading
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
+from deploy.link_params import (
+    OUTAGE_MODES,
+    DirectionStats,
+    LinkParams,
+    ProxyStats,
+    RandomOutages,
+    parse_endpoint,
+)
+from deploy.link_pipe import Connection, reset_socket, small_buffers
+
+__all__ = [
+    "DirectionStats",
+    "LinkParams",
+    "LinkProxy",
+    "ProxyStats",
+    "RandomOutages",
+    "parse_endpoint",
+]
+
 log = logging.getLogger(__name__)
-
-#: Bytes read from a socket at a time (also the token bucket's largest take).
-CHUNK = 2048
-#: Kernel socket buffer asked for on both sides of the proxy (Linux doubles it).
-SOCKET_BUFFER = 2048
-#: Bytes in flight per direction when the bandwidth-delay product is smaller than this.
-MIN_INFLIGHT = 2048
-#: Bytes in flight per direction at most (an unlimited rate with a long delay).
-MAX_INFLIGHT = 1 << 20
-OUTAGE_MODES = ("hold", "reset")
-
-
-@dataclass(frozen=True)
-class LinkParams:
-    """How one link behaves (each direction alike).
-
-    Parameters
-    ----------
-    rate_bps
-        bits per second, or None for unlimited.
-    delay_s
-        one-way delay (s).
-    jitter_s
-        extra delay, uniform in [0, jitter_s] (s); it never reorders.
-    burst_bytes
-        token bucket depth (bytes); default: 50 ms of the rate, at least 1 KiB and at
-        most 16 KiB.
-    outage_mode
-        what an outage does to the connections: ``"hold"`` or ``"reset"``.
-    """
-
-    rate_bps: float | None = None
-    delay_s: float = 0.0
-    jitter_s: float = 0.0
-    burst_bytes: int | None = None
-    outage_mode: str = "hold"
-
-    def __post_init__(self) -> None:
-        if self.rate_bps is not None and not (self.rate_bps > 0 and math.isfinite(self.rate_bps)):
-            raise ValueError(f"rate_bps must be a positive number or None, got {self.rate_bps!r}")
-        for name in ("delay_s", "jitter_s"):
-            v = getattr(self, name)
-            if not (v >= 0 and math.isfinite(v)):
-                raise ValueError(f"{name} must be a number >= 0, got {v!r}")
-        if self.burst_bytes is not None and not self.burst_bytes >= 1:
-            raise ValueError(f"burst_bytes must be >= 1, got {self.burst_bytes!r}")
-        if self.outage_mode not in OUTAGE_MODES:
-            raise ValueError(f"outage_mode must be hold or reset, got {self.outage_mode!r}")
-
-    @property
-    def depth(self) -> int:
-        """The token bucket's depth in bytes."""
-        if self.burst_bytes is not None:
-            return int(self.burst_bytes)
-        if self.rate_bps is None:
-            return CHUNK
-        return int(max(1024, min(16384, self.rate_bps / 8 * 0.05)))
-
-    def scaled(self, speed: float) -> LinkParams:
-        """The same link seen in a run at ``speed`` × real time: rates × speed, delays ÷ speed
-        (docs/deploy.md, "Links"). The bucket depth keeps its duration, so it scales too."""
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed!r}")
-        return replace(
-            self,
-            rate_bps=None if self.rate_bps is None else self.rate_bps * speed,
-            delay_s=self.delay_s / speed,
-            jitter_s=self.jitter_s / speed,
-            burst_bytes=None if self.burst_bytes is None else max(1, int(self.burst_bytes)),
-        )
-
-    def inflight_cap(self) -> int:
-        """Bytes one direction may hold serialized but not yet delivered."""
-        if self.rate_bps is None:
-            return MAX_INFLIGHT if self.delay_s + self.jitter_s > 0 else MIN_INFLIGHT
-        bdp = self.rate_bps / 8 * (self.delay_s + self.jitter_s)
-        return int(min(MAX_INFLIGHT, max(MIN_INFLIGHT, 1.25 * bdp + self.depth)))
-
-
-@dataclass(frozen=True)
-class RandomOutages:
-    """Random outages: up and down times drawn from exponentials with these means (s)."""
-
-    mean_up_s: float
-    mean_down_s: float
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if not (self.mean_up_s > 0 and self.mean_down_s > 0):
-            raise ValueError("mean up and down times must be positive")
-
-
-@dataclass
-class DirectionStats:
-    bytes: int = 0
-    chunks: int = 0
-    max_inflight: int = 0
-
-
-@dataclass
-class ProxyStats:
-    """What a proxy has done (``LinkProxy.stats()`` returns it as a dict)."""
-
-    up: DirectionStats = field(default_factory=DirectionStats)  # client → upstream
-    down: DirectionStats = field(default_factory=DirectionStats)  # upstream → client
-    connections: int = 0
-    refused: int = 0
-    resets: int = 0
-    outages: int = 0
-    outage_s: float = 0.0
-
-
-class _Bucket:
-    """A token bucket in bytes whose rate and depth are read from the live parameters."""
-
-    def __init__(self, proxy: LinkProxy) -> None:
-        self._proxy = proxy
-        self._tokens = 0.0
-        self._t = time.monotonic()
-
-    async def take(self, n: int) -> None:
-        while True:
-            p = self._proxy.params
-            if p.rate_bps is None:
-                return
-            now = time.monotonic()
-            rate = p.rate_bps / 8.0
-            # the bucket holds its depth plus the chunk being taken, so a sleep that overshoots
-            # does not lose tokens (the long-run rate stays the configured one)
-            self._tokens = min(float(p.depth + n), self._tokens + (now - self._t) * rate)
-            self._t = now
-            if self._tokens >= n:
-                self._tokens -= n
-                return
-            await asyncio.sleep(min(0.25, (n - self._tokens) / rate))
-
-
-def _reset(sock: socket.socket) -> None:
-    """Close with an RST (SO_LINGER 0): the peer sees its connection reset, as on a lost link."""
-    with contextlib.suppress(OSError):
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-    with contextlib.suppress(OSError):
-        sock.close()
-
-
-def _small_buffers(sock: socket.socket) -> None:
-    for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, opt, SOCKET_BUFFER)
-    with contextlib.suppress(OSError):
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-
-
-class _Connection:
-    """One proxied TCP connection: two pumps, each with its own bucket and in-flight queue."""
-
-    def __init__(self, proxy: LinkProxy, client: socket.socket, peer: str) -> None:
-        self.proxy = proxy
-        self.client = client
-        self.peer = peer
-        self.upstream: socket.socket | None = None
-        self.tasks: list[asyncio.Task] = []
-        self.closed = False
-
-    async def run(self) -> None:
-        loop = asyncio.get_running_loop()
-        up = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        _small_buffers(up)
-        up.setblocking(False)
-        try:
-            await loop.sock_connect(up, self.proxy.upstream)
-        except OSError as exc:
-            log.warning("linkproxy %s: upstream %s: %s", self.proxy.name, self.proxy.upstream, exc)
-            _reset(up)
-            _reset(self.client)
-            return
-        self.upstream = up
-        stats = self.proxy._stats
-        self.tasks = [
-            asyncio.ensure_future(self._pump(self.client, up, stats.up)),
-            asyncio.ensure_future(self._pump(up, self.client, stats.down)),
-        ]
-        await asyncio.wait(self.tasks, return_when=asyncio.FIRST_COMPLETED)
-        self.close(reset=False)
-
-    def close(self, reset: bool) -> None:
-        if self.closed:
-            return
-        self.closed = True
-        for t in self.tasks:
-            t.cancel()
-        for s in (self.client, self.upstream):
-            if s is None:
-                continue
-            if reset:
-                _reset(s)
-            else:
-                with contextlib.suppress(OSError):
-                    s.close()
-        self.proxy._connections.discard(self)
-
-    async def _pump(self, src: socket.socket, dst: socket.socket, st: DirectionStats) -> None:
-        loop = asyncio.get_running_loop()
-        proxy = self.proxy
-        bucket = _Bucket(proxy)
-        inflight: collections.deque[tuple[float, bytes]] = collections.deque()
-        held = [0]  # bytes serialized, not yet delivered
-        wake = asyncio.Event()
-        room = asyncio.Event()
-        room.set()
-        last_arrival = [0.0]
-
-        async def deliver() -> None:
-            while True:
-                while not inflight:
-                    wake.clear()
-                    await wake.wait()
-                arrival, data = inflight[0]
-                delay = arrival - time.monotonic()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                await proxy._passable(self.peer)  # an outage holds what is in flight too
-                await loop.sock_sendall(dst, data)
-                inflight.popleft()
-                held[0] -= len(data)
-                st.bytes += len(data)
-                st.chunks += 1
-                if held[0] < proxy.params.inflight_cap():
-                    room.set()
-
-        deliverer = asyncio.ensure_future(deliver())
-        try:
-            while True:
-                await proxy._passable(self.peer)
-                await room.wait()
-                p = proxy.params
-                n = min(CHUNK, p.depth) if p.rate_bps is not None else CHUNK
-                data = await loop.sock_recv(src, n)
-                if not data:
-                    # the sender closed: let what is in flight arrive, then half-close
-                    while inflight:
-                        await asyncio.sleep(0.01)
-                    with contextlib.suppress(OSError):
-                        dst.shutdown(socket.SHUT_WR)
-                    return
-                await bucket.take(len(data))
-                p = proxy.params
-                arrival = time.monotonic() + p.delay_s
-                if p.jitter_s > 0:
-                    arrival += proxy._rng.uniform(0.0, p.jitter_s)
-                arrival = max(arrival, last_arrival[0])  # never reorder
-                last_arrival[0] = arrival
-                inflight.append((arrival, data))
-                held[0] += len(data)
-                st.max_inflight = max(st.max_inflight, held[0])
-                wake.set()
-                if held[0] >= p.inflight_cap():
-                    room.clear()
-        except (OSError, ConnectionError):
-            return
-        finally:
-            deliverer.cancel()
 
 
 class LinkProxy:
@@ -363,8 +119,8 @@ class LinkProxy:
         self.hosts = dict(hosts or {})
         self.name = name
         self._rng = random.Random(seed)
-        self._stats = ProxyStats()
-        self._connections: set[_Connection] = set()
+        self.counters = ProxyStats()  # what the pumps and outages did (:meth:`stats`)
+        self._connections: set[Connection] = set()
         self._down_reasons: set[str] = set()
         self._partitioned: set[str] = set()
         self._changed: asyncio.Event | None = None
@@ -381,7 +137,7 @@ class LinkProxy:
     def start(self) -> LinkProxy:
         srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        _small_buffers(srv)  # accepted sockets inherit the small buffers
+        small_buffers(srv)  # accepted sockets inherit the small buffers
         srv.bind(self.listen_addr)
         srv.listen(64)
         srv.setblocking(False)
@@ -445,7 +201,7 @@ class LinkProxy:
         return bool(self._down_reasons)
 
     def stats(self) -> dict[str, Any]:
-        s = self._stats
+        s = self.counters
         outage = s.outage_s + (
             time.monotonic() - self._down_since if self._down_since is not None else 0.0
         )
@@ -500,13 +256,13 @@ class LinkProxy:
             raise ValueError(f"outage mode must be hold or reset, got {mode!r}")
         if not self._down_reasons:
             self._down_since = time.monotonic()
-            self._stats.outages += 1
+            self.counters.outages += 1
             self._note(f"down ({reason}, {mode})")
         self._down_reasons.add(reason)
         self._down_mode = mode
         if mode == "reset":
             for c in list(self._connections):
-                self._stats.resets += 1
+                self.counters.resets += 1
                 c.close(reset=True)
         if self._changed is not None:
             self._changed.set()
@@ -516,7 +272,7 @@ class LinkProxy:
             return
         self._down_reasons.discard(reason)
         if not self._down_reasons and self._down_since is not None:
-            self._stats.outage_s += time.monotonic() - self._down_since
+            self.counters.outage_s += time.monotonic() - self._down_since
             self._down_since = None
             self._note(f"up ({reason})")
         if self._changed is not None:
@@ -529,7 +285,7 @@ class LinkProxy:
         if addrs and mode == "reset":
             for c in list(self._connections):
                 if c.peer in addrs:
-                    self._stats.resets += 1
+                    self.counters.resets += 1
                     c.close(reset=True)
         if self._changed is not None:
             self._changed.set()
@@ -537,12 +293,18 @@ class LinkProxy:
     def _blocked(self, peer: str) -> bool:
         return bool(self._down_reasons) or peer in self._partitioned
 
-    async def _passable(self, peer: str) -> None:
+    async def passable(self, peer: str) -> None:
         """Return once data from/to ``peer`` may pass."""
         while self._blocked(peer):
             assert self._changed is not None
             self._changed.clear()
             await self._changed.wait()
+
+    def jitter(self, most: float) -> float:
+        return self._rng.uniform(0.0, most)
+
+    def forget(self, connection: Connection) -> None:
+        self._connections.discard(connection)
 
     def _run(self, ready: threading.Event) -> None:
         loop = asyncio.new_event_loop()
@@ -587,13 +349,13 @@ class LinkProxy:
                 if (self._down_reasons and mode == "reset") or (
                     peer in self._partitioned and pmode == "reset"
                 ):
-                    self._stats.refused += 1
-                    _reset(client)
+                    self.counters.refused += 1
+                    reset_socket(client)
                     continue
                 client.setblocking(False)
-                _small_buffers(client)
-                self._stats.connections += 1
-                conn = _Connection(self, client, peer)
+                small_buffers(client)
+                self.counters.connections += 1
+                conn = Connection(self, client, peer)
                 self._connections.add(conn)
                 asyncio.ensure_future(conn.run())
         finally:
@@ -614,12 +376,3 @@ class LinkProxy:
             self._go_down("random", self.params.outage_mode)
             await asyncio.sleep(rng.expovariate(1.0 / ro.mean_down_s))
             self._go_up("random")
-
-
-def parse_endpoint(endpoint: str) -> tuple[str, int]:
-    """``tcp/host:port``, ``tls/host:port`` or ``host:port`` → ``(host, port)``."""
-    text = endpoint.split("/", 1)[1] if endpoint.startswith(("tcp/", "tls/")) else endpoint
-    host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit():
-        raise ValueError(f"not a tcp endpoint host:port: {endpoint!r}")
-    return host, int(port)
