@@ -24,7 +24,8 @@ outputs; ``ground`` or a vehicle: that host's nodes), as ``compose.yaml`` does.
 
 The parts: :mod:`deploy.mission_file` reads the mission file, :mod:`deploy.plan` says which
 node processes run on which host, :mod:`deploy.node_commands` builds their command lines,
-:mod:`deploy.supervise` starts and stops the child processes, and :mod:`deploy.node_process`
+:mod:`deploy.supervise` starts and stops the child processes, :mod:`deploy.launch_health` says
+whether the running mission is still whole, and :mod:`deploy.node_process`
 is what each of them runs (``comets node``). This module is the launcher that ties them up.
 """
 
@@ -35,7 +36,6 @@ import logging
 import os
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
@@ -45,9 +45,10 @@ from typing import Any
 
 from deploy.delivery import final_counters, wait_quiet
 from deploy.faults import FaultActions, build_injector
+from deploy.launch_health import MissionHealth
 from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
-from deploy.node_process import STATS_PREFIX, STOP_KEY, STOPPED_PREFIX, open_board
+from deploy.node_process import STOP_KEY, open_board
 from deploy.plan import GROUND, ROUTER, NodeSpec, hosts_of, plan
 from deploy.ratelimit import DEFAULT_FREQ, RECORDED, router_config_with_limits
 from deploy.supervise import Child, Supervisor, spawn, stop_children, wait_listening
@@ -56,6 +57,10 @@ log = logging.getLogger(__name__)
 
 #: ``MissionMonitor.supervise``'s answer when a node is gone (the run is then incomplete).
 NODE_LOST = "a node stopped"
+#: s of wall time between two refreshes of ``summary.partial.json``.
+CHECKPOINT_EVERY_S = 5.0
+#: s the vehicles' last step and DACLE's and the centre's completion of it are waited for.
+LAST_STEP_TIMEOUT_S = 15.0
 
 
 @dataclass
@@ -125,14 +130,11 @@ class Launcher:
             seed=self.seed,
         )
         self.actions = FaultActions(self.sup, self.specs)
-        self.stalled: str | None = None
         self._last_checkpoint = -1e9
         self._ckpt_args: tuple | None = None
         self._role_children: list[Child] = []
         self.monitor: Any = None
-        self.stats: dict[str, dict[str, Any]] = {}
-        self.stopped: dict[str, float] = {}
-        self._stats_lock = threading.Lock()
+        self.health: MissionHealth | None = None  # while run() runs
 
     # -- one host's part (multi-host deployments) ------------------------------------------
     def run_role(self) -> int:
@@ -173,6 +175,9 @@ class Launcher:
 
     @property
     def children(self) -> list[Child]:
+        return self._children()
+
+    def _children(self) -> list[Child]:
         return self.sup.children + self._role_children
 
     def _command(self, spec: NodeSpec, connect: str, mission: str, listen: str | None) -> list[str]:
@@ -196,35 +201,6 @@ class Launcher:
         )
 
     # -- the whole mission -----------------------------------------------------------------
-    def _on_stats(self, rec: Any) -> None:
-        if isinstance(rec.value, dict):
-            with self._stats_lock:
-                self.stats[rec.key.rsplit("/", 1)[-1]] = rec.value
-
-    def _on_stopped(self, rec: Any) -> None:
-        t = rec.value.get("t") if isinstance(rec.value, dict) else None
-        if isinstance(t, (int, float)):
-            with self._stats_lock:
-                self.stopped[rec.key.rsplit("/", 1)[-1]] = float(t)
-
-    def _wait_vehicles_stopped(self, timeout: float = 15.0) -> float | None:
-        """The mission time of the last step every vehicle completed (None on timeout).
-
-        Vehicles stop at the same step unless the stop record reached one just after it
-        began the next step; the lockstep never completes a step some vehicle missed, so the
-        earliest last step is the one the others finish."""
-        want = {s.name for s in self.specs if s.is_vehicle}
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self._stats_lock:
-                if want <= set(self.stopped):
-                    return min(self.stopped[v] for v in want)
-            time.sleep(0.02)
-        return None
-
-    def expected_boards(self) -> set[str]:
-        return {b for s in self.specs for b in s.boards}
-
     def run(self) -> dict[str, Any]:
         """Start the router, the monitor and (unless ``role`` is ROUTER) every node; wait for
         the end; stop in order; write and return ``summary.json``'s dict."""
@@ -323,13 +299,10 @@ class Launcher:
             for family in RECORDED:  # not "**": junk keys must not reach the monitor
                 recorder.attach(mon_bb, family)
             monitor.attach(mon_bb)
-            from deploy.stall import StallWatch
-
             self._ckpt_args = (world, monitor, recorder, wall0)
-
-            self.stall = StallWatch(mon_bb, opts.stall_timeout)
-            mon_bb.watch(f"{STATS_PREFIX}/*", self._on_stats)
-            mon_bb.watch(f"{STOPPED_PREFIX}/*", self._on_stopped)
+            health = self.health = MissionHealth(
+                mon_bb, self.specs, self.sup, self.actions, opts.stall_timeout, self._children
+            )
             stack.callback(lambda: self.sup.stop(names=self._node_names()))
             if say:
                 where = "network namespaces" if net else "local processes"
@@ -349,7 +322,7 @@ class Launcher:
                     log_path = logs / f"{spec.name}.log"
                     self.sup.add(spec.name, cmd, log_path=log_path, wrap=wrap)
             try:
-                if self._wait_join(mon_bb):
+                if health.wait_join(opts.join_timeout):
                     if inj is not None:
                         self.actions.start(inj, monitor.sim_time)
                     end = monitor.supervise(
@@ -359,24 +332,26 @@ class Launcher:
                             STOP_KEY, {"stage": "at", "t": float(t)}, Channel.CONTROL
                         ),
                         say=say,
-                        alive=lambda: self._alive() and self._present(mon_bb) and self._moving(),
+                        alive=self._still_running,
                     )
                 else:
                     end = NODE_LOST
-                if end == NODE_LOST and self.stalled:
-                    end = self.stalled
+                if end == NODE_LOST and health.stalled:
+                    end = health.stalled
                 if end != NODE_LOST:
                     # the vehicles stop stepping; the last step runs through DACLE and the centre
                     mon_bb.write(STOP_KEY, {"stage": "vehicles", "end": end}, Channel.CONTROL)
-                    until = self._wait_vehicles_stopped()
+                    until = health.wait_vehicles_stopped(timeout=LAST_STEP_TIMEOUT_S)
                     if until is None or not monitor.settle(
-                        nodes.settling_nodes(not opts.realtime), until=until, timeout=15.0
+                        nodes.settling_nodes(not opts.realtime),
+                        until=until,
+                        timeout=LAST_STEP_TIMEOUT_S,
                     ):
                         log.warning("the last step did not complete within 15 s")
                     if opts.realtime:  # measures of frames still on a slow link reach DACLE
                         wait_quiet(mon_bb, "aiip/*/*/measures")
                 mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)
-                self._wait_stopped(timeout=20.0 if end != NODE_LOST else 5.0)
+                health.wait_stopped(timeout=20.0 if end != NODE_LOST else 5.0)
             except KeyboardInterrupt:
                 end = "interrupted"
                 try:
@@ -386,8 +361,7 @@ class Launcher:
                 raise
             finally:
                 self.sup.stop(names=self._node_names())
-                with self._stats_lock:
-                    stats = dict(self.stats)
+                stats = health.stats()
                 stats["monitor"] = final_counters(mon_bb)
                 self._finish(world, monitor, recorder, stats, wall0, end, opts.hosts)
         return self.summary
@@ -406,7 +380,7 @@ class Launcher:
             recorder.close()
         except Exception:  # noqa: BLE001 - the summary must be written even so
             log.exception("the recorder failed at close; recording.mcap may be incomplete")
-        missing = self.expected_boards() - set(stats)
+        missing = {b for s in self.specs for b in s.boards} - set(stats)
         if missing and end != "interrupted":
             log.warning("no final counters from %s", ", ".join(sorted(missing)))
         summary = self._summary(world, monitor, recorder, stats, wall0, end)
@@ -450,90 +424,26 @@ class Launcher:
             summary |= self.injector.summary()
         return summary
 
-    def _checkpoint(self, every: float = 5.0) -> None:
+    def _still_running(self) -> bool:
+        """:meth:`MissionHealth.ok`, refreshing the checkpoint on the way."""
+        self._checkpoint()
+        assert self.health is not None
+        return self.health.ok()
+
+    def _checkpoint(self, every: float = CHECKPOINT_EVERY_S) -> None:
         """Refresh ``summary.partial.json`` (what the watchdog reports if this process dies)."""
         now = time.monotonic()
         if now - self._last_checkpoint < every or self._ckpt_args is None:
             return
         self._last_checkpoint = now
         try:
-            with self._stats_lock:
-                stats = dict(self.stats)
+            stats = self.health.stats() if self.health is not None else {}
             summary = self._summary(*self._ckpt_args[:3], stats, self._ckpt_args[3], "running")
             tmp = self.out / "summary.partial.json.tmp"
             tmp.write_text(json.dumps(summary, indent=2) + "\n")
             os.replace(tmp, self.out / "summary.partial.json")
         except Exception as exc:  # noqa: BLE001 - a checkpoint must never end the mission
             log.debug("checkpoint failed: %s", exc)
-
-    def _present(self, bb: Any, grace: float = 30.0) -> bool:
-        """Every node's blackboard still in the mission (a remote node that died leaves), but
-        for those of a process restarted less than ``grace`` s ago (they are rejoining)."""
-        away = self.sup.restarting(grace) | {ROUTER}
-        if ROUTER in self.sup.restarting(grace):
-            return True  # everyone reconnects after a router restart
-        present = bb.nodes()
-        gone = self.expected_boards() - present - self.actions.suspended(present)
-        gone -= {b for s in self.specs if s.name in away for b in s.boards}
-        # a local process that is alive but silent is not "gone": the stall watch decides
-        alive = {c.name for c in self.children if c.alive()}
-        gone -= {b for s in self.specs if s.name in alive for b in s.boards}
-        if gone:
-            log.error("node(s) %s left the mission", ", ".join(sorted(gone)))
-        return not gone
-
-    def _moving(self) -> bool:
-        """False once the lockstep stalled (:mod:`deploy.stall`); a restart pauses the watch.
-        Also refreshes the checkpoint."""
-        self._checkpoint()
-        if self.sup.restarting(1.0):
-            self.stall.pause(30.0)
-        reason = self.stall.check()
-        if reason:
-            log.error("%s", reason)
-            self.stalled = reason
-        return reason is None
-
-    def _alive(self) -> bool:
-        """Restart what died (:data:`deploy.supervise.POLICIES`); False if a process is gone
-        for good."""
-        return self.sup.check()
-
-    def _wait_join(self, bb: Any) -> bool:
-        """Wait until every node's blackboard is present (the lockstep waits anyway; this
-        names the node that never came); False if a node process exited meanwhile."""
-        want = self.expected_boards()
-        deadline = time.monotonic() + self.opts.join_timeout
-        while True:
-            missing = want - bb.nodes()
-            if not missing:
-                return True
-            if not self._alive():
-                return False  # a node exited before the mission started
-            if time.monotonic() > deadline:
-                raise RuntimeError(
-                    f"node(s) {', '.join(sorted(missing))} did not join within "
-                    f"{self.opts.join_timeout:.0f} s"
-                )
-            time.sleep(0.1)
-
-    def _wait_stopped(self, timeout: float = 20.0) -> None:
-        """After ``all``: wait for every node's final counters and (local) every exit."""
-        want = self.expected_boards()
-        deadline = time.monotonic() + timeout
-        all_exited: float | None = None
-        while time.monotonic() < deadline:
-            with self._stats_lock:
-                have = set(self.stats)
-            nodes = [c for c in self.children if c.name != ROUTER]
-            exited = not any(c.alive() for c in nodes)
-            if want <= have and exited:
-                return
-            if exited and nodes:  # a node that died sends no counters: 1 s grace
-                all_exited = all_exited or time.monotonic()
-                if time.monotonic() - all_exited > 1.0:
-                    return
-            time.sleep(0.05)
 
 
 def launch(options: LaunchOptions) -> dict[str, Any]:
