@@ -7,7 +7,8 @@ The camera file (:mod:`comets_core.camera_file`) is the one ``comets aiip --came
 from __future__ import annotations
 
 import argparse
-import sys
+
+from deploy.errors import RunFailure, UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,20 +36,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         cols, rows = (int(v) for v in args.pattern.lower().split("x"))
     except ValueError:
-        print(f"comets calibrate: --pattern {args.pattern!r}: expected COLSxROWS", file=sys.stderr)
-        return 2
+        raise UsageError(f"--pattern {args.pattern!r}: expected COLSxROWS") from None
     images = []
     for path in args.images:
         img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
         if img is None:
-            print(f"comets calibrate: cannot read {path}", file=sys.stderr)
-            return 2
+            raise UsageError(f"cannot read {path}")
         images.append(img)
     try:
         cal = calibrate_chessboard(images, (cols, rows), args.square, args.kind)
     except ValueError as exc:
-        print(f"comets calibrate: {exc}", file=sys.stderr)
-        return 1
+        raise RunFailure(str(exc)) from exc
     save_camera(args.out, cal.camera)
     K, d = cal.camera.K, cal.camera.dist
     print(f"boards used: {len(cal.used)} of {len(images)}")

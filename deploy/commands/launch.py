@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import signal
-import sys
 from pathlib import Path
+
+from deploy.errors import RunFailure, UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -106,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from uav_sim.scenario import ScenarioError
 
     if args.speed is not None and not args.speed > 0:
-        print("comets launch: --speed must be positive", file=sys.stderr)
-        return 2
+        raise UsageError("--speed must be positive")
     signal.signal(signal.SIGTERM, _interrupt)  # a terminated launcher stops its nodes first
     opts = LaunchOptions(
         mission_file=args.mission_file,
@@ -138,12 +138,10 @@ def run(args: argparse.Namespace) -> int:
             return launcher.run_role()
         summary = launcher.run()
     except (MissionFileError, ScenarioError, NetnsError, ValueError, RuntimeError) as exc:
-        print(f"comets launch: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from exc
     print(format_table(summary))
     print(f"outputs in {launcher.out}/ (summary.json, report.html, recording.mcap, logs/)")
     end = str(summary.get("end"))
     if end == NODE_LOST or end.startswith("stalled"):
-        print(f"comets launch: {end} before the end (see {launcher.out}/logs/)", file=sys.stderr)
-        return 1
+        raise RunFailure(f"{end} before the end (see {launcher.out}/logs/)")
     return 0

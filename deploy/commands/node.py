@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from pathlib import Path
+
+from deploy.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,11 +43,9 @@ def run(args: argparse.Namespace) -> int:
     from uav_sim.scenario import ScenarioError
 
     if args.speed is not None and not args.speed > 0:
-        print("comets node: --speed must be positive", file=sys.stderr)
-        return 2
+        raise UsageError("--speed must be positive")
     if args.connect is None and args.config is None:
-        print("comets node: give --connect (the router) or a --config file", file=sys.stderr)
-        return 2
+        raise UsageError("give --connect (the router) or a --config file")
     if logging.getLogger().level > logging.INFO:
         logging.getLogger().setLevel(logging.INFO)  # node logs are the launcher's log files
     opts = NodeOptions(
@@ -66,5 +65,4 @@ def run(args: argparse.Namespace) -> int:
     try:
         return run_node(opts)
     except (ScenarioError, ValueError, FileNotFoundError) as exc:
-        print(f"comets node: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from exc

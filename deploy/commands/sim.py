@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import argparse
 import signal
-import sys
 import threading
 import time
+
+from deploy.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -128,8 +129,7 @@ def run(args: argparse.Namespace) -> int:
             return _replay(args)
         return _run_nodes(args)
     except (ScenarioError, RecordingError) as exc:
-        print(f"comets sim: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from exc
 
 
 def _replay(args: argparse.Namespace) -> int:

@@ -7,9 +7,10 @@ consecutive stabilized frames).
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
+
+from deploy.errors import UsageError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov")
@@ -83,8 +84,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         frames, fps = read_frames(Path(args.input), args.max_frames)
     except ValueError as exc:
-        print(f"comets stabilize: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from exc
     stab = Stabilizer(StabilizeParams(anchor=args.anchor))
     out, Hs, failed = [], [], 0
     start = time.perf_counter()
@@ -92,8 +92,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             info = stab.update(f)
         except ValueError as exc:  # e.g. a frame of another size in the folder
-            print(f"comets stabilize: frame {i}: {exc}", file=sys.stderr)
-            return 2
+            raise UsageError(f"frame {i}: {exc}") from exc
         failed += not info.ok
         Hs.append(info.H)
         out.append(warp_to_reference(f, info.H))
@@ -101,8 +100,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         write_frames(Path(args.out), out, fps)
     except ValueError as exc:
-        print(f"comets stabilize: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from exc
     before, after = interframe_psnr(frames), interframe_psnr(out, Hs)
     h, w = frames[0].shape[:2]
     print(f"frames: {len(frames)} ({w}x{h}), {per_frame * 1e3:.2f} ms per frame (incl. warp)")

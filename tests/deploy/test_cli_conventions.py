@@ -74,6 +74,16 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
         (["aiip", "--frames", "x.mp4"], 2, ["comets aiip:", "--poses"]),
         (["aiip", "--json"], 2, ["comets aiip:", "--frames"]),
         (["dacle", "--scenario", "nosuch"], 2, ["comets dacle:", "nosuch"]),
+        (["launch", "missing.toml"], 2, ["comets launch:", "missing.toml"]),
+        (["launch", "missing.toml", "--speed", "0"], 2, ["comets launch:", "--speed"]),
+        (["node", "dacle", "--mission", "m"], 2, ["comets node:", "--connect"]),
+        (["sim", "--scenario", "nosuch"], 2, ["comets sim:", "nosuch"]),
+        (
+            ["calibrate", str(existing), "--pattern", "9by6", "--out", str(tmp_path / "c.yaml")],
+            2,
+            ["comets calibrate:", "9by6"],
+        ),
+        (["stabilize", str(existing), "--out", str(tmp_path / "s.mp4")], 2, ["comets stabilize:"]),
         (
             ["characterize", "--model", str(not_image), "--sensor", "ir"],
             2,
