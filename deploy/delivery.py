@@ -20,7 +20,10 @@ left out: they are written while the nodes shut down.
 
 from __future__ import annotations
 
+import logging
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 CHANNELS = ("control", "telemetry", "bulk")
 #: Slots that are no consumer's business (the launcher's shutdown bookkeeping).
@@ -89,8 +92,8 @@ def final_counters(bb: Any, node: Any = None) -> dict[str, Any]:
     if callable(stats):
         try:
             out["node"] = stats()
-        except Exception:  # noqa: BLE001 - counters are a report, never a failure
-            pass
+        except Exception as exc:  # noqa: BLE001 - counters are a report, never a failure
+            log.warning("the node's own counters failed: %s", exc)
     return out
 
 

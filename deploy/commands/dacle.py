@@ -120,11 +120,8 @@ def _story(args: argparse.Namespace, config) -> int:
 
 def _figure17(outs, story, path: str) -> None:
     """Figure 17 of the paper: σ_E, σ_N, σ_U of the true alarm and p of every alarm vs time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.figure import Figure  # the object API: no pyplot, no global backend
 
     from comets_core.messages import Alarm
 
@@ -134,7 +131,8 @@ def _figure17(outs, story, path: str) -> None:
             a = Alarm.from_dict(o.value)
             series.setdefault(a.id, []).append(a)
     true_id = min(series, key=lambda i: np.linalg.norm(series[i][-1].position - story.fire))
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4))
+    left, right = fig.subplots(1, 2)
     ts = [a.t for a in series[true_id]]
     std = np.array([np.sqrt(np.diag(a.cov)) for a in series[true_id]])
     for k, name in enumerate(("Easting", "Northing", "Height")):
@@ -147,7 +145,6 @@ def _figure17(outs, story, path: str) -> None:
     right.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _scenario(name: str):
