@@ -1,4 +1,4 @@
-"""``comets bench links``: what degraded links cost (issue 12 item 6).
+"""``comets bench links``: what degraded links cost.
 
 - **Control latency on a saturated 64 kbit/s link**, with the bandwidth assignment of
   ``blackboard/qos.py`` (control records INTERACTIVE_HIGH, frames DATA_LOW) against the same

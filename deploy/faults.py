@@ -1,4 +1,4 @@
-"""Applying a mission's links and faults to a running launch (issue 12 item 3).
+"""Applying a mission's links and faults to a running launch.
 
 :class:`FaultInjector` puts one :class:`~deploy.linkproxy.LinkProxy` in front of the router for
 each UAV (the UAV's nodes connect to it instead of the router), applies each link's profile

@@ -398,7 +398,7 @@ class Launcher:
 
     def _refuse_mixed_runs(self) -> None:
         """A launch always starts the vehicles at t = 0: DACLE state left in ``OUT`` by an
-        earlier run would be fused with the new one (issue 13: 791 readings instead of 492).
+        earlier run would be fused with the new one (791 readings instead of 492, once).
         Within a run, a restarted DACLE resumes from it (:data:`deploy.supervise.POLICIES`)."""
         state = self.out / "dacle_state"
         if state.is_dir() and any(state.iterdir()):

@@ -1,4 +1,4 @@
-"""Link profiles and fault profiles of a mission (issue 12 item 3; docs/deploy.md, "Links").
+"""Link profiles and fault profiles of a mission (docs/deploy.md, "Links").
 
 A mission file may give each UAV's air-ground link (``[links.<uav>]``: a named profile, explicit
 fields, or a profile with fields overriding it) and a list of faults (``[[faults]]``): the kill

@@ -7,7 +7,7 @@ table, add a field there (a :class:`comets_core.config.StrictModel` with its key
 docs) and carry what the launcher needs into :class:`MissionFile` in :func:`load_mission_file`;
 the parsed document also stays on ``MissionFile.document``.
 
-``[links.<uav>]`` and ``[[faults]]`` (issue 12: each UAV's emulated link, the faults to inject)
+``[links.<uav>]`` and ``[[faults]]`` (each UAV's emulated link, the faults to inject)
 are validated by :mod:`deploy.links` (a profile name with overrides needs the profile first).
 """
 

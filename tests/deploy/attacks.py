@@ -1,4 +1,4 @@
-"""Attacks on a secure mission router, as a raw Zenoh client would try them (issue 13).
+"""Attacks on a secure mission router, as a raw Zenoh client would try them.
 
 Each function opens its own session with some (stolen, forged or missing) credentials and
 either fails to connect (returns the error) or performs the attack and returns what it sent.

@@ -1,4 +1,4 @@
-"""Floods during ``comets launch`` (issue 13 item 4, router side): a 10 s flood at the highest
+"""Floods during ``comets launch`` (router side): a 10 s flood at the highest
 rate one raw client reaches, on a key nobody consumes and on a key DACLE consumes, neither
 aborts the launch nor changes the outcome (the router's per-source limits and the monitor's
 recorded key families, deploy/ratelimit.py). The extra wall time is printed (not asserted)."""

@@ -1,4 +1,4 @@
-"""The secure profile on loopback with real TLS (issue 13 item 1): who may connect, who may
+"""The secure profile on loopback with real TLS: who may connect, who may
 write what. A router from the profile of the Lousã mission runs in this process; every attack
 is made with a raw Zenoh client and checked on the receiving side, next to the legitimate
 write it must not disturb (a denied message is dropped silently at the router)."""

@@ -1,5 +1,5 @@
 """``comets launch --secure`` of the small mission while an authenticated UAV and clients
-without credentials attack it (issue 13 acceptance): the outcome is the embedded mission's."""
+without credentials attack it: the outcome is the embedded mission's."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Supervision (issue 13 item 5): restart policies, the lockstep stall watch, the watchdog's
+"""Supervision: restart policies, the lockstep stall watch, the watchdog's
 summary, and ``kill -9`` of DACLE, an AIIP and the router during ``comets launch``."""
 
 from __future__ import annotations

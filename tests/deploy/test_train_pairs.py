@@ -1,4 +1,4 @@
-"""Training pairs each image (and every JPEG copy of it) with its own mask (issue #14 item 1)."""
+"""Training pairs each image (and every JPEG copy of it) with its own mask."""
 
 from __future__ import annotations
 

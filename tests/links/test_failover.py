@@ -1,4 +1,4 @@
-"""Redundant links (issue 12 item 5): a UAV session with two links (Wi-Fi and a radio modem,
+"""Redundant links: a UAV session with two links (Wi-Fi and a radio modem,
 each its own proxy, both in its connect endpoints) keeps working when either one dies."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Fault profiles end to end (issue 12 acceptance, small scenario, free-running at 4x): the
+"""Fault profiles end to end (small scenario, free-running at 4x): the
 launcher applies the fault at its time, the mission goes on to its end, and no control record
 is lost (summary.json ``messages.control.lost``). Slow: each is a whole launch."""
 

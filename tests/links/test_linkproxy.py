@@ -1,4 +1,4 @@
-"""The userspace link emulator (issue 12 item 2): each behaviour measured through the proxy.
+"""The userspace link emulator: each behaviour measured through the proxy.
 
 Bounds are loose on purpose: they check the proxy's shaping (bytes over a window within a
 factor, nothing earlier than the delay, nothing during an outage), never the machine's speed.

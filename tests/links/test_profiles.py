@@ -1,4 +1,4 @@
-"""Link profiles and faults in the mission file (issue 12 item 3): parsing, the named
+"""Link profiles and faults in the mission file: parsing, the named
 profiles, refusals naming the field (exit 2), and the injector's timing."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Free-running mode (issue 12 item 1): the world keeps the wall clock, nobody waits."""
+"""Free-running mode: the world keeps the wall clock, nobody waits."""
 
 from __future__ import annotations
 
