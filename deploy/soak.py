@@ -98,7 +98,10 @@ def growth(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, dict[str
 
 
 def soak_mission_file(mission_file: Path, out: Path) -> Path:
-    """A copy of ``mission_file`` whose mission never ends by itself."""
+    """A copy of ``mission_file`` whose mission never ends by itself (every other table, e.g.
+    ``[links.<uav>]`` and ``[[faults]]``, kept as it is)."""
+    import tomli_w  # the TOML writer of tomli's author: nested tables and arrays of tables
+
     from comets_core.config import tomllib
 
     doc = tomllib.loads(Path(mission_file).read_text())
@@ -107,12 +110,8 @@ def soak_mission_file(mission_file: Path, out: Path) -> Path:
     m["max_time"] = 1.0e7
     if str(m["scenario"]).endswith(".toml") and not Path(m["scenario"]).is_absolute():
         m["scenario"] = str((Path(mission_file).parent / m["scenario"]).resolve())
-    lines = ["[mission]"]
-    lines += [f"{k} = {json.dumps(v)}" for k, v in m.items()]
-    for a in doc.get("aiip", []):
-        lines += ["[[aiip]]", *(f"{k} = {json.dumps(v)}" for k, v in a.items())]
     path = out / "soak_mission.toml"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(tomli_w.dumps(doc))
     return path
 
 

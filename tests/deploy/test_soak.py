@@ -38,3 +38,21 @@ def test_two_minute_soak(tmp_path):
     lines = (out / "soak.jsonl").read_text().splitlines()
     assert len(lines) == result["samples"]
     assert json.loads((out / "run" / "summary.json").read_text())["end"] == "interrupted"
+
+
+def test_the_soak_copy_never_ends_and_keeps_every_table(tmp_path):
+    from comets_core.config import tomllib
+    from deploy.mission_file import load_mission_file
+    from deploy.soak import soak_mission_file
+
+    src = tmp_path / "m.toml"
+    src.write_text(
+        '[mission]\nname = "m"\nscenario = "lousa"\nobserve_time = 30.0\n'
+        "[links.marvin]\nrate_bps = 64000\ndelay_s = 0.2\n"
+        '[[faults]]\nkill = "dacle"\nt = 10.0\nrestart_after = 5.0\n'
+    )
+    out = soak_mission_file(src, tmp_path)
+    doc, before = tomllib.loads(out.read_text()), tomllib.loads(src.read_text())
+    assert doc["mission"]["observe_time"] == doc["mission"]["max_time"] == 1.0e7
+    assert doc["links"] == before["links"] and doc["faults"] == before["faults"]
+    load_mission_file(out)  # still a valid mission file
