@@ -21,7 +21,12 @@ left out: they are written while the nodes shut down.
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from blackboard.board import Board
+
+if TYPE_CHECKING:  # the concrete board: its session and ledger
+    from blackboard import Blackboard
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +61,7 @@ def key_matches(expr: str, key: str) -> bool:
     return go(0, 0)
 
 
-def wait_quiet(bb: Any, keyexpr: str, *, quiet: float = 1.0, timeout: float = 15.0) -> bool:
+def wait_quiet(bb: Board, keyexpr: str, *, quiet: float = 1.0, timeout: float = 15.0) -> bool:
     """Free-running end: wait until no record on ``keyexpr`` arrived for ``quiet`` wall
     seconds (measures of frames still crossing a slow link, still to reach DACLE before the
     nodes stop); False if it was still busy after ``timeout``."""
@@ -84,7 +89,7 @@ def wait_quiet(bb: Any, keyexpr: str, *, quiet: float = 1.0, timeout: float = 15
         w.close()
 
 
-def final_counters(bb: Any, node: Any = None) -> dict[str, Any]:
+def final_counters(bb: Blackboard, node: Any = None) -> dict[str, Any]:
     """A node's final counters: its blackboard's stats and ledger, and the node's own stats
     (DACLE's journal-backed counts) when it has them."""
     out = bb.stats() | {"ledger": bb.ledger()}

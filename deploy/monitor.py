@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from blackboard.board import Board
 from comets_core import keys
 from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
@@ -83,7 +84,7 @@ class MissionMonitor:
     _searched: bool = False  # a search task was seen (all-idle after it: the patrol is done)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def attach(self, bb: Any) -> MissionMonitor:
+    def attach(self, bb: Board) -> MissionMonitor:
         bb.watch("dacle/alarms/*", self._on_alarm)
         bb.watch(keys.DACLE_EVENTS, self._on_event)
         bb.watch(keys.DACLE_GRID, self._on_grid)

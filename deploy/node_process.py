@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from blackboard.board import Board
 from deploy.mission_file import MissionFile
 from deploy.plan import plan
 from deploy.supervise import PARENT_ENV
@@ -183,7 +184,7 @@ class NodeProcess:
         log.info("%s: running (mission %s, seed %d)", kind, o.mission, self.seed)
         return self
 
-    def _wait_for_consumers(self, bb: Any, nodes: Any, topo: Any) -> None:
+    def _wait_for_consumers(self, bb: Board, nodes: Any, topo: Any) -> None:
         """Free-running, nobody waits once the world moves: a vehicle starts only when DACLE,
         the control centre and its AIIPs are there (the lockstep's first step does the same)."""
         want = {nodes.DACLE, nodes.CONTROL} | {

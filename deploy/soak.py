@@ -20,7 +20,10 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the concrete board: its session and ledger
+    from blackboard import Blackboard
 
 
 def rss_kib(pid: int) -> int | None:
@@ -53,7 +56,7 @@ def launch_processes(launcher_pid: int) -> dict[str, int]:
     return out
 
 
-def board_counters(bb: Any, timeout: float = 2.0) -> dict[str, dict[str, Any]]:
+def board_counters(bb: Blackboard, timeout: float = 2.0) -> dict[str, dict[str, Any]]:
     """Each live node's blackboard counters (its ``@bb/stats`` queryable)."""
     import msgpack
     import zenoh

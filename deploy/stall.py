@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from blackboard.board import Board
 from comets_core.lockstep import PROGRESS_PREFIX
 
 #: Lockstep order (deploy/nodes.py): vehicles → AIIPs → DACLE → control centre.
@@ -26,7 +27,7 @@ class StallWatch:
     """Watch ``progress/*`` on a blackboard; :meth:`check` says why the mission is stalled."""
 
     def __init__(
-        self, bb: Any, timeout: float, clock: Callable[[], float] = time.monotonic
+        self, bb: Board, timeout: float, clock: Callable[[], float] = time.monotonic
     ) -> None:
         self.timeout = float(timeout)
         self._clock = clock
