@@ -218,6 +218,37 @@ def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
     assert (out / "recording.mcap").stat().st_size > 0
 
 
+@pytest.mark.slow
+def test_launch_serves_the_live_view_and_ctrl_c_writes_a_summary(tmp_path: Path) -> None:
+    """``comets launch --live``: the launcher's monitor serves the fleet over the Foxglove
+    WebSocket while every node runs as its own process; Ctrl-C ends it with a summary."""
+    from tests.deploy.test_launch_e2e import small_mission
+
+    live = free_port("127.0.0.1")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "deploy", "launch", str(small_mission(tmp_path)), "--out", str(out),
+         "--live", "--live-port", str(live), "--no-report"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+    try:
+        said = proc.stdout.readline()
+        assert f"ws://127.0.0.1:{live}" in said, said
+        fix = asyncio.run(_first_fix(live, timeout=240.0))
+        assert fix["schemaName"] == "foxglove.LocationFix" and fix["encoding"] == "protobuf"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end"] == "interrupted"
+
+
 def test_json_means_stdout_holds_only_json(tmp_path: Path) -> None:
     res = comets("bench", "--json", "--quick", "nosuchgroup")
     assert res.returncode == 2 and res.stdout == ""  # errors never go to stdout
