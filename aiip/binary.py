@@ -110,9 +110,15 @@ def _labels_at(labels: np.ndarray, where: np.ndarray) -> np.ndarray:
 
 
 def confirm_regions(
-    mask: np.ndarray, core: np.ndarray | None, *, min_area: int = 1, core_min: int = 1
+    mask: np.ndarray,
+    core: np.ndarray | None,
+    *,
+    min_area: int = 1,
+    core_min: int = 1,
+    core_share: float = 0.0,
 ) -> np.ndarray:
-    """Keep the regions of ``mask`` with ``min_area`` pixels of which ``core_min`` are ``core``.
+    """Keep the regions of ``mask`` with ``min_area`` pixels of which ``core_min`` (and at least
+    the share ``core_share`` of the region's pixels) are ``core``.
 
     Hysteresis at region level: a fire region is grown from permissive colours / levels but
     confirmed only by strong evidence inside it (a flame's yellow-white core, a saturated IR
@@ -130,9 +136,13 @@ def confirm_regions(
         return np.zeros(m.shape, bool)
     # areas and core counts from the (few) fire pixels only: cost follows the fire, not the frame
     keep = np.bincount(_labels_at(labels, m), minlength=n) >= min_area
-    if core is not None and core_min > 0:
-        c = np.ascontiguousarray(check_mask(core, m.shape, "core")).view(np.uint8)
-        keep &= np.bincount(_labels_at(labels, c), minlength=n) >= core_min
+    if core is not None and (core_min > 0 or core_share > 0):
+        c = np.ascontiguousarray(check_mask(core, m.shape, "core") & (m > 0)).view(np.uint8)
+        n_core = np.bincount(_labels_at(labels, c), minlength=n)
+        keep &= n_core >= core_min
+        if core_share > 0:
+            area = np.bincount(_labels_at(labels, m), minlength=n)
+            keep &= n_core >= core_share * area
     keep[0] = False
     if keep[1:].all():
         return m.view(bool).copy()
@@ -150,6 +160,7 @@ def correct_and_confirm(
     *,
     min_area: int = 1,
     core_min: int = 0,
+    core_share: float = 0.0,
 ) -> np.ndarray:
     """:func:`binary_correction` then :func:`confirm_regions`, computed inside the bounding box of
     the raw fire pixels (plus a 2-pixel margin, where both steps see only background, so the
@@ -165,5 +176,7 @@ def correct_and_confirm(
     x0, x1 = max(0, x - pad), min(r.shape[1], x + w + pad)
     c = None if core is None else check_mask(core, r.shape, "core")[y0:y1, x0:x1]
     corrected = binary_correction(r[y0:y1, x0:x1].view(bool), p)
-    out[y0:y1, x0:x1] = confirm_regions(corrected, c, min_area=min_area, core_min=core_min)
+    out[y0:y1, x0:x1] = confirm_regions(
+        corrected, c, min_area=min_area, core_min=core_min, core_share=core_share
+    )
     return out

@@ -94,7 +94,13 @@ class FireDetector:
             # no region can be confirmed (most frames of a mission): skip correction and labels
             return np.zeros(raw.shape, bool)
         return correct_and_confirm(
-            raw, core, m.correction, min_area=m.min_area, core_min=m.core_min
+            raw,
+            core,
+            m.correction,
+            min_area=m.min_area,
+            core_min=m.core_min,
+            # radiometric frames: a physical core level, no share of an 8-bit plateau
+            core_share=getattr(m, "core_share", 0.0) if img.dtype == np.uint8 else 0.0,
         )
 
     def detect(self, img: np.ndarray) -> list[Blob]:

@@ -36,6 +36,7 @@ from aiip.anfis import ANFIS
 from aiip.binary import Correction, binary_correction, confirm_regions
 from aiip.characterization_table import CharacterizationTable
 from aiip.confirmation import choose_core_level
+from aiip.radiometric import RadiometricRule
 
 __all__ = [
     "FEATURE_NAMES",
@@ -127,6 +128,8 @@ class IRThresholdModel:
     core_level, core_min : float, int
         Region confirmation: a region is a fire alarm only with ``core_min`` pixels at or above
         ``core_level`` (fire saturates the non-thermal sensor; warm roofs mostly do not).
+    radiometric : RadiometricRule
+        Physical thresholds used instead for radiometric (uint16 / float) frames.
     correction, min_area, characterization, meta : as in :class:`aiip.visual_lut.VisualLUT`.
     """
 
@@ -134,6 +137,7 @@ class IRThresholdModel:
     t_min: float = 0.0
     core_level: float = 255.0
     core_min: int = 0
+    radiometric: RadiometricRule = field(default_factory=RadiometricRule)
     correction: Correction = field(default_factory=Correction)
     min_area: int = 4
     characterization: CharacterizationTable | None = None
@@ -158,7 +162,13 @@ class IRThresholdModel:
         self, img: np.ndarray, valid: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Raw fire mask and the confirmation (core) mask of one frame (threshold from the
-        ``valid`` pixels' histogram; the masks themselves are not restricted here)."""
+        ``valid`` pixels' histogram; the masks themselves are not restricted here).
+
+        8-bit frames take the ANFIS threshold; uint16 / float frames are radiometric and take
+        the physical rule of :attr:`radiometric`.
+        """
+        if isinstance(img, np.ndarray) and img.ndim == 2 and img.dtype != np.uint8:
+            return self.radiometric.segment_core(img)
         raw = self.segment(img, valid)
         if self.core_min <= 0:
             return raw, None
@@ -178,6 +188,7 @@ class IRThresholdModel:
         arrays["t_min"] = np.array(self.t_min)
         arrays["core_level"] = np.array(self.core_level)
         arrays["core_min"] = np.array(self.core_min)
+        arrays.update(self.radiometric.to_arrays())
         _model_io.save_npz(path, arrays)
 
     @classmethod
@@ -189,6 +200,7 @@ class IRThresholdModel:
             t_min=float(a["t_min"]),
             core_level=float(a["core_level"]),
             core_min=int(a["core_min"]),
+            radiometric=RadiometricRule.from_arrays(a),
             **_model_io.common_fields(a),
         )
 

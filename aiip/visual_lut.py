@@ -41,6 +41,7 @@ from aiip._checks import check_mask, check_rgb
 from aiip.binary import Correction, binary_correction, confirm_regions
 from aiip.characterization_table import CharacterizationTable
 from aiip.confirmation import choose_core_level
+from comets_core.pairs import check_pairs
 
 __all__ = ["PRCurve", "VisualLUT", "pr_curve", "rgb_histograms", "train_visual_lut"]
 
@@ -148,6 +149,8 @@ class VisualLUT:
     pr: PRCurve | None = None
     core_table: np.ndarray | None = None
     core_min: int = 0
+    #: and at least this share of the region's pixels must be core colours (0: any 3 do)
+    core_share: float = 0.0
     correction: Correction = field(default_factory=Correction)
     min_area: int = 4
     characterization: CharacterizationTable | None = None
@@ -217,6 +220,7 @@ class VisualLUT:
             sigma=np.array(self.sigma),
             weight=np.array(self.weight),
             core_min=np.array(self.core_min),
+            core_share=np.array(self.core_share),
         )
         if self.core_table is not None:
             arrays["core_table"] = np.asarray(self.core_table, bool)
@@ -243,8 +247,37 @@ class VisualLUT:
             pr=pr,
             core_table=a.get("core_table"),
             core_min=int(a["core_min"]),
+            core_share=float(a["core_share"]) if "core_share" in a else 0.0,
             **_model_io.common_fields(a),
         )
+
+
+def mixed_histograms(
+    images: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    groups: Sequence[str],
+    shares: dict[str, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fire and background colour histograms as a mixture of per-group unit-mass histograms.
+
+    Two real photos hold a few hundred thousand pixels, a simulated set tens of millions: pooled,
+    the simulator would decide every colour. Each group's histograms are normalized to unit
+    mass and weighted by its share (groups without fire pixels drop out of the fire mixture).
+    """
+    fire = np.zeros(CELLS)
+    bg = np.zeros(CELLS)
+    wf = wb = 0.0
+    for g in sorted(set(groups)):
+        sel = [k for k, gk in enumerate(groups) if gk == g]
+        f, b = rgb_histograms([images[k] for k in sel], [masks[k] for k in sel])
+        share = float(shares.get(g, 1.0))
+        if f.sum() > 0:
+            fire += share * f / f.sum()
+            wf += share
+        if b.sum() > 0:
+            bg += share * b / b.sum()
+            wb += share
+    return fire / max(wf, 1e-300), bg / max(wb, 1e-300)
 
 
 def _score_table(fire: np.ndarray, bg: np.ndarray, sigma: float, weight: float) -> np.ndarray:
@@ -257,6 +290,41 @@ def _score_table(fire: np.ndarray, bg: np.ndarray, sigma: float, weight: float) 
     pf = gaussian_filter((fire / fire.sum()).reshape(shape), s, mode="constant", truncate=3.0)
     pb = gaussian_filter((bg / bg.sum()).reshape(shape), s, mode="constant", truncate=3.0)
     return (pf - weight * pb).astype(np.float32)
+
+
+def _choose_visual_share(
+    model: VisualLUT,
+    val_idx: list[np.ndarray],
+    truths: list[np.ndarray],
+    shares: Sequence[float],
+    pf_target: float,
+) -> tuple[float, float, float]:
+    """Core share with the best validation P_D at P_F <= ``pf_target`` (object level)."""
+    from aiip.characterize import frame_outcome
+
+    per = []
+    for idx, t in zip(val_idx, truths, strict=True):
+        both = np.take(model._both, idx)
+        raw, core = (both & 1).view(bool), np.right_shift(both, 1).view(bool)
+        per.append((binary_correction(raw, model.correction), core, t))
+    best = None
+    for share in shares:
+        objects = found = false = 0
+        for corrected, core, t in per:
+            final = confirm_regions(
+                corrected,
+                core,
+                min_area=model.min_area,
+                core_min=model.core_min,
+                core_share=share,
+            )
+            o, d, f, *_ = frame_outcome(t, final)
+            objects, found, false = objects + o, found + d, false + f
+        pd, pf = found / max(objects, 1), false / max(len(per), 1)
+        key = (pf <= pf_target, pd, -pf)
+        if best is None or key > best[0]:
+            best = (key, float(share), pd, pf)
+    return best[1], best[2], best[3]  # type: ignore[index]
 
 
 def train_visual_lut(
@@ -273,6 +341,16 @@ def train_visual_lut(
     correction: Correction | None = None,
     min_area: int = 4,
     meta: dict | None = None,
+    groups: Sequence[str] | None = None,
+    group_shares: dict[str, float] | None = None,
+    prior: np.ndarray | None = None,
+    prior_weight: float = 0.0,
+    threshold: float | None = None,
+    core_weights: Sequence[float] | None = None,
+    core_sigma: float | None = None,
+    core_group_shares: dict[str, float] | None = None,
+    core_shares: Sequence[float] = (0.0,),
+    core_val_groups: Sequence[str] | None = None,
 ) -> VisualLUT:
     """Train the RGB look-up table of paper §3.1.1 from image/mask pairs.
 
@@ -298,6 +376,30 @@ def train_visual_lut(
         Region confirmation; ``core_min=0`` disables it.
     seed : int
         Seed of the train/validation split.
+    groups, group_shares : per-image group names and each group's share of the colour
+        histograms (:func:`mixed_histograms`; e.g. real photos against simulated frames).
+    prior, prior_weight : a fire-colour prior over the cells (e.g.
+        :func:`aiip.colour_rule.chen_cells`) mixed into the fire histogram with that weight:
+        colours a flame can have but the few training photos do not show keep some evidence.
+    threshold : float, optional
+        A fixed segmentation threshold instead of the validation choice (0 with one weight w:
+        the Bayes decision "fire where p(c | fire) > w p(c | background)"), for training sets
+        whose validation split cannot represent the photos the model will see.
+    core_weights : sequence of float, optional
+        Candidate weights of the confirmation table (default: ``weights``).
+    core_sigma : float, optional
+        Kernel of the confirmation table (default ``sigma``): the segmentation table may be
+        smoothed widely to generalize from few photos while flame-core colours stay sharp.
+    core_group_shares : dict, optional
+        Group shares of the confirmation table's histograms (default ``group_shares``).
+    core_shares : sequence of float
+        Candidate shares of core colours a region needs (chosen on validation with the
+        confirmation table): a permissive segmentation table grows regions on paint that a few
+        core-coloured pixels would otherwise confirm.
+    core_val_groups : sequence of str, optional
+        Groups whose validation images choose the confirmation (default: all). Hand-drawn masks
+        of a few real photos leave flame-coloured glow and steam outside the fire; as
+        validation "false alarms" they would make the confirmation reject simulated fires.
     """
     n = len(images)
     if n < 2:
@@ -313,25 +415,62 @@ def train_visual_lut(
     order = np.random.default_rng(seed).permutation(n)
     n_val = min(n - 1, max(1, int(round(val_fraction * n))))
     val, train = order[:n_val], order[n_val:]
-    fire, bg = rgb_histograms([images[i] for i in train], [masks[i] for i in train])
+    check_pairs(images, masks)
+    if groups is None:
+        fire, bg = rgb_histograms([images[i] for i in train], [masks[i] for i in train])
+    else:
+        if len(groups) != n:
+            raise ValueError(f"groups: {len(groups)} for {n} images")
+        fire, bg = mixed_histograms(
+            [images[i] for i in train],
+            [masks[i] for i in train],
+            [groups[i] for i in train],
+            group_shares or {},
+        )
+    fire_data = fire  # the confirmation table uses the data only (module notes)
+    if prior is not None and prior_weight > 0:
+        if not 0 < prior_weight < 1:
+            raise ValueError(f"prior_weight: expected 0..1, got {prior_weight}")
+        p = np.asarray(prior, np.float64).ravel()
+        if p.shape != (CELLS,) or p.sum() <= 0:
+            raise ValueError("prior: expected a non-negative array over the 32x64x32 cells")
+        fire = (1 - prior_weight) * fire / max(fire.sum(), 1e-300) + prior_weight * p / p.sum()
     truths = [check_mask(masks[i], images[i].shape) for i in val]
     vy = np.concatenate([t.ravel() for t in truths])
     val_idx = [_color_index(check_rgb(images[i])) for i in val]
+    core_weights = [float(w) for w in (core_weights if core_weights is not None else weights)]
     scores = {w: _score_table(fire, bg, sigma, w) for w in weights}
+    c_sigma = sigma if core_sigma is None else float(core_sigma)
+    fire_c, bg_c = fire_data, bg
+    if groups is not None and core_group_shares is not None:
+        fire_c, bg_c = mixed_histograms(
+            [images[i] for i in train],
+            [masks[i] for i in train],
+            [groups[i] for i in train],
+            core_group_shares,
+        )
+    core_scores = {w: _score_table(fire_c, bg_c, c_sigma, w) for w in core_weights}
 
     seg = None
-    for w, score in scores.items():
+    for w in weights:
+        score = scores[w]
         curve = pr_curve(np.concatenate([score.ravel()[i].ravel() for i in val_idx]), vy)
         j = int(np.argmax(curve.f_beta(beta)))
         if seg is None or curve.f_beta(beta)[j] > seg[3]:
             seg = (w, curve, j, float(curve.f_beta(beta)[j]))
     w_seg, curve, j, _ = seg  # type: ignore[misc]
+    t_seg = float(curve.thresholds[j])
+    if threshold is not None:
+        t_seg = float(threshold)
+        j = int(np.argmin(np.abs(curve.thresholds - t_seg)))
     info = dict(meta or {})
     info.update(
         train_images=int(train.size),
         val_images=int(val.size),
-        train_fire_pixels=int(fire.sum()),
-        train_background_pixels=int(bg.sum()),
+        train_fire_pixels=int(sum(np.count_nonzero(masks[i]) for i in train)),
+        train_background_pixels=int(
+            sum(np.size(masks[i]) - np.count_nonzero(masks[i]) for i in train)
+        ),
         seed=seed,
         beta=beta,
         weight=w_seg,
@@ -340,7 +479,7 @@ def train_visual_lut(
     )
     model = VisualLUT(
         scores[w_seg],
-        threshold=float(curve.thresholds[j]),
+        threshold=t_seg,
         sigma=sigma,
         weight=w_seg,
         pr=curve,
@@ -348,6 +487,15 @@ def train_visual_lut(
         min_area=min_area,
     )
     if core_min > 0:
+        c_val = [
+            k
+            for k, i in enumerate(val)
+            if core_val_groups is None or groups is None or groups[i] in core_val_groups
+        ]
+        if not c_val:
+            raise ValueError(f"core_val_groups {core_val_groups}: no validation image in them")
+        val_idx = [val_idx[k] for k in c_val]
+        truths = [truths[k] for k in c_val]
         finals = [
             confirm_regions(
                 binary_correction(np.take(model._table, idx).view(bool), correction),
@@ -357,7 +505,8 @@ def train_visual_lut(
             for idx in val_idx
         ]
         conf = None
-        for w, score in scores.items():
+        for w in core_weights:
+            score = core_scores[w]
             evid = [score.ravel()[idx] for idx in val_idx]
             # positive levels only: colours never seen in training (score 0) never confirm
             pos = np.concatenate([e[f] for e, f in zip(evid, finals, strict=True)])
@@ -377,11 +526,14 @@ def train_visual_lut(
             raise ValueError("validation images have no segmented region: cannot set confirmation")
         _, w_conf, level, pd, pf = conf
         # "score > level" must include the chosen level itself
-        core = (scores[w_conf].ravel() > np.nextafter(level, -np.inf)).reshape(GRID)
+        core = (core_scores[w_conf].ravel() > np.nextafter(level, -np.inf)).reshape(GRID)
         model = replace(model, core_table=core, core_min=core_min)
+        share, pd, pf = _choose_visual_share(model, val_idx, truths, core_shares, pf_target)
+        model = replace(model, core_share=share)
         info.update(
             core_weight=w_conf,
             core_level=level,
+            core_share=share,
             val_object_pd=pd,
             val_object_pf=pf,
             pf_target=pf_target,

@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 
-GROUPS = ("blackboard", "segmentation", "geometry", "dacle", "sim", "links")
+GROUPS = ("blackboard", "segmentation", "geometry", "dacle", "sim", "links", "realdata")
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,17 @@
 """``comets train --sensor visual|ir [--images DIR] --out MODEL``: train a fire segmentation model.
 
-With ``--images DIR`` it trains on a folder of pairs ``DIR/images/NAME.png|jpg`` +
-``DIR/masks/NAME.png`` (non-zero = fire); without, on a seeded simulated mission set
-(``uav_sim.imagesets``). Frames are trained as the channel delivers them: JPEG at qualities from
-the channel's floor up (paper §6). The model's P_D / P_F against JPEG quality (§3.1.3) is then
-measured on a held-out set (simulated: a fresh seed; folder: the training pairs themselves, an
-optimistic figure flagged in the model's metadata) and stored with it.
+With ``--images DIR`` it trains on a folder of labelled images (``DIR/images/NAME.*`` with
+``DIR/masks/NAME.png`` or YOLO ``DIR/labels/NAME.txt``, paired by name; with ``--sim N`` plus N
+simulated frames); without, on a seeded simulated mission set (``uav_sim.imagesets``). Frames
+are trained as the channel delivers them: JPEG at qualities from the channel's floor up (paper
+§6). The model's P_D / P_F against JPEG quality (§3.1.3) is then measured on a held-out set
+(simulated, a fresh seed, whenever simulated frames were trained on; a folder alone: the
+training pairs themselves, an optimistic figure flagged in the model's metadata) and stored.
 
-The shipped defaults are made by (see docs/segmentation.md)::
+The shipped defaults are made by (see docs/segmentation.md, aiip/models/PROVENANCE.md)::
 
-    comets train --sensor visual --out aiip/models/visual_lut.npz
+    comets train --sensor visual --images ../shared/data/fire_rgb_masks --sim 1200 \
+        --out aiip/models/visual_lut.npz
     comets train --sensor ir --out aiip/models/ir_anfis.npz
 """
 
@@ -18,11 +20,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from aiip.labelled import LabelledImage, check_pairs, with_jpeg_copies
 from deploy.errors import UsageError
+
+if TYPE_CHECKING:  # the image libraries load only when a command runs
+    from aiip.labelled import LabelledImage
 
 #: Qualities of the stored P_D / P_F curve (paper §6: 10 ... 95).
 CURVE_QUALITIES = (10, 20, 30, 40, 50, 60, 70, 80, 90, 95)
@@ -46,6 +51,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"simulated training frames (default {SIM_TRAIN_IMAGES} without --images, 0 with it)",
     )
     p.add_argument("--seed", type=int, default=1, help="seed of the simulated set and splits")
+    p.add_argument(
+        "--real-share",
+        type=float,
+        default=REAL_SHARE,
+        metavar="F",
+        help="visual with --images and --sim: the photos' share of the colour histograms "
+        f"(default {REAL_SHARE})",
+    )
     p.add_argument(
         "--jpeg-quality",
         type=int,
@@ -80,6 +93,7 @@ def training_pairs(
     Copies are made per item (:func:`aiip.labelled.with_jpeg_copies`), so every copy keeps its
     own source's mask whatever the image sizes; the lists are then read off the same objects.
     """
+    from aiip.labelled import check_pairs, with_jpeg_copies
     from uav_sim.appearance import jpeg_roundtrip
 
     pairs = with_jpeg_copies(items, qualities, jpeg_roundtrip)
@@ -108,12 +122,58 @@ def _qualities(args: argparse.Namespace) -> list[int]:
     return qs
 
 
-def train_model(sensor: str, images: list, masks: list, *, seed: int, meta: dict):
-    """Train the model of ``sensor`` on pairs (already compressed as wanted)."""
-    if sensor == "visual":
-        from aiip.visual_lut import train_visual_lut
+#: The visual recipe for real photos (with or without simulated frames), docs/segmentation.md:
+#: few photos must give a table that generalizes, not one that memorizes them.
+REAL_RECIPE = {
+    "sigma": 16.0,  # wide kernel in RGB levels: neighbouring colours of seen ones count too
+    "weights": (3.0,),  # Bayes decision: fire where p(c | fire) > 3 p(c | background)
+    "threshold": 0.0,
+    "core_weights": (1.0, 10.0, 100.0, 1000.0, 10000.0),  # confirmation: chosen on validation
+    "core_sigma": 8.0,
+    "prior_weight": 0.3,  # Chen et al.'s colour rule as 30 % of the fire-colour histogram
+    "core_shares": (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3),  # core share of a region, chosen
+}
+REAL_SHARE = 0.4  # real photos' share of the histograms when mixed with simulated frames
+#: With simulated frames too, the confirmation (flame-core) table and its level come from them
+#: alone: a few hand-drawn masks leave flame-lit glow and steam outside the fire, which as
+#: "false alarms" made the level stricter and cost simulated fires (P_D 95.9 -> 91.8 %,
+#: docs/segmentation.md). Segmentation still mixes in the photos.
+SIM_CORE = {"core_group_shares": {"real": 0.0, "sim": 1.0}, "core_val_groups": ("sim",)}
 
-        return train_visual_lut(images, masks, seed=seed, meta=meta)
+
+def train_model(
+    sensor: str,
+    images: list,
+    masks: list,
+    *,
+    seed: int,
+    meta: dict,
+    groups: list[str] | None = None,
+    real_share: float = REAL_SHARE,
+):
+    """Train the model of ``sensor`` on pairs (already compressed as wanted). Visual models
+    with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`."""
+    if sensor == "visual":
+        from aiip.visual_lut import GRID, train_visual_lut
+
+        if groups is None or "real" not in groups:
+            return train_visual_lut(images, masks, seed=seed, meta=meta)
+        from aiip.colour_rule import chen_cells
+
+        core = SIM_CORE if "sim" in groups else {}
+        recipe = {**REAL_RECIPE, **core, "real_share": real_share, "prior": "chen2004"}
+        meta = {**meta, "recipe": recipe}
+        return train_visual_lut(
+            images,
+            masks,
+            seed=seed,
+            meta=meta,
+            groups=groups,
+            group_shares={"real": real_share, "sim": 1.0 - real_share},
+            prior=chen_cells(GRID),
+            **REAL_RECIPE,
+            **core,
+        )
     from aiip.ir_threshold import train_ir_threshold
 
     return train_ir_threshold(images, masks, seed=seed, meta=meta)
@@ -180,12 +240,16 @@ def run(args: argparse.Namespace) -> int:
     t_masks: list[np.ndarray] = []
     meta: dict = {"jpeg_qualities": qs}
     items: list[LabelledImage] = []
+    n_real = 0
     if args.images:
         items = load_pairs(args.images, args.sensor)
         # originals plus each channel quality: the table must hold compressed colours too
         t_images, t_masks = training_pairs(items, qs, args.sensor)
+        n_real = len(t_images)
         meta["real_images"] = _provenance(items, args.images)
         meta["real_pairs"] = len(t_images)
+    if not 0 < args.real_share <= 1:
+        raise UsageError(f"--real-share: expected 0 < F <= 1, got {args.real_share}")
     if n_sim:
         s_images, s_masks = make_set(n_sim, args.sensor, seed=args.seed, jpeg_quality=qs)
         t_images += s_images
@@ -197,14 +261,20 @@ def run(args: argparse.Namespace) -> int:
     meta["command"] = "comets " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("comets") else ""
     try:
         model = train_model(
-            args.sensor, t_images, t_masks, seed=int(rng.integers(2**31)), meta=meta
+            args.sensor,
+            t_images,
+            t_masks,
+            seed=int(rng.integers(2**31)),
+            meta=meta,
+            groups=["real"] * n_real + ["sim"] * (len(t_images) - n_real),
+            real_share=args.real_share,
         )
         if not args.no_characterize:
-            if items:
+            if items and not n_sim:
                 c_images = [it.image for it in items]
                 c_masks = [training_truth(it, args.sensor) for it in items]
                 model.meta["characterized_on"] = "training pairs (optimistic)"
-            else:
+            else:  # fresh simulated frames: what the simulated mission's frames look like
                 c_seed = args.seed + SIM_CHAR_SEED_OFFSET
                 c_images, c_masks = make_set(
                     SIM_CHAR_IMAGES, args.sensor, seed=c_seed, jpeg_quality=None
@@ -222,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
     pr = getattr(model, "pr", None)
     if pr is not None:  # the validation curve the visual threshold was chosen from
         f1 = pr.f_beta(1.0)
-        best = int(np.argmax(f1))
+        best = int(np.argmin(np.abs(pr.thresholds - model.threshold)))
         picks = sorted({*np.linspace(0, pr.thresholds.size - 1, 8).astype(int).tolist(), best})
         print("validation pixel precision/recall (score threshold, P, R, F1):")
         for i in picks:

@@ -110,3 +110,37 @@ def test_training_on_channel_jpeg_helps_on_compressed_frames() -> None:
         model = train_visual_lut(images, masks, core_min=0)
         f1[name] = characterize(*test, FireDetector(model).mask, sensor="visual").pixel_f1
     assert f1["jpeg"] > f1["raw"] + 0.05
+
+
+def test_confirmation_from_simulated_frames_alone_ignores_the_photos(sim_sets: tuple) -> None:
+    # the shipped recipe's SIM_CORE: photos shape the segmentation table, not the confirmation
+    (images, masks), _ = sim_sets
+    sims, sim_masks = images[:60], masks[:60]
+    rng = np.random.default_rng(4)
+    photo = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    photo[10:30, 10:40] = (250, 140, 40)  # an orange "flame" the simulator does not paint
+    glow = photo.copy()
+    glow[30:40, 40:60] = (240, 120, 30)  # and a flame-lit wall left outside the mask
+    fire = np.zeros((48, 64), bool)
+    fire[10:30, 10:40] = True
+    kw = dict(
+        seed=0,
+        group_shares={"real": 0.4, "sim": 0.6},
+        core_group_shares={"real": 0.0, "sim": 1.0},
+        core_val_groups=("sim",),
+    )
+    models = [
+        train_visual_lut(
+            [p] * 6 + sims, [fire] * 6 + sim_masks, groups=["real"] * 6 + ["sim"] * 60, **kw
+        )
+        for p in (photo, glow)
+    ]
+    assert not np.array_equal(models[0].score, models[1].score)  # the photos did count
+    np.testing.assert_array_equal(models[0].core_table, models[1].core_table)
+    with pytest.raises(ValueError, match="no validation image"):
+        train_visual_lut(
+            [photo] * 6 + sims,
+            [fire] * 6 + sim_masks,
+            groups=["real"] * 6 + ["sim"] * 60,
+            **{**kw, "core_val_groups": ("field",)},
+        )

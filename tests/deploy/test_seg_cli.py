@@ -121,3 +121,41 @@ def test_corrupt_image_file_is_a_clear_error(tmp_path: Path, capsys) -> None:
     cv2.imwrite(str(tmp_path / "p" / "masks" / "a.png"), np.zeros((8, 8), np.uint8))
     assert main(["characterize", "--sensor", "visual", "--images", str(tmp_path / "p")]) == 2
     assert "a.jpg: not a readable image" in capsys.readouterr().err
+
+
+def _write_yolo(folder: Path, n: int, seed: int) -> None:
+    """IR frames with YOLO labels: each fire region's box (class 0) and a distractor box (1)."""
+    (folder / "images").mkdir(parents=True)
+    (folder / "labels").mkdir()
+    images, masks = make_set(n, "ir", seed=seed, jpeg_quality=None, fire_prob=0.8)
+    for k, (img, m) in enumerate(zip(images, masks, strict=True)):
+        h, w = m.shape
+        cv2.imwrite(str(folder / "images" / f"t{k:03d}.png"), img)
+        n_lab, _, stats, _ = cv2.connectedComponentsWithStats(m.astype(np.uint8))
+        lines = [
+            f"0 {(x + bw / 2) / w:.6f} {(y + bh / 2) / h:.6f} {bw / w:.6f} {bh / h:.6f}"
+            for x, y, bw, bh, _ in stats[1:]
+        ]
+        lines.append("1 0.05 0.05 0.05 0.05")
+        if k % 4:  # a background image may lack its label file (the YOLO convention)
+            (folder / "labels" / f"t{k:03d}.txt").write_text("\n".join(lines) + "\n")
+
+
+def test_yolo_label_folder_characterize_and_train(tmp_path: Path, capsys) -> None:
+    _write_yolo(tmp_path / "y", 16, seed=83)
+    argv = ["characterize", "--sensor", "ir", "--images", str(tmp_path / "y")]
+    assert main([*argv, "--jpeg-quality", "60", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["truth"] == "boxes" and doc["images"] == 16
+    assert doc["pixel_f1"] is None and doc["distractor_flags"] is not None
+    assert doc["fire_objects"] > 0 and 0 <= doc["pd"] <= 1
+    assert set(doc["baselines"]) == {"Otsu threshold", "hottest 0.5 % of pixels"}
+    # the baselines flag far more false blobs than the model on the same boxes
+    assert doc["false_blobs"] < doc["baselines"]["Otsu threshold"]["false_blobs"]
+    out = tmp_path / "m.npz"
+    train = ["train", "--sensor", "ir", "--images", str(tmp_path / "y"), "--out", str(out)]
+    assert main([*train, "--jpeg-quality", "60", "--no-characterize"]) == 0
+    assert out.is_file()
+    (tmp_path / "y" / "labels" / "t001.txt").write_text("0 0.5 0.5 1.5 0.1\n")
+    assert main(argv) == 2
+    assert "t001.txt:1: box values must be normalized" in capsys.readouterr().err
