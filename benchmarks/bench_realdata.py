@@ -1,4 +1,4 @@
-"""``comets bench realdata``: the perception code on the shared real footage (issue #14).
+"""``comets bench realdata``: the perception code on the shared real footage.
 
 Rows (same format as every group; the baseline runs in the same process on the same images):
 
