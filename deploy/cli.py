@@ -13,6 +13,7 @@ import importlib
 import logging
 import pkgutil
 import re
+import signal
 import sys
 from collections.abc import Sequence
 from importlib import metadata
@@ -81,6 +82,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # SIGINT is how a mission, a launch and a soak are asked to stop and write their summary
+    # (``kill -INT``, and the soak stops its launch so). A shell starts a background job
+    # (``comets soak ... &``, a CI script) with SIGINT ignored, and Python then keeps it
+    # ignored: restore the interrupt so that the request is heard. A terminal's Ctrl-C still
+    # reaches only the foreground job.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)

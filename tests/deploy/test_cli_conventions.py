@@ -35,6 +35,11 @@ def comets(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     )
 
 
+def _as_a_background_job() -> None:
+    """Start as a shell starts ``cmd &``: SIGINT ignored (``kill -INT`` must still stop it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _truncated_recording(tmp_path: Path) -> Path:
     from deploy.recording import McapRecorder
     from tests.deploy.test_recording import AREA, mission_records
@@ -199,6 +204,7 @@ def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
          "--speed", "1", "--observe", "600", "--no-report"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=_as_a_background_job,
     )  # fmt: skip
     try:
         first = proc.stdout.readline()
