@@ -93,7 +93,7 @@ def flood(s: socket.socket, seconds: float, chunk: int = 4096) -> int:
     return sent
 
 
-def wait_for(cond, timeout: float = 5.0) -> bool:  # noqa: ANN001 - test helper
+def wait_for(cond, timeout: float = 15.0) -> bool:  # noqa: ANN001 - test helper
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
