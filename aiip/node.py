@@ -187,6 +187,15 @@ class AiipNode:
             self.barrier.ack(k, self.barrier.upstream_time() or self._last_t)
             k += 1
 
+    def stats(self) -> dict[str, Any]:
+        """Frames processed, rejected (malformed) and dropped by reason (summary.json's
+        ``frames``)."""
+        return {
+            "processed": self.frames_processed,
+            "failed": self.frames_failed,
+            "dropped": dict(self.frames_dropped),
+        }
+
     def stop(self) -> None:
         if self.frames_dropped:
             log.info("aiip %s/%s: frames dropped %s", self.uav, self.cam, self.frames_dropped)

@@ -129,7 +129,7 @@ class Mission:
         recorder = None
         end = "not started"
         interrupted = False
-        dacle = None
+        counted: dict[str, Any] = {}  # node name → the node whose own counters it reports
         try:
             mon_bb = mesh.node("monitor")
             if self.opts.record or self.opts.live_port is not None:
@@ -149,10 +149,12 @@ class Mission:
                 mesh.node(nodes.DACLE), world, topo, self.out / "dacle_state", lockstep=lockstep
             ).start()
             stoppers.append(dacle.stop)
+            counted[nodes.DACLE] = dacle
             for uav, cam in topo.cameras:
                 bb = mesh.node(nodes.aiip_name(uav, cam))
                 aiip = nodes.build_aiip(bb, world, topo, uav, cam, lockstep=lockstep)
                 stoppers.append(aiip.start().stop)
+                counted[nodes.aiip_name(uav, cam)] = aiip
             control = nodes.build_control(
                 mesh.node(nodes.CONTROL), world, topo, lockstep=lockstep
             ).start()
@@ -190,10 +192,7 @@ class Mission:
                     log.exception("stopping a node failed")
             if recorder is not None:
                 recorder.close()
-            stats = {
-                name: final_counters(bb, dacle if name == nodes.DACLE else None)
-                for name, bb in mesh.nodes.items()
-            }
+            stats = {name: final_counters(bb, counted.get(name)) for name, bb in mesh.nodes.items()}
             mesh.close()
         summary = monitor.summary(
             world.fire_positions(),

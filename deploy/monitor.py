@@ -309,6 +309,11 @@ class MissionMonitor:
         }
         for ch, acct in delivery(stats).items():  # expected / lost per class and consumer
             messages[ch].update(acct)
+        frames = {  # per AIIP: processed, failed, dropped by reason (aiip.pose_quality)
+            name: s["node"]
+            for name, s in sorted(stats.items())
+            if name.startswith("aiip") and isinstance(s.get("node"), dict)
+        }
         return {
             "format": SUMMARY_FORMAT,
             "format_version": SUMMARY_VERSION,
@@ -328,6 +333,7 @@ class MissionMonitor:
             "events": [{"t": _ms(e.t), "type": e.type, "alarm": e.alarm} for e in self.events],
             "sim_time_s": _ms(self.sim_time()),
             "wall_time_s": round(float(wall_time), 2),
+            "frames": frames,
             "messages": messages,
             "rejected": {n: s.get("rejected_total", 0) for n, s in stats.items()},
         }

@@ -227,7 +227,8 @@ class NodeProcess:
 
         for name, bb in self.boards.items():
             try:
-                stats = final_counters(bb)  # with the ledger: summary.json's expected/lost
+                own = self._node if name == self.opts.kind else None  # e.g. an AIIP's frames
+                stats = final_counters(bb, own)  # with the ledger: summary.json's expected/lost
                 durable = getattr(self._node, "durable", None)  # DACLE: what it fused
                 if durable is not None and name == self.opts.kind:
                     stats["dacle"] = durable.core.stats()

@@ -93,6 +93,10 @@ def assert_same_outcome(launched: dict[str, Any], embedded: dict[str, Any]) -> N
     for ch in ("control", "telemetry", "bulk"):
         assert launched["messages"][ch]["sent"] > 0
         assert launched["messages"][ch]["received"] > 0
+    # every AIIP reports its frames, processed and dropped by reason, in both modes
+    assert set(launched["frames"]) == set(embedded["frames"]) == {n for n in NODES if "aiip" in n}
+    for name, counts in launched["frames"].items():
+        assert counts["processed"] > 0 and counts["failed"] == 0, (name, counts)
 
 
 def assert_clean_run(out: Path, mission: str) -> None:
