@@ -14,11 +14,28 @@ import pytest
 SMALL = Path(__file__).parents[1] / "deploy" / "data" / "small.toml"
 
 
+def _scenario_without_distractor(tmp_path: Path) -> Path:
+    """The small scenario without its UV engine. With it, a free-running run's fire-sensor
+    footprints (80 m range) can join the engine's grid region and the fire's into one; once the
+    cameras discarded that region's alarm, the fire in it raises none (docs/dacle.md, "Known
+    limitation"; these fault tests are not about it)."""
+    import tomli_w
+
+    from comets_core.config import tomllib
+
+    doc = tomllib.loads(SMALL.read_text())
+    doc.pop("distractors")
+    path = tmp_path / "small_no_distractor.toml"
+    path.write_text(tomli_w.dumps(doc))
+    return path
+
+
 def _launch(tmp_path: Path, profile: str) -> dict:
     mission = tmp_path / "m.toml"
+    scenario = _scenario_without_distractor(tmp_path)
     mission.write_text(
         '[mission]\nname = "small"\n'
-        f"scenario = {json.dumps(str(SMALL))}\nobserve_time = 20.0\nmax_time = 400.0\n"
+        f"scenario = {json.dumps(str(scenario))}\nobserve_time = 20.0\nmax_time = 400.0\n"
         '[[aiip]]\nuav = "marvin"\ncam = "photo"\non_board = true\n'
     )
     out = tmp_path / "out"
