@@ -380,11 +380,12 @@ class Launcher:
             recorder.close()
         except Exception:  # noqa: BLE001 - the summary must be written even so
             log.exception("the recorder failed at close; recording.mcap may be incomplete")
-        missing = {b for s in self.specs for b in s.boards} - set(stats)
+        assert self.health is not None  # made before any node starts
+        missing = self.health.expected_boards() - set(stats)
         if missing and end != "interrupted":
             log.warning("no final counters from %s", ", ".join(sorted(missing)))
         summary = self._summary(world, monitor, recorder, stats, wall0, end)
-        core = stats.get("dacle", {}).get("dacle")
+        core = stats.get("dacle", {}).get("node")
         if isinstance(core, dict):  # DACLE's own counters: what it accepted, dropped as duplicate
             summary["supervision"]["dacle_counts"] = core.get("counts", {})
         summary["hosts"] = hosts if self.opts.role is None else "remote"

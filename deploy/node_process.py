@@ -227,11 +227,10 @@ class NodeProcess:
 
         for name, bb in self.boards.items():
             try:
-                own = self._node if name == self.opts.kind else None  # e.g. an AIIP's frames
-                stats = final_counters(bb, own)  # with the ledger: summary.json's expected/lost
-                durable = getattr(self._node, "durable", None)  # DACLE: what it fused
-                if durable is not None and name == self.opts.kind:
-                    stats["dacle"] = durable.core.stats()
+                # the node's own counters too (an AIIP's frames, what DACLE fused), and the
+                # ledger: summary.json's expected/lost
+                own = self._node if name == self.opts.kind else None
+                stats = final_counters(bb, own)
                 bb.write(f"{STATS_PREFIX}/{name}", stats, Channel.CONTROL)
             except Exception as exc:  # noqa: BLE001
                 log.warning("%s: could not publish stats: %s", name, exc)

@@ -192,24 +192,19 @@ async def _first_fix(port: int, timeout: float = 120.0) -> dict:
                 return fix
 
 
-def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
-    tmp_path: Path,
-) -> None:
-    listen = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
-    live = free_port("127.0.0.1")
-    out = tmp_path / "run"
+def _live_then_ctrl_c(
+    argv: list[str], live: int, *, fix_timeout: float = 120.0, **popen: object
+) -> tuple[str, int, str]:
+    """Start ``comets ARGV``, take its first stdout line, wait for a LocationFix on the live
+    view at ``live``, then SIGINT: ``(first line, exit code, stderr)``."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "deploy", "mission", "--scenario", str(SMALL), "--out", str(out),
-         "--listen", listen, "--name", "clitest", "--live", "--live-port", str(live),
-         "--speed", "1", "--observe", "600", "--no-report"],
+        [sys.executable, "-m", "deploy", *argv],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        preexec_fn=_as_a_background_job,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"}, **popen,
     )  # fmt: skip
     try:
         first = proc.stdout.readline()
-        assert "mission clitest" in first and listen in first, first
-        fix = asyncio.run(_first_fix(live))
+        fix = asyncio.run(_first_fix(live, timeout=fix_timeout))
         assert fix["schemaName"] == "foxglove.LocationFix" and fix["encoding"] == "protobuf"
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
@@ -217,7 +212,24 @@ def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
+    return first, proc.returncode, err
+
+
+def test_mission_says_where_it_runs_serves_live_and_writes_a_summary_on_ctrl_c(
+    tmp_path: Path,
+) -> None:
+    listen = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
+    live = free_port("127.0.0.1")
+    out = tmp_path / "run"
+    first, code, err = _live_then_ctrl_c(
+        ["mission", "--scenario", str(SMALL), "--out", str(out), "--listen", listen,
+         "--name", "clitest", "--live", "--live-port", str(live), "--speed", "1",
+         "--observe", "600", "--no-report"],
+        live,
+        preexec_fn=_as_a_background_job,
+    )  # fmt: skip
+    assert "mission clitest" in first and listen in first, first
+    assert code == 130, err
     assert "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["end"] == "interrupted" and summary["format_version"] >= 2
@@ -232,24 +244,14 @@ def test_launch_serves_the_live_view_and_ctrl_c_writes_a_summary(tmp_path: Path)
 
     live = free_port("127.0.0.1")
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "deploy", "launch", str(small_mission(tmp_path)), "--out", str(out),
-         "--live", "--live-port", str(live), "--no-report"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    said, code, err = _live_then_ctrl_c(
+        ["launch", str(small_mission(tmp_path)), "--out", str(out), "--live", "--live-port",
+         str(live), "--no-report"],
+        live,
+        fix_timeout=240.0,
     )  # fmt: skip
-    try:
-        said = proc.stdout.readline()
-        assert f"ws://127.0.0.1:{live}" in said, said
-        fix = asyncio.run(_first_fix(live, timeout=240.0))
-        assert fix["schemaName"] == "foxglove.LocationFix" and fix["encoding"] == "protobuf"
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, err
+    assert f"ws://127.0.0.1:{live}" in said, said
+    assert code == 130, err
     assert "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["end"] == "interrupted"
