@@ -39,6 +39,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--minutes, --every and --speed must be positive")
     if not args.mission_file.is_file():
         raise UsageError(f"no mission file {args.mission_file}")
+    from deploy.mission_file import MissionFileError, load_mission_file
+
+    try:  # the launch would refuse it too, but only after the soak's copy choked on it
+        load_mission_file(args.mission_file)
+    except MissionFileError as exc:
+        raise UsageError(str(exc)) from None
     say = None if args.json else (lambda s: print(s, file=sys.stderr))
     result = run_soak(
         args.mission_file,

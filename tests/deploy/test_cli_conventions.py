@@ -59,6 +59,8 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
     existing.write_text("x")
     not_image = tmp_path / "notimage.png"
     not_image.write_text("not an image, not a model")
+    not_toml = tmp_path / "bad.toml"
+    not_toml.write_text("not toml [")
     no_router = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
     import socket
 
@@ -80,6 +82,7 @@ def test_bad_input_gives_one_line_and_the_right_exit_code(tmp_path: Path) -> Non
         (["aiip", "--json"], 2, ["comets aiip:", "--frames"]),
         (["dacle", "--scenario", "nosuch"], 2, ["comets dacle:", "nosuch"]),
         (["launch", "missing.toml"], 2, ["comets launch:", "missing.toml"]),
+        (["soak", str(not_toml), "--out", str(tmp_path / "soak")], 2, ["comets soak:", "TOML"]),
         (["launch", "missing.toml", "--speed", "0"], 2, ["comets launch:", "--speed"]),
         (["node", "dacle", "--mission", "m"], 2, ["comets node:", "--connect"]),
         (["sim", "--scenario", "nosuch"], 2, ["comets sim:", "nosuch"]),
