@@ -20,6 +20,7 @@ from tests.deploy.test_launch_e2e import (
     SEED,
     embedded_summary,
     mission_processes,
+    processes_under,
     small_mission,
 )
 
@@ -240,9 +241,10 @@ def test_killing_the_launcher_still_leaves_a_summary(tmp_path):
     assert "launcher" in summary["end"] and "died before the end" in summary["end"]
     assert "alarms" in summary
     deadline = time.monotonic() + 30
-    while mission_processes(mission) and time.monotonic() < deadline:
+    while (mission_processes(mission) or processes_under(out)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert mission_processes(mission) == []
+    assert processes_under(out) == []  # the router (its config is in OUT) ended too
 
 
 def test_a_launch_refuses_to_mix_runs(tmp_path):
