@@ -43,6 +43,8 @@ from dacle.durable import DurableCore
 log = logging.getLogger(__name__)
 
 WATCHED = ("uav/*/firesensor", "aiip/*/*/measures", "aiip/*/*/view")
+#: seconds DACLE may spend, when it stops, on the records that had already arrived
+STOP_DRAIN_S = 5.0
 
 
 class DacleNode:
@@ -121,7 +123,15 @@ class DacleNode:
         return self
 
     def stop(self) -> None:
-        """Stop watching and snapshot the state (the buffered records are kept in it)."""
+        """Stop watching and snapshot the state.
+
+        The records that had arrived are handled first (a slow link's last readings may still
+        be queued behind fusion); free-running, the reorder window is then released, since the
+        mission is over and nothing older is coming. In lockstep each step was released."""
+        deadline = time.monotonic() + STOP_DRAIN_S
+        for w in self._watches:
+            if not w.drain(max(deadline - time.monotonic(), 0.0)):
+                log.warning("dacle: stopping with records still queued on %s", w.keyexpr)
         for w in self._watches:
             try:
                 w.close()
@@ -133,6 +143,8 @@ class DacleNode:
             self._thread.join(timeout=2.0)
         if self.barrier is not None:
             self.barrier.close()
+        elif self.durable is not None:
+            self._drain()
         with self._lock:
             if self.durable is not None:
                 self.durable.snapshot()

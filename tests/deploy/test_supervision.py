@@ -204,8 +204,8 @@ def test_kill_9_during_launch_is_restarted_with_the_fault_free_outcome(tmp_path,
     recorded = recorded_readings(tmp_path / "run")
     # every reading fused exactly once (a redelivered one is dropped as a duplicate)
     assert counts["accepted:reading"] == recorded["reading"], (counts, recorded)
-    if victim != "dacle":
-        assert counts["accepted:measures"] == recorded["measures"], (counts, recorded)
+    assert counts["accepted:measures"] == recorded["measures"], (counts, recorded)
+
     assert mission_processes(mission) == []
 
 
