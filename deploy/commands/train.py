@@ -13,6 +13,11 @@ The shipped defaults are made by (see docs/segmentation.md, aiip/models/PROVENAN
     comets train --sensor visual --images ../shared/data/fire_rgb_masks --sim 1200 \
         --out aiip/models/visual_lut.npz
     comets train --sensor ir --out aiip/models/ir_anfis.npz
+
+IR models are relative to each frame (``--ir-mode relative``, :mod:`aiip.ir_relative`) and
+train on simulated frames of which ``--agc-share`` went through a thermal camera's automatic
+gain (:mod:`uav_sim.agc`); ``--ir-mode absolute`` is the fixed-gain model (grey level >= a
+trained level confirms).
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ CURVE_QUALITIES = (10, 20, 30, 40, 50, 60, 70, 80, 90, 95)
 SIM_TRAIN_IMAGES = 1200
 SIM_CHAR_IMAGES = 600
 SIM_CHAR_SEED_OFFSET = 1000
+#: Share of simulated IR training frames mapped by a random AGC (uav_sim.agc, detector signal).
+AGC_SHARE = 0.5
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -65,6 +72,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="Q",
         help="channel qualities to train on (default: floor..95 in steps of 5)",
+    )
+    p.add_argument(
+        "--ir-mode",
+        choices=("relative", "absolute"),
+        default="relative",
+        help="IR: levels relative to each frame (8-bit AGC cameras) or absolute grey levels",
+    )
+    p.add_argument(
+        "--agc-share",
+        type=float,
+        default=AGC_SHARE,
+        metavar="F",
+        help=f"IR: share of the simulated frames through a random AGC (default {AGC_SHARE})",
     )
     p.add_argument(
         "--no-characterize",
@@ -150,6 +170,7 @@ def train_model(
     meta: dict,
     groups: list[str] | None = None,
     real_share: float = REAL_SHARE,
+    ir_mode: str = "relative",
 ):
     """Train the model of ``sensor`` on pairs (already compressed as wanted). Visual models
     with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`."""
@@ -176,7 +197,7 @@ def train_model(
         )
     from aiip.ir_threshold import train_ir_threshold
 
-    return train_ir_threshold(images, masks, seed=seed, meta=meta)
+    return train_ir_threshold(images, masks, mode=ir_mode, seed=seed, meta=meta)
 
 
 def characterization_table(model, images: list, masks: list):
@@ -250,11 +271,21 @@ def run(args: argparse.Namespace) -> int:
         meta["real_pairs"] = len(t_images)
     if not 0 < args.real_share <= 1:
         raise UsageError(f"--real-share: expected 0 < F <= 1, got {args.real_share}")
+    if not 0 <= args.agc_share <= 1:
+        raise UsageError(f"--agc-share: expected 0 <= F <= 1, got {args.agc_share}")
     if n_sim:
-        s_images, s_masks = make_set(n_sim, args.sensor, seed=args.seed, jpeg_quality=qs)
+        n_agc = int(round(args.agc_share * n_sim)) if args.sensor == "ir" else 0
+        s_images, s_masks = make_set(n_sim - n_agc, args.sensor, seed=args.seed, jpeg_quality=qs)
+        if n_agc:  # a second seeded set (seed + 1), every frame through a random AGC
+            a_images, a_masks = make_set(
+                n_agc, "ir", seed=args.seed + 1, jpeg_quality=qs, agc="signal"
+            )
+            s_images, s_masks = s_images + a_images, s_masks + a_masks
         t_images += s_images
         t_masks += s_masks
         meta["simulated"] = {"frames": n_sim, "seed": args.seed, "generator": "uav_sim.imagesets"}
+        if n_agc:
+            meta["simulated"]["agc"] = {"frames": n_agc, "seed": args.seed + 1, "mode": "signal"}
     meta["trained_on"] = "+".join(
         k for k, on in (("folder", bool(items)), ("simulated", bool(n_sim))) if on
     )
@@ -268,6 +299,7 @@ def run(args: argparse.Namespace) -> int:
             meta=meta,
             groups=["real"] * n_real + ["sim"] * (len(t_images) - n_real),
             real_share=args.real_share,
+            ir_mode=args.ir_mode,
         )
         if not args.no_characterize:
             if items and not n_sim:

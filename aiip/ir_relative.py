@@ -1,0 +1,171 @@
+"""Infrared levels relative to each 8-bit frame's own statistics (paper §3.1.2, AGC cameras).
+
+An 8-bit thermal camera's automatic gain control (AGC) maps every frame to 0..255 with its own
+gain and offset, so a grey level is not a temperature and no fixed level (the simulator's
+"3 pixels >= 242") can decide. Every level here is in the frame's own robust units::
+
+    z(g) = (g - median) / scale,    scale = max(1.4826 * MAD, 1 grey level)
+
+(median and median absolute deviation of the frame's valid pixels, both from its 256-bin
+histogram). A gain and an offset leave ``z`` unchanged; only the clip at 0 and 255 and the
+quantization do not.
+
+* **Segmentation** (§3.1.2, after Martínez-de Dios & Ollero 2004): the ANFIS keeps the paper's
+  scheme, histogram features in, threshold out, but reads normalized features and predicts the
+  threshold in ``z`` units (as ``log(1 + z)``): ``z`` of the 99.5th percentile, ``z`` of the
+  frame's top level, and the log share of pixels on the top plateau (within
+  ``plateau_levels`` grey levels of the top).
+* **Confirmation** (the region hysteresis of docs/segmentation.md): the per-pixel evidence is
+  ``z`` plus ``plateau_bonus`` on the top plateau; a region needs ``core_min`` pixels with
+  evidence >= ``core_z``. So a region is confirmed either because it stands far out of the
+  frame's background (a fire the AGC did not clip) or because it saturates the frame's top and
+  still stands ``core_z - plateau_bonus`` units out (a fire the AGC clipped). A bright but flat
+  frame (a fire-free frame whose AGC stretched a warm roof to 255 over a bright background)
+  has a small ``z`` and is not confirmed. ``core_z`` and ``plateau_bonus`` are chosen on
+  validation frames.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from aiip._checks import check_gray, check_mask
+
+__all__ = [
+    "RELATIVE_FEATURE_NAMES",
+    "FrameStats",
+    "core_mask",
+    "frame_stats",
+    "relative_evidence",
+    "relative_features",
+    "z_to_level",
+]
+
+RELATIVE_FEATURE_NAMES = ("z_p995", "z_top", "plateau")
+#: Largest ``z`` the features and thresholds represent (a fire on a flat, 1-level-MAD frame).
+Z_CAP = 400.0
+_LOG_CAP = float(np.log1p(Z_CAP))
+_MAD_TO_SIGMA = 1.4826
+_LEVELS = np.arange(256, dtype=np.float64)
+
+
+class FrameStats(NamedTuple):
+    """Robust statistics of one 8-bit frame (grey levels): median, scale, top, valid pixels."""
+
+    median: float
+    scale: float
+    top: float
+    n: float
+
+
+def _histogram(img: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
+    m = None if valid is None else np.ascontiguousarray(valid).view(np.uint8)
+    return cv2.calcHist([img], [0], m, [256], [0, 256]).ravel().astype(np.float64)
+
+
+def frame_stats(img: np.ndarray, valid: np.ndarray | None = None) -> FrameStats:
+    """Median, robust scale (1.4826 MAD, at least 1 level) and top level of a uint8 frame.
+
+    ``valid`` (bool HxW) restricts them to those pixels. A frame without valid pixels gives
+    ``FrameStats(0, 1, 0, 0)``.
+
+    Examples
+    --------
+    >>> img = np.full((10, 10), 100, np.uint8); img[0, :5] = 250
+    >>> frame_stats(img)
+    FrameStats(median=100.0, scale=1.0, top=250.0, n=100.0)
+    """
+    img = check_gray(img)
+    if valid is not None:
+        valid = check_mask(valid, img.shape, "valid")
+    h = _histogram(img, valid)
+    n = float(h.sum())
+    if n == 0:
+        return FrameStats(0.0, 1.0, 0.0, 0.0)
+    med = float(np.searchsorted(np.cumsum(h), 0.5 * n))
+    dev = np.bincount(np.abs(_LEVELS - med).astype(np.intp), weights=h, minlength=256)
+    mad = float(np.searchsorted(np.cumsum(dev), 0.5 * n))
+    top = float(np.flatnonzero(h)[-1])
+    return FrameStats(med, max(_MAD_TO_SIGMA * mad, 1.0), top, n)
+
+
+def _squash(z: float) -> float:
+    return float(np.clip(np.log1p(max(z, 0.0)) / _LOG_CAP, 0.0, 1.0))
+
+
+def relative_features(
+    img: np.ndarray,
+    valid: np.ndarray | None = None,
+    *,
+    plateau_levels: float = 2.0,
+    stats: FrameStats | None = None,
+) -> np.ndarray:
+    """Gain- and offset-invariant histogram features (3,) in [0, 1] (module notes).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> img = rng.normal(90, 8, (60, 80)).clip(0, 255).astype(np.uint8)
+    >>> img[20:25, 30:36] = 200
+    >>> agc = np.clip(1.4 * img.astype(float) - 40, 0, 255).astype(np.uint8)
+    >>> bool(np.allclose(relative_features(img), relative_features(agc), atol=0.05))
+    True
+    """
+    img = check_gray(img)
+    if valid is not None:
+        valid = check_mask(valid, img.shape, "valid")
+    s = stats or frame_stats(img, valid)
+    if s.n == 0:
+        return np.array([0.0, 0.0, 0.0])
+    h = _histogram(img, valid)
+    p995 = float(np.searchsorted(np.cumsum(h), 0.995 * s.n))
+    lo = int(max(0.0, s.top - plateau_levels))
+    share = h[lo:].sum() / s.n
+    plateau = (np.clip(np.log10(share + 1e-5), -5.0, 0.0) + 5.0) / 5.0
+    return np.array(
+        [_squash((p995 - s.median) / s.scale), _squash((s.top - s.median) / s.scale), plateau]
+    )
+
+
+def z_to_level(z: float, stats: FrameStats) -> float:
+    """Grey level at ``z`` robust units above the frame's median (not clipped)."""
+    return stats.median + z * stats.scale
+
+
+def _evidence_table(stats: FrameStats, plateau_levels: float, plateau_bonus: float) -> np.ndarray:
+    table = (_LEVELS - stats.median) / stats.scale
+    table[_LEVELS >= stats.top - plateau_levels] += plateau_bonus
+    return table
+
+
+def relative_evidence(
+    img: np.ndarray, stats: FrameStats, *, plateau_levels: float, plateau_bonus: float
+) -> np.ndarray:
+    """Per-pixel confirmation evidence (float32 HxW): ``z``, plus ``plateau_bonus`` on the
+    frame's top plateau (within ``plateau_levels`` grey levels of ``stats.top``)."""
+    table = _evidence_table(stats, plateau_levels, plateau_bonus).astype(np.float32)
+    return table[check_gray(img)]
+
+
+def core_mask(
+    img: np.ndarray,
+    stats: FrameStats,
+    *,
+    core_z: float,
+    plateau_levels: float,
+    plateau_bonus: float,
+) -> np.ndarray:
+    """Pixels whose :func:`relative_evidence` reaches ``core_z`` (bool HxW), one LUT pass.
+
+    Examples
+    --------
+    >>> img = np.full((8, 8), 60, np.uint8); img[2:4, 2:4] = 90
+    >>> s = frame_stats(img)
+    >>> int(core_mask(img, s, core_z=20, plateau_levels=0, plateau_bonus=0).sum())
+    4
+    """
+    table = _evidence_table(stats, plateau_levels, plateau_bonus) >= core_z
+    return cv2.LUT(check_gray(img), table.astype(np.uint8)).view(bool)
