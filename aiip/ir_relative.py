@@ -2,27 +2,31 @@
 
 An 8-bit thermal camera's automatic gain control (AGC) maps every frame to 0..255 with its own
 gain and offset, so a grey level is not a temperature and no fixed level (the simulator's
-"3 pixels >= 242") can decide. Every level here is in the frame's own robust units::
-
-    z(g) = (g - median) / scale,    scale = max(1.4826 * MAD, 1 grey level)
-
-(median and median absolute deviation of the frame's valid pixels, both from its 256-bin
-histogram). A gain and an offset leave ``z`` unchanged; only the clip at 0 and 255 and the
-quantization do not.
+"3 pixels >= 242") can decide. Every level here is in the frame's own robust units, which a
+gain and an offset leave unchanged (only the clip at 0 and 255 and the quantization do not):
 
 * **Segmentation** (§3.1.2, after Martínez-de Dios & Ollero 2004): the ANFIS keeps the paper's
   scheme, histogram features in, threshold out, but reads normalized features and predicts the
-  threshold in ``z`` units (as ``log(1 + z)``): ``z`` of the 99.5th percentile, ``z`` of the
+  threshold in units of the whole frame, ``z(g) = (g - median) / max(1.4826 * MAD, 1)``
+  (:func:`frame_stats`), as ``log(1 + z)``: ``z`` of the 99.5th percentile, ``z`` of the
   frame's top level, and the log share of pixels on the top plateau (within
   ``plateau_levels`` grey levels of the top).
-* **Confirmation** (the region hysteresis of docs/segmentation.md): the per-pixel evidence is
-  ``z`` plus ``plateau_bonus`` on the top plateau; a region needs ``core_min`` pixels with
-  evidence >= ``core_z``. So a region is confirmed either because it stands far out of the
-  frame's background (a fire the AGC did not clip) or because it saturates the frame's top and
-  still stands ``core_z - plateau_bonus`` units out (a fire the AGC clipped). A bright but flat
-  frame (a fire-free frame whose AGC stretched a warm roof to 255 over a bright background)
-  has a small ``z`` and is not confirmed. ``core_z`` and ``plateau_bonus`` are chosen on
-  validation frames.
+* **Confirmation** (the region hysteresis of docs/segmentation.md) is measured against the
+  frame's *background*: the valid pixels at or below the segmentation threshold
+  (:func:`background_stats`), so a fire filling a fifth of the frame cannot inflate its own
+  yardstick. Contrast is ``(g - m_b) / s_b`` with ``m_b`` the background's median and
+  ``s_b = (q_b - m_b) / 2.326`` its upper-tail scale (``q_b`` its 99th percentile; 2.326 the
+  standard normal's, so ``s_b`` is the standard deviation of a Gaussian background), at least
+  one grey level. The upper tail, not the MAD, because a background of dark water and bright
+  fields has a MAD of 40 levels and a fire standing 130 levels above its brightest field would
+  read 3 units. The per-pixel evidence is that contrast plus ``plateau_bonus`` on the frame's
+  top plateau; a region needs ``core_min`` pixels with evidence >= ``core_z``. So a region is
+  confirmed because it stands far above the background's upper tail (a fire the AGC did not
+  clip), or because it sits on the frame's top and still stands ``core_z - plateau_bonus``
+  units out (a fire the AGC or the sensor clipped). A fire-free frame whose AGC stretched a
+  warm roof to 255 over a bright background has a small contrast and is not confirmed.
+  ``core_z``, ``plateau_bonus`` and ``plateau_levels`` are chosen on validation frames
+  (:mod:`aiip.ir_levels`).
 """
 
 from __future__ import annotations
@@ -37,7 +41,9 @@ from aiip._checks import check_gray, check_mask
 __all__ = [
     "RELATIVE_FEATURE_NAMES",
     "FrameStats",
+    "background_stats",
     "core_mask",
+    "evidence_table",
     "frame_stats",
     "relative_evidence",
     "relative_features",
@@ -49,6 +55,10 @@ RELATIVE_FEATURE_NAMES = ("z_p995", "z_top", "plateau")
 Z_CAP = 400.0
 _LOG_CAP = float(np.log1p(Z_CAP))
 _MAD_TO_SIGMA = 1.4826
+#: Upper quantile of the background and the standard normal's quantile at it (the scale
+#: ``(q - median) / 2.326`` is the standard deviation of a Gaussian background).
+BG_QUANTILE = 0.99
+_Z_BG_QUANTILE = 2.3263478740408408
 _LEVELS = np.arange(256, dtype=np.float64)
 
 
@@ -90,6 +100,51 @@ def frame_stats(img: np.ndarray, valid: np.ndarray | None = None) -> FrameStats:
     mad = float(np.searchsorted(np.cumsum(dev), 0.5 * n))
     top = float(np.flatnonzero(h)[-1])
     return FrameStats(med, max(_MAD_TO_SIGMA * mad, 1.0), top, n)
+
+
+def background_stats(
+    img: np.ndarray,
+    threshold: float,
+    valid: np.ndarray | None = None,
+    *,
+    top: float | None = None,
+) -> FrameStats:
+    """Median and upper-tail scale of a frame's background: its valid pixels ``<= threshold``.
+
+    ``scale = (q - median) / 2.326`` with ``q`` the background's 99th percentile (module
+    notes), at least 1 grey level; ``top`` is carried over (default: the whole frame's top
+    level), since the confirmation's plateau is the frame's top, not the background's. A frame
+    without background pixels gives ``FrameStats(0, 1, top, 0)``.
+
+    Examples
+    --------
+    A fire covering a quarter of the frame does not change its background's statistics:
+
+    >>> rng = np.random.default_rng(0)
+    >>> img = rng.normal(80, 4, (40, 40)).clip(0, 255).astype(np.uint8)
+    >>> bg = background_stats(img, 200)
+    >>> img[:20, :20] = 255
+    >>> fire = background_stats(img, 200)
+    >>> abs(fire.median - bg.median) <= 2, round(bg.scale), fire.top
+    (True, 4, 255.0)
+    >>> (255 - fire.median) / fire.scale > 30  # the fire stands far out of it
+    True
+    """
+    img = check_gray(img)
+    if valid is not None:
+        valid = check_mask(valid, img.shape, "valid")
+    h = _histogram(img, valid)
+    if top is None:
+        nz = np.flatnonzero(h)
+        top = float(nz[-1]) if nz.size else 0.0
+    h[int(np.clip(np.floor(threshold), -1, 255)) + 1 :] = 0.0
+    n = float(h.sum())
+    if n == 0:
+        return FrameStats(0.0, 1.0, float(top), 0.0)
+    cdf = np.cumsum(h)
+    med = float(np.searchsorted(cdf, 0.5 * n))
+    q = float(np.searchsorted(cdf, BG_QUANTILE * n))
+    return FrameStats(med, max((q - med) / _Z_BG_QUANTILE, 1.0), float(top), n)
 
 
 def _squash(z: float) -> float:
@@ -135,7 +190,17 @@ def z_to_level(z: float, stats: FrameStats) -> float:
     return stats.median + z * stats.scale
 
 
-def _evidence_table(stats: FrameStats, plateau_levels: float, plateau_bonus: float) -> np.ndarray:
+def evidence_table(stats: FrameStats, *, plateau_levels: float, plateau_bonus: float) -> np.ndarray:
+    """Confirmation evidence of each grey level 0..255 (float64 (256,)): contrast against
+    ``stats`` (:func:`background_stats`), plus ``plateau_bonus`` on the top plateau (within
+    ``plateau_levels`` grey levels of ``stats.top``). Non-decreasing in the grey level.
+
+    Examples
+    --------
+    >>> t = evidence_table(FrameStats(100, 10, 250, 1), plateau_levels=0, plateau_bonus=5)
+    >>> float(t[120]), float(t[250])
+    (2.0, 20.0)
+    """
     table = (_LEVELS - stats.median) / stats.scale
     table[_LEVELS >= stats.top - plateau_levels] += plateau_bonus
     return table
@@ -144,9 +209,9 @@ def _evidence_table(stats: FrameStats, plateau_levels: float, plateau_bonus: flo
 def relative_evidence(
     img: np.ndarray, stats: FrameStats, *, plateau_levels: float, plateau_bonus: float
 ) -> np.ndarray:
-    """Per-pixel confirmation evidence (float32 HxW): ``z``, plus ``plateau_bonus`` on the
-    frame's top plateau (within ``plateau_levels`` grey levels of ``stats.top``)."""
-    table = _evidence_table(stats, plateau_levels, plateau_bonus).astype(np.float32)
+    """Per-pixel confirmation evidence (float32 HxW), :func:`evidence_table` of each pixel."""
+    table = evidence_table(stats, plateau_levels=plateau_levels, plateau_bonus=plateau_bonus)
+    table = table.astype(np.float32)
     return table[check_gray(img)]
 
 
@@ -163,9 +228,10 @@ def core_mask(
     Examples
     --------
     >>> img = np.full((8, 8), 60, np.uint8); img[2:4, 2:4] = 90
-    >>> s = frame_stats(img)
+    >>> s = background_stats(img, 70)
     >>> int(core_mask(img, s, core_z=20, plateau_levels=0, plateau_bonus=0).sum())
     4
     """
-    table = _evidence_table(stats, plateau_levels, plateau_bonus) >= core_z
+    table = evidence_table(stats, plateau_levels=plateau_levels, plateau_bonus=plateau_bonus)
+    table = table >= core_z
     return cv2.LUT(check_gray(img), table.astype(np.uint8)).view(bool)

@@ -43,9 +43,12 @@ from aiip.anfis import ANFIS
 from aiip.binary import Correction, binary_correction, confirm_regions
 from aiip.characterization_table import CharacterizationTable
 from aiip.confirmation import choose_core_level
+from aiip.ir_levels import confirm_relative
 from aiip.ir_relative import (
     RELATIVE_FEATURE_NAMES,
     Z_CAP,
+    FrameStats,
+    background_stats,
     core_mask,
     frame_stats,
     relative_evidence,
@@ -70,10 +73,6 @@ MODES = ("absolute", "relative")
 #: Relative mode: the threshold stays this many grey levels under the frame's top, so the top
 #: plateau (JPEG ringing included) is always segmented and left to the confirmation.
 TOP_KEEP = 2.0
-#: Candidate (plateau_levels, plateau_bonus) pairs of the relative confirmation, chosen on
-#: validation frames together with ``core_z``: plateau within 0-4 grey levels of the frame's
-#: top (JPEG ringing on a clipped plateau), bonus 0 (``z`` alone) to 40 units.
-PLATEAU_GRID = tuple((pl, b) for pl in (0.0, 2.0, 4.0) for b in (0.0, 5.0, 10.0, 20.0, 40.0))
 
 
 def _histogram(img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
@@ -232,7 +231,7 @@ class IRThresholdModel:
                 return out.view(bool), None
             core = core_mask(
                 img,
-                stats,
+                background_stats(img, t, valid, top=stats.top),
                 core_z=self.core_z,
                 plateau_levels=self.plateau_levels,
                 plateau_bonus=self.plateau_bonus,
@@ -244,13 +243,20 @@ class IRThresholdModel:
         _, core = cv2.threshold(img, float(np.ceil(self.core_level)) - 1, 1, cv2.THRESH_BINARY)
         return raw, core.view(bool)
 
+    def background(self, img: np.ndarray, valid: np.ndarray | None = None) -> FrameStats:
+        """Relative mode: the frame's background statistics, below its predicted threshold."""
+        stats = frame_stats(img, valid)
+        t = self._relative_threshold(img, valid, stats)
+        return background_stats(img, t, valid, top=stats.top)
+
     def evidence(self, img: np.ndarray) -> np.ndarray:
         """Per-pixel evidence compared with ``core_level`` (absolute: the grey level) or with
-        ``core_z`` (relative: :func:`aiip.ir_relative.relative_evidence`)."""
+        ``core_z`` (relative: :func:`aiip.ir_relative.relative_evidence` against the frame's
+        :meth:`background`)."""
         if self.mode == "relative":
             return relative_evidence(
                 img,
-                frame_stats(img),
+                self.background(img),
                 plateau_levels=self.plateau_levels,
                 plateau_bonus=self.plateau_bonus,
             )
@@ -305,6 +311,8 @@ def train_ir_threshold(
     min_area: int = 4,
     core_min: int = 3,
     pf_target: float | None = None,
+    groups: Sequence[str] | None = None,
+    confirm_val: tuple[Sequence[np.ndarray], Sequence[np.ndarray], Sequence[str]] | None = None,
     meta: dict | None = None,
 ) -> IRThresholdModel:
     """Train the ANFIS threshold selector of paper §3.1.2 from infrared image/mask pairs.
@@ -312,26 +320,29 @@ def train_ir_threshold(
     Expert thresholds come from :func:`best_threshold`; the ANFIS is trained by hybrid learning
     on a training split with early stopping on the validation split (images held out), whose
     RMSE (grey levels, or ``log(1 + z)`` in relative mode) is recorded in ``meta``. The region
-    confirmation is then chosen on the validation images as in
-    :func:`aiip.visual_lut.train_visual_lut`: best object P_D with P_F <= ``pf_target``
-    (relative mode: ``core_z`` together with the plateau width and bonus of
-    :data:`PLATEAU_GRID`). ``pf_target`` defaults to 0.03 (absolute) or 0.08 (relative: the
-    validation set then mixes fixed-gain and AGC frames, and a fire-free AGC frame with a roof
-    stretched to 255 is a harder negative).
+    confirmation is then chosen on the validation images: absolute mode as in
+    :func:`aiip.visual_lut.train_visual_lut`, best object P_D with P_F <= ``pf_target``
+    (default 0.03); relative mode ``core_z``, plateau width and bonus by
+    :func:`aiip.ir_levels.choose_relative_levels` over the validation frames' ``groups``
+    (``"fixed"`` fixed-gain, ``"agc"`` through an AGC, any other name e.g. real frames;
+    default all ``"fixed"``): the best mean ``P_D - P_F`` over the groups (with
+    ``pf_target``: first P_F <= ``pf_target`` on every group but ``"agc"``), on the validation
+    split plus ``confirm_val`` (images, masks, groups; frames never trained on) if given.
 
     Examples
     --------
     >>> from uav_sim.imagesets import make_set
     >>> imgs, masks = make_set(40, "ir", seed=3, agc="signal")
-    >>> model = train_ir_threshold(imgs, masks, epochs=20)
+    >>> model = train_ir_threshold(imgs, masks, epochs=20, groups=["agc"] * 40)
     >>> model.mode, model.meta["rules"]
     ('relative', 27)
     """
     if mode not in MODES:
         raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
-    if pf_target is None:
-        pf_target = 0.08 if mode == "relative" else 0.03
     n = len(images)
+    group_of = ["fixed"] * n if groups is None else [str(g) for g in groups]
+    if len(group_of) != n:
+        raise ValueError(f"images/groups: counts differ, {n} vs {len(group_of)}")
     if n < 4:
         raise ValueError(f"images: need at least 4 pairs, got {n}")
     if len(masks) != n:
@@ -393,20 +404,20 @@ def train_ir_threshold(
     )
     if core_min <= 0:
         return replace(model, meta=info)
-    finals = [
-        confirm_regions(
-            binary_correction(model.segment(images[i]), model.correction),
-            None,
-            min_area=min_area,
-        )
-        for i in val
-    ]
-    truths = [check_mask(masks[i]) for i in val]
     if mode == "absolute":
+        finals = [
+            confirm_regions(
+                binary_correction(model.segment(images[i]), model.correction),
+                None,
+                min_area=min_area,
+            )
+            for i in val
+        ]
+        pf_target = 0.03 if pf_target is None else pf_target
         level, roc = choose_core_level(
             finals,
             [images[i] for i in val],
-            truths,
+            [check_mask(masks[i]) for i in val],
             core_min=core_min,
             pf_target=pf_target,
             candidates=np.arange(150.0, 256.0),
@@ -415,32 +426,16 @@ def train_ir_threshold(
         k = int(np.argmin(np.abs(roc["level"] - level)))
         info.update(val_object_pd=float(roc["pd"][k]), val_object_pf=float(roc["pf"][k]))
     else:
-        candidates = np.concatenate([np.arange(1.0, 30.0, 0.5), np.arange(30.0, 160.0, 2.5)])
-        choice = None  # (feasible, pd, -pf, level, plateau_levels, bonus)
-        for pl, bonus in PLATEAU_GRID:
-            ev = [
-                relative_evidence(images[i], stats[i], plateau_levels=pl, plateau_bonus=bonus)
-                for i in val
-            ]
-            level, roc = choose_core_level(
-                finals, ev, truths, core_min=core_min, pf_target=pf_target, candidates=candidates
-            )
-            k = int(np.argmin(np.abs(roc["level"] - level)))
-            pd, pf = float(roc["pd"][k]), float(roc["pf"][k])
-            key = (pf <= pf_target, pd, -pf, level, pl, bonus)
-            if choice is None or key[:3] > choice[:3]:
-                choice = key
-        assert choice is not None
-        _, pd, neg_pf, level, pl, bonus = choice
-        model = replace(
-            model, core_min=core_min, core_z=level, plateau_levels=pl, plateau_bonus=bonus
+        v_images = [images[i] for i in val]
+        v_masks = [check_mask(masks[i]) for i in val]
+        v_groups = [group_of[i] for i in val]
+        if confirm_val is not None:  # more validation frames for the three levels
+            e_images, e_masks, e_groups = confirm_val
+            v_images, v_masks = v_images + list(e_images), v_masks + list(e_masks)
+            v_groups = v_groups + [str(g) for g in e_groups]
+        model, levels = confirm_relative(
+            replace(model, core_min=core_min), v_images, v_masks, v_groups, pf_target=pf_target
         )
-        info.update(
-            val_object_pd=pd,
-            val_object_pf=-neg_pf,
-            core_z=level,
-            plateau_levels=pl,
-            plateau_bonus=bonus,
-        )
+        info.update(levels, confirm_val_images=len(v_images))
     info["pf_target"] = pf_target
     return replace(model, meta=info)

@@ -41,6 +41,10 @@ SIM_CHAR_IMAGES = 600
 SIM_CHAR_SEED_OFFSET = 1000
 #: Share of simulated IR training frames mapped by a random AGC (uav_sim.agc, detector signal).
 AGC_SHARE = 0.5
+#: Relative IR models: fresh simulated frames (half fixed-gain, seed + 2; half AGC, seed + 3)
+#: added to the validation split for the choice of the three confirmation levels
+#: (aiip.ir_levels): 360 validation frames leave the choice at the mercy of a few frames.
+IR_CONFIRM_VAL = 1000
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -171,9 +175,13 @@ def train_model(
     groups: list[str] | None = None,
     real_share: float = REAL_SHARE,
     ir_mode: str = "relative",
+    confirm_val: tuple | None = None,
 ):
     """Train the model of ``sensor`` on pairs (already compressed as wanted). Visual models
-    with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`."""
+    with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`; IR models
+    choose their confirmation per group ("real", "fixed" fixed-gain and "agc" simulated
+    frames, :func:`aiip.ir_threshold.train_ir_threshold`), on their validation split plus
+    ``confirm_val`` (images, masks, groups) if given."""
     if sensor == "visual":
         from aiip.visual_lut import GRID, train_visual_lut
 
@@ -197,7 +205,15 @@ def train_model(
         )
     from aiip.ir_threshold import train_ir_threshold
 
-    return train_ir_threshold(images, masks, mode=ir_mode, seed=seed, meta=meta)
+    return train_ir_threshold(
+        images,
+        masks,
+        mode=ir_mode,
+        seed=seed,
+        meta=meta,
+        groups=groups,
+        confirm_val=confirm_val,
+    )
 
 
 def characterization_table(model, images: list, masks: list):
@@ -259,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--sim: expected >= 0, got {n_sim}")
     t_images: list[np.ndarray] = []
     t_masks: list[np.ndarray] = []
+    n_agc = 0
     meta: dict = {"jpeg_qualities": qs}
     items: list[LabelledImage] = []
     n_real = 0
@@ -286,6 +303,14 @@ def run(args: argparse.Namespace) -> int:
         meta["simulated"] = {"frames": n_sim, "seed": args.seed, "generator": "uav_sim.imagesets"}
         if n_agc:
             meta["simulated"]["agc"] = {"frames": n_agc, "seed": args.seed + 1, "mode": "signal"}
+    confirm_val = None
+    if args.sensor == "ir" and args.ir_mode == "relative" and n_sim:
+        confirm_val = _ir_confirm_val(args.seed, qs, n_agc > 0)
+        meta["confirm_val"] = {
+            "frames": len(confirm_val[0]),
+            "fixed_seed": args.seed + 2,
+            "agc_seed": args.seed + 3 if n_agc else None,
+        }
     meta["trained_on"] = "+".join(
         k for k, on in (("folder", bool(items)), ("simulated", bool(n_sim))) if on
     )
@@ -297,9 +322,10 @@ def run(args: argparse.Namespace) -> int:
             t_masks,
             seed=int(rng.integers(2**31)),
             meta=meta,
-            groups=["real"] * n_real + ["sim"] * (len(t_images) - n_real),
+            groups=_groups(args.sensor, n_real, len(t_images) - n_real - n_agc, n_agc),
             real_share=args.real_share,
             ir_mode=args.ir_mode,
+            confirm_val=confirm_val,
         )
         if not args.no_characterize:
             if items and not n_sim:
@@ -332,6 +358,27 @@ def run(args: argparse.Namespace) -> int:
             p, r = pr.precision[i], pr.recall[i]
             print(f"  {pr.thresholds[i]:10.3g}  {p:.3f}  {r:.3f}  {f1[i]:.3f}{mark}")
     return 0
+
+
+def _ir_confirm_val(seed: int, qualities: list[int], agc: bool) -> tuple[list, list, list]:
+    """:data:`IR_CONFIRM_VAL` fresh simulated IR frames for the confirmation levels: fixed-gain
+    (seed + 2) and, when the model trains on AGC frames, as many through an AGC (seed + 3)."""
+    from uav_sim.imagesets import make_set
+
+    n = IR_CONFIRM_VAL // 2 if agc else IR_CONFIRM_VAL
+    images, masks = make_set(n, "ir", seed=seed + 2, jpeg_quality=qualities)
+    groups = ["fixed"] * n
+    if agc:
+        a_images, a_masks = make_set(n, "ir", seed=seed + 3, jpeg_quality=qualities, agc="signal")
+        images, masks, groups = images + a_images, masks + a_masks, groups + ["agc"] * n
+    return images, masks, groups
+
+
+def _groups(sensor: str, n_real: int, n_sim: int, n_agc: int) -> list[str]:
+    """Group of each training pair: real ones, then simulated (IR: fixed-gain, then AGC)."""
+    if sensor == "ir":
+        return ["real"] * n_real + ["fixed"] * n_sim + ["agc"] * n_agc
+    return ["real"] * n_real + ["sim"] * (n_sim + n_agc)
 
 
 def _summary(model) -> str:
