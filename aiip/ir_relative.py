@@ -59,6 +59,8 @@ _MAD_TO_SIGMA = 1.4826
 #: ``(q - median) / 2.326`` is the standard deviation of a Gaussian background).
 BG_QUANTILE = 0.99
 _Z_BG_QUANTILE = 2.3263478740408408
+#: Left out around the raw fire mask: 2 pixels, a blurred edge (sigma up to ~1 pixel).
+_RING = np.ones((5, 5), np.uint8)
 _LEVELS = np.arange(256, dtype=np.float64)
 
 
@@ -108,13 +110,17 @@ def background_stats(
     valid: np.ndarray | None = None,
     *,
     top: float | None = None,
+    segmented: np.ndarray | None = None,
 ) -> FrameStats:
-    """Median and upper-tail scale of a frame's background: its valid pixels ``<= threshold``.
+    """Median and upper-tail scale of a frame's background: its valid pixels ``<= threshold``
+    farther than 2 pixels (chessboard) from ``segmented`` (bool HxW, the raw fire mask).
 
     ``scale = (q - median) / 2.326`` with ``q`` the background's 99th percentile (module
     notes), at least 1 grey level; ``top`` is carried over (default: the whole frame's top
-    level), since the confirmation's plateau is the frame's top, not the background's. A frame
-    without background pixels gives ``FrameStats(0, 1, top, 0)``.
+    level), since the confirmation's plateau is the frame's top, not the background's. The
+    ring around ``segmented`` is left out because a large fire's blurred edge, just under the
+    threshold, would otherwise be the background's upper tail. A frame without background
+    pixels gives ``FrameStats(0, 1, top, 0)``.
 
     Examples
     --------
@@ -124,7 +130,7 @@ def background_stats(
     >>> img = rng.normal(80, 4, (40, 40)).clip(0, 255).astype(np.uint8)
     >>> bg = background_stats(img, 200)
     >>> img[:20, :20] = 255
-    >>> fire = background_stats(img, 200)
+    >>> fire = background_stats(img, 200, segmented=img > 200)
     >>> abs(fire.median - bg.median) <= 2, round(bg.scale), fire.top
     (True, 4, 255.0)
     >>> (255 - fire.median) / fire.scale > 30  # the fire stands far out of it
@@ -133,10 +139,14 @@ def background_stats(
     img = check_gray(img)
     if valid is not None:
         valid = check_mask(valid, img.shape, "valid")
-    h = _histogram(img, valid)
     if top is None:
-        nz = np.flatnonzero(h)
+        nz = np.flatnonzero(_histogram(img, valid))
         top = float(nz[-1]) if nz.size else 0.0
+    if segmented is not None:
+        seg = np.ascontiguousarray(check_mask(segmented, img.shape, "segmented")).view(np.uint8)
+        outside = cv2.dilate(seg, _RING) == 0
+        valid = outside if valid is None else valid & outside
+    h = _histogram(img, valid)
     h[int(np.clip(np.floor(threshold), -1, 255)) + 1 :] = 0.0
     n = float(h.sum())
     if n == 0:

@@ -227,16 +227,17 @@ class IRThresholdModel:
             stats = frame_stats(img, valid)
             t = self._relative_threshold(img, valid, stats)
             _, out = cv2.threshold(img, int(np.floor(t)), 1, cv2.THRESH_BINARY)
+            raw = out.view(bool)
             if self.core_min <= 0:
-                return out.view(bool), None
+                return raw, None
             core = core_mask(
                 img,
-                background_stats(img, t, valid, top=stats.top),
+                background_stats(img, t, valid, top=stats.top, segmented=raw),
                 core_z=self.core_z,
                 plateau_levels=self.plateau_levels,
                 plateau_bonus=self.plateau_bonus,
             )
-            return out.view(bool), core
+            return raw, core
         raw = self.segment(img, valid)
         if self.core_min <= 0:
             return raw, None
@@ -244,10 +245,11 @@ class IRThresholdModel:
         return raw, core.view(bool)
 
     def background(self, img: np.ndarray, valid: np.ndarray | None = None) -> FrameStats:
-        """Relative mode: the frame's background statistics, below its predicted threshold."""
+        """Relative mode: the frame's background statistics (:func:`background_stats` of the
+        pixels at or below its predicted threshold and not next to a segmented pixel)."""
         stats = frame_stats(img, valid)
         t = self._relative_threshold(img, valid, stats)
-        return background_stats(img, t, valid, top=stats.top)
+        return background_stats(img, t, valid, top=stats.top, segmented=img > int(np.floor(t)))
 
     def evidence(self, img: np.ndarray) -> np.ndarray:
         """Per-pixel evidence compared with ``core_level`` (absolute: the grey level) or with
