@@ -34,7 +34,7 @@ import numpy as np
 from aiip._checks import check_mask
 from aiip.binary import binary_correction, confirm_regions
 from aiip.confirmation import region_evidence
-from aiip.ir_relative import FrameStats
+from aiip.ir_relative import FrameStats, plateau_pixels
 
 if TYPE_CHECKING:
     from aiip.ir_threshold import IRThresholdModel
@@ -43,6 +43,11 @@ __all__ = ["LevelChoice", "ValidationRegions", "choose_relative_levels", "confir
 
 #: Candidates: plateau width (grey levels under the top), plateau bonus and core level (units).
 PLATEAU_LEVELS = (0.0, 2.0, 4.0)
+#: Candidates for the pixels the frame's top plateau needs before its bonus applies. They start
+#: at 10: the top level of a featureless simulated frame after JPEG holds up to ~9 pixels
+#: (90th percentile of 300 frames without fire or distractor, q40-80; median 2), and with a
+#: bonus there a mission sees that noise maximum confirmed somewhere in a long sweep.
+PLATEAU_MIN = (10, 20, 50)
 BONUSES = tuple(float(b) for b in np.concatenate([np.arange(0.0, 20.5, 0.5), [25.0, 30.0, 40.0]]))
 CORE_Z = np.concatenate([np.arange(1.0, 30.0, 0.25), np.arange(30.0, 160.0, 2.5)])
 
@@ -53,6 +58,7 @@ class LevelChoice(NamedTuple):
     core_z: float
     plateau_levels: float
     plateau_bonus: float
+    plateau_min: int
     rates: dict[str, tuple[float, float]]
     feasible: bool
 
@@ -81,6 +87,7 @@ class ValidationRegions:
     stride: int
     n_obj: np.ndarray  # fire objects per group
     n_img: np.ndarray  # frames per group
+    plateau_px: dict[float, np.ndarray]  # per plateau width: each region's frame's plateau size
 
     @classmethod
     def build(
@@ -91,7 +98,10 @@ class ValidationRegions:
         stats: Sequence[FrameStats],
         groups: Sequence[str],
         core_min: int,
+        plateau_levels: Sequence[float] = PLATEAU_LEVELS,
     ) -> ValidationRegions:
+        """Label each frame's candidate regions once (:func:`aiip.confirmation.region_evidence`
+        with the grey level as evidence) and keep what every candidate level needs."""
         n = len(images)
         if not (len(finals) == len(truths) == len(stats) == len(groups) == n) or n == 0:
             raise ValueError("finals/images/truths/stats/groups: need equal, non-zero lengths")
@@ -125,13 +135,23 @@ class ValidationRegions:
             stride=stride,
             n_obj=n_obj,
             n_img=np.bincount(g_of, minlength=len(names)).astype(float),
+            plateau_px={
+                float(pl): np.array(
+                    [plateau_pixels(img, s.top, pl) for img, s in zip(images, stats, strict=True)]
+                )[img_i]
+                for pl in plateau_levels
+            },
         )
 
     def rates(
-        self, plateau_levels: float, bonus: float, candidates: np.ndarray
+        self, plateau_levels: float, bonus: float, candidates: np.ndarray, plateau_min: int = 0
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Validation P_D and P_F (groups x candidates) of one plateau width and bonus."""
-        ev = self.contrast + bonus * (self.level >= -plateau_levels)
+        """Validation P_D and P_F (groups x candidates) of one plateau width, bonus and
+        plateau minimum (``plateau_levels`` must be one :meth:`build` was given)."""
+        on = (self.level >= -plateau_levels) & (
+            self.plateau_px[float(plateau_levels)] >= plateau_min
+        )
+        ev = self.contrast + bonus * on
         ok = ev[:, None] >= np.asarray(candidates, float)[None, :]
         n_g, n_c = len(self.names), ok.shape[1]
         hits, keys = _reduce_any(ok[self.true], self.obj_key[self.true])
@@ -156,6 +176,7 @@ def choose_relative_levels(
     pf_groups: Sequence[str] | None = None,
     plateau_levels: Sequence[float] = PLATEAU_LEVELS,
     bonuses: Sequence[float] = BONUSES,
+    plateau_mins: Sequence[int] = PLATEAU_MIN,
     candidates: np.ndarray = CORE_Z,
 ) -> LevelChoice:
     """Confirmation levels of the relative IR rule chosen on validation frames (module notes).
@@ -183,31 +204,33 @@ def choose_relative_levels(
     >>> finals = [f > 55 for f in frames]
     >>> truths = [img > 55, np.zeros((20, 20), bool)]
     >>> st = [background_stats(f, 55) for f in frames]
-    >>> c = choose_relative_levels(finals, frames, truths, st, ["fixed", "fixed"])
+    >>> c = choose_relative_levels(finals, frames, truths, st, ["fixed", "fixed"], plateau_mins=[3])
     >>> c.rates["fixed"], c.feasible
     ((1.0, 0.0), True)
     """
-    regions = ValidationRegions.build(finals, images, truths, stats, groups, core_min)
+    regions = ValidationRegions.build(
+        finals, images, truths, stats, groups, core_min, plateau_levels
+    )
     names = regions.names
     strict = [g for g in names if g != "agc"] if pf_groups is None else list(pf_groups)
     rows = [names.index(g) for g in strict if g in names]
     best: tuple | None = None
-    for pl in plateau_levels:
-        for bonus in bonuses:
-            pd, pf = regions.rates(pl, bonus, candidates)
-            worst = pf[rows].max(axis=0) if rows else np.zeros(candidates.size)
-            score = (pd - pf).mean(axis=0)
-            feasible = worst <= (np.inf if pf_target is None else pf_target)
-            # feasible first, then the best score (or, infeasible, the lowest worst P_F)
-            key = np.where(feasible, score, -1.0 - worst)
-            j = int(np.argmax(key))
-            if best is None or (bool(feasible[j]), float(key[j])) > best[:2]:
-                best = (bool(feasible[j]), float(key[j]), pl, bonus, float(candidates[j]))
-                best += (pd[:, j], pf[:, j])
+    grid = [(pl, b, pm) for pl in plateau_levels for b in bonuses for pm in plateau_mins]
+    for pl, bonus, pmin in grid:
+        pd, pf = regions.rates(pl, bonus, candidates, pmin)
+        worst = pf[rows].max(axis=0) if rows else np.zeros(candidates.size)
+        score = (pd - pf).mean(axis=0)
+        feasible = worst <= (np.inf if pf_target is None else pf_target)
+        # feasible first, then the best score (or, infeasible, the lowest worst P_F)
+        key = np.where(feasible, score, -1.0 - worst)
+        j = int(np.argmax(key))
+        if best is None or (bool(feasible[j]), float(key[j])) > best[:2]:
+            best = (bool(feasible[j]), float(key[j]), pl, bonus, pmin, float(candidates[j]))
+            best += (pd[:, j], pf[:, j])
     assert best is not None
-    ok_, _, pl, bonus, level, pd_j, pf_j = best
+    ok_, _, pl, bonus, pmin, level, pd_j, pf_j = best
     rates = {g: (float(pd_j[i]), float(pf_j[i])) for i, g in enumerate(names)}
-    return LevelChoice(level, pl, bonus, rates, ok_)
+    return LevelChoice(level, pl, bonus, int(pmin), rates, ok_)
 
 
 def confirm_relative(
@@ -248,11 +271,13 @@ def confirm_relative(
         "core_z": choice.core_z,
         "plateau_levels": choice.plateau_levels,
         "plateau_bonus": choice.plateau_bonus,
+        "plateau_min": choice.plateau_min,
     }
     chosen = replace(
         model,
         core_z=choice.core_z,
         plateau_levels=choice.plateau_levels,
         plateau_bonus=choice.plateau_bonus,
+        plateau_min=choice.plateau_min,
     )
     return chosen, info

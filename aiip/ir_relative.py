@@ -45,6 +45,7 @@ __all__ = [
     "core_mask",
     "evidence_table",
     "frame_stats",
+    "plateau_pixels",
     "relative_evidence",
     "relative_features",
     "z_to_level",
@@ -223,6 +224,25 @@ def relative_evidence(
     table = evidence_table(stats, plateau_levels=plateau_levels, plateau_bonus=plateau_bonus)
     table = table.astype(np.float32)
     return table[check_gray(img)]
+
+
+def plateau_pixels(
+    img: np.ndarray, top: float, plateau_levels: float, valid: np.ndarray | None = None
+) -> int:
+    """Valid pixels of the frame's top plateau (within ``plateau_levels`` grey levels of
+    ``top``), the count that decides whether the plateau bonus applies.
+
+    Examples
+    --------
+    >>> img = np.zeros((6, 6), np.uint8); img[0, :4] = 255; img[1, 0] = 254
+    >>> plateau_pixels(img, 255, 0), plateau_pixels(img, 255, 1)
+    (4, 5)
+    """
+    img = check_gray(img)
+    _, above = cv2.threshold(img, top - plateau_levels - 1, 1, cv2.THRESH_BINARY)
+    if valid is not None:
+        above &= np.ascontiguousarray(check_mask(valid, img.shape, "valid")).view(np.uint8)
+    return int(cv2.countNonZero(above))
 
 
 def core_mask(

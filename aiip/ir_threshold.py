@@ -51,6 +51,7 @@ from aiip.ir_relative import (
     background_stats,
     core_mask,
     frame_stats,
+    plateau_pixels,
     relative_evidence,
     relative_features,
     z_to_level,
@@ -157,6 +158,10 @@ class IRThresholdModel:
         ANFIS output are in the frame's robust units (``log(1 + z)`` for the ANFIS).
     core_z, plateau_levels, plateau_bonus : float
         Relative confirmation (:func:`aiip.ir_relative.core_mask`).
+    plateau_min : int
+        The bonus applies only when the frame's top plateau holds at least this many pixels
+        (:func:`aiip.ir_relative.plateau_pixels`): a clipped fire, not the few pixels at a
+        featureless frame's noise maximum.
     radiometric : RadiometricRule
         Physical thresholds used instead for radiometric (uint16 / float) frames.
     correction, min_area, characterization, meta : as in :class:`aiip.visual_lut.VisualLUT`.
@@ -170,6 +175,7 @@ class IRThresholdModel:
     core_z: float = Z_CAP
     plateau_levels: float = 2.0
     plateau_bonus: float = 0.0
+    plateau_min: int = 0
     radiometric: RadiometricRule = field(default_factory=RadiometricRule)
     correction: Correction = field(default_factory=Correction)
     min_area: int = 4
@@ -235,7 +241,7 @@ class IRThresholdModel:
                 background_stats(img, t, valid, top=stats.top, segmented=raw),
                 core_z=self.core_z,
                 plateau_levels=self.plateau_levels,
-                plateau_bonus=self.plateau_bonus,
+                plateau_bonus=self._bonus(img, stats.top, valid),
             )
             return raw, core
         raw = self.segment(img, valid)
@@ -243,6 +249,12 @@ class IRThresholdModel:
             return raw, None
         _, core = cv2.threshold(img, float(np.ceil(self.core_level)) - 1, 1, cv2.THRESH_BINARY)
         return raw, core.view(bool)
+
+    def _bonus(self, img: np.ndarray, top: float, valid: np.ndarray | None) -> float:
+        if self.plateau_min > 0:
+            if plateau_pixels(img, top, self.plateau_levels, valid) < self.plateau_min:
+                return 0.0
+        return self.plateau_bonus
 
     def background(self, img: np.ndarray, valid: np.ndarray | None = None) -> FrameStats:
         """Relative mode: the frame's background statistics (:func:`background_stats` of the
@@ -256,11 +268,12 @@ class IRThresholdModel:
         ``core_z`` (relative: :func:`aiip.ir_relative.relative_evidence` against the frame's
         :meth:`background`)."""
         if self.mode == "relative":
+            bg = self.background(img)
             return relative_evidence(
                 img,
-                self.background(img),
+                bg,
                 plateau_levels=self.plateau_levels,
-                plateau_bonus=self.plateau_bonus,
+                plateau_bonus=self._bonus(img, bg.top, None),
             )
         return check_gray(img)
 
@@ -274,7 +287,9 @@ class IRThresholdModel:
         arrays["core_level"] = np.array(self.core_level)
         arrays["core_min"] = np.array(self.core_min)
         arrays["mode"] = np.array(self.mode)
-        arrays["relative"] = np.array([self.core_z, self.plateau_levels, self.plateau_bonus])
+        arrays["relative"] = np.array(
+            [self.core_z, self.plateau_levels, self.plateau_bonus, self.plateau_min]
+        )
         arrays.update(self.radiometric.to_arrays())
         _model_io.save_npz(path, arrays)
 
@@ -284,6 +299,7 @@ class IRThresholdModel:
         a = _model_io.open_model(path, KIND)
         # files written before the relative mode existed are absolute-mode models
         rel = [float(v) for v in a["relative"]] if "relative" in a else [Z_CAP, 2.0, 0.0]
+        rel += [0.0] * (4 - len(rel))  # files before plateau_min: no minimum
         return cls(
             anfis=ANFIS.from_arrays(a),
             t_min=float(a["t_min"]),
@@ -293,6 +309,7 @@ class IRThresholdModel:
             core_z=rel[0],
             plateau_levels=rel[1],
             plateau_bonus=rel[2],
+            plateau_min=int(rel[3]),
             radiometric=RadiometricRule.from_arrays(a),
             **_model_io.common_fields(a),
         )

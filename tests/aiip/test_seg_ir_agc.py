@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -156,3 +158,16 @@ def test_level_choice_matches_the_detector_and_keeps_a_pf_target() -> None:
     strict, info2 = confirm_relative(model, images, masks, groups, pf_target=0.01)
     assert info2["val_rates"]["fixed"][1] <= 0.01 and info2["val_feasible"]
     assert strict.core_z != chosen.core_z or strict.plateau_bonus != chosen.plateau_bonus
+
+
+def test_plateau_bonus_needs_a_plateau_not_a_noise_maximum() -> None:
+    # frames of bare terrain: their top level is a few pixels of noise after JPEG, which the
+    # plateau bonus alone would confirm somewhere in a long mission
+    images, masks = make_set(
+        300, "ir", seed=55, jpeg_quality=40, fire_prob=0.0, distractor_prob=0.0
+    )
+    model = FireDetector.load("ir").model
+    assert model.plateau_min >= 10
+    shipped = agc_counts(images, masks, FireDetector(model).mask)
+    no_min = agc_counts(images, masks, FireDetector(replace(model, plateau_min=0)).mask)
+    assert shipped.false_frames <= 1 < no_min.false_frames
