@@ -12,21 +12,24 @@ gain and an offset leave unchanged (only the clip at 0 and 255 and the quantizat
   frame's top level, and the log share of pixels on the top plateau (within
   ``plateau_levels`` grey levels of the top).
 * **Confirmation** (the region hysteresis of docs/segmentation.md) is measured against the
-  frame's *background*: the valid pixels at or below the segmentation threshold
-  (:func:`background_stats`), so a fire filling a fifth of the frame cannot inflate its own
-  yardstick. Contrast is ``(g - m_b) / s_b`` with ``m_b`` the background's median and
+  frame's *background*: the valid pixels at or below the segmentation threshold and more than
+  2 pixels from the segmented mask (:func:`background_stats`), so a fire filling a fifth of the
+  frame, and its blurred edge, cannot inflate its own yardstick. Contrast is
+  ``(g - m_b) / s_b`` with ``m_b`` the background's median and
   ``s_b = (q_b - m_b) / 2.326`` its upper-tail scale (``q_b`` its 99th percentile; 2.326 the
   standard normal's, so ``s_b`` is the standard deviation of a Gaussian background), at least
   one grey level. The upper tail, not the MAD, because a background of dark water and bright
   fields has a MAD of 40 levels and a fire standing 130 levels above its brightest field would
   read 3 units. The per-pixel evidence is that contrast plus ``plateau_bonus`` on the frame's
-  top plateau; a region needs ``core_min`` pixels with evidence >= ``core_z``. So a region is
+  top plateau (when that plateau holds at least ``plateau_min`` pixels, :func:`plateau_pixels`:
+  a clipped fire, not a featureless frame's noise maximum); a region needs ``core_min``
+  pixels with evidence >= ``core_z``. So a region is
   confirmed because it stands far above the background's upper tail (a fire the AGC did not
   clip), or because it sits on the frame's top and still stands ``core_z - plateau_bonus``
   units out (a fire the AGC or the sensor clipped). A fire-free frame whose AGC stretched a
   warm roof to 255 over a bright background has a small contrast and is not confirmed.
-  ``core_z``, ``plateau_bonus`` and ``plateau_levels`` are chosen on validation frames
-  (:mod:`aiip.ir_levels`).
+  ``core_z``, ``plateau_bonus``, ``plateau_levels`` and ``plateau_min`` are chosen on
+  validation frames (:mod:`aiip.ir_levels`).
 """
 
 from __future__ import annotations

@@ -22,9 +22,10 @@ and stay above everything in this frame".
 Two modes for 8-bit frames (``IRThresholdModel.mode``): ``"absolute"`` (the features above, the
 threshold in grey levels, confirmation by ``core_min`` pixels >= ``core_level``: right for a
 camera with a fixed gain only) and ``"relative"`` (:mod:`aiip.ir_relative`: the same ANFIS
-scheme on features and thresholds in the frame's own robust units, confirmation by ``z`` and
-the frame's top plateau), which is what 8-bit AGC thermal cameras need and what
-``train_ir_threshold`` makes by default.
+scheme on features and thresholds in the frame's own robust units, confirmation by the
+contrast against the frame's background and its top plateau, levels chosen per group of
+validation frames by :mod:`aiip.ir_levels`), which is what 8-bit AGC thermal cameras need and
+what ``train_ir_threshold`` makes by default.
 """
 
 from __future__ import annotations
