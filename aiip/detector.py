@@ -8,6 +8,7 @@ characterized (P_D, P_F) at a frame's JPEG quality from the table stored with th
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -113,3 +114,29 @@ class FireDetector:
         if table is None:
             raise ValueError("model has no characterization table: run `comets characterize` on it")
         return table.lookup(quality)
+
+    def quality_floor(self, *, z: float = 2.0) -> int:
+        """The JPEG quality below which this detector's P_D / P_F are no longer intact: what
+        the virtual image channel never goes below (paper §2.2, §6;
+        :meth:`aiip.characterization_table.CharacterizationTable.quality_floor`).
+
+        Both figures come from the model file: the number of characterization frames
+        (``meta["characterized_on"]``, e.g. "simulated, 600 frames, seed 1001") is the sample
+        size behind each rate, and the lowest training quality (``meta["jpeg_qualities"]``)
+        bounds the floor from below (the model was never trained under it).
+
+        Examples
+        --------
+        >>> FireDetector.load("ir").quality_floor()  # IR: insensitive down to its training floor
+        40
+        """
+        table = self.model.characterization
+        if table is None:
+            raise ValueError("model has no characterization table: run `comets characterize` on it")
+        meta = getattr(self.model, "meta", {}) or {}
+        trained = meta.get("jpeg_qualities") or [1]
+        lowest = float(min(trained))
+        found = re.search(r"(\d+) frames", str(meta.get("characterized_on", "")))
+        if found is None:  # no sample size: the table's rates can't be compared; train floor
+            return int(max(lowest, table.quality[0]))
+        return table.quality_floor(int(found.group(1)), z=z, lowest=lowest)

@@ -35,6 +35,18 @@ def aiip_stabilized(uav: str, cam: str) -> str:  # writer: AIIP node of <uav>/<c
     return f"aiip/{uav}/{cam}/stabilized"
 
 
+def aiip_frame_ack(uav: str, cam: str) -> str:  # writer: AIIP node of <uav>/<cam>
+    return f"aiip/{uav}/{cam}/frame_ack"
+
+
+def uav_channel(uav: str, cam: str) -> str:  # writer: vehicle node <uav>
+    return f"uav/{uav}/cam/{cam}/channel"
+
+
+def control_channel(uav: str, cam: str) -> str:  # writer: control centre
+    return f"control/channel/{uav}/{cam}"
+
+
 def dacle_alarm(alarm_id: int | str) -> str:  # writer: DACLE node
     return f"dacle/alarms/{alarm_id}"
 

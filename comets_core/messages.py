@@ -31,6 +31,7 @@ ALARM_STATUSES = ("tentative", "confirmed", "discarded", "merged")
 EVENT_TYPES = ("detected", "confirmed", "discarded", "relocated", "merged")
 TASK_KINDS = ("idle", "search", "hold", "goto_view", "observe", "overview")
 CAMERA_KINDS = ("visual", "ir", "photo")
+CHANNEL_STATES = ("ok", "adapting", "cannot_carry")
 
 
 class MessageError(ValueError):
@@ -557,6 +558,121 @@ class Grid:
         )
 
 
+@dataclass(frozen=True)
+class FrameAck:
+    """``aiip/<uav>/<cam>/frame_ack`` (control): the AIIP received the frame sensed at ``t``.
+
+    Written as a frame arrives, before it is processed, so the vehicle measures the image
+    channel's goodput and delay on its own clock (:mod:`uav_sim.image_channel`, paper §2.2).
+    ``bytes`` is the JPEG's length, ``frame_seq`` the frame record's sequence number.
+    """
+
+    t: float
+    uav: str
+    cam: str
+    frame_seq: int
+    bytes: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FrameAck:
+        seq, nbytes = _get(d, "frame_seq"), _get(d, "bytes")
+        if not isinstance(seq, int) or seq < 0:
+            raise MessageError("frame_seq: expected a non-negative integer")
+        if not isinstance(nbytes, int) or nbytes < 0:
+            raise MessageError("bytes: expected a non-negative integer")
+        return cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            cam=text(_get(d, "cam"), "cam"),
+            frame_seq=seq,
+            bytes=nbytes,
+        )
+
+
+@dataclass(frozen=True)
+class ChannelStatus:
+    """``uav/<uav>/cam/<cam>/channel`` (control): the state of one camera's image channel.
+
+    ``quality``, ``scale`` (resolution) and ``crop`` (side fraction of the centred region of
+    interest) are those of the frame just sent. ``state`` is ``ok`` (the camera's own
+    quality, resolution and rate), ``adapting`` (quality, resolution, region or rate lowered
+    to fit the link) or ``cannot_carry`` (even the quality floor at the lowest resolution and
+    rate does not fit: the control centre may lower the rate further or move the camera's
+    AIIP on board). ``goodput`` bytes/s as measured, ``delay_p95`` s of
+    publication-to-acknowledgement time over the recent frames.
+    """
+
+    t: float
+    uav: str
+    cam: str
+    state: str
+    quality: int
+    scale: float
+    crop: float
+    period: float
+    floor: int
+    goodput: float
+    delay_p95: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ChannelStatus:
+        quality, floor = _get(d, "quality"), _get(d, "floor")
+        for name, q in (("quality", quality), ("floor", floor)):
+            if not isinstance(q, int) or not 1 <= q <= 100:
+                raise MessageError(f"{name}: expected an integer in 1..100")
+        out = cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            cam=text(_get(d, "cam"), "cam"),
+            state=text(_get(d, "state"), "state", CHANNEL_STATES),
+            quality=quality,
+            scale=finite_float(_get(d, "scale"), "scale"),
+            crop=finite_float(_get(d, "crop"), "crop"),
+            period=finite_float(_get(d, "period"), "period"),
+            floor=floor,
+            goodput=finite_float(_get(d, "goodput"), "goodput"),
+            delay_p95=finite_float(_get(d, "delay_p95"), "delay_p95"),
+        )
+        if not (0 < out.scale <= 1 and 0 < out.crop <= 1):
+            raise MessageError("scale, crop: expected (0, 1]")
+        if out.period <= 0 or out.goodput < 0 or out.delay_p95 < 0:
+            raise MessageError("period must be positive, goodput and delay_p95 non-negative")
+        return out
+
+
+@dataclass(frozen=True)
+class ChannelCommand:
+    """``control/channel/<uav>/<cam>`` (control): the control centre's answer to a camera
+    whose channel cannot carry the quality floor: frames may be as far apart as
+    ``max_period`` s (the rate lowered below the channel's own minimum)."""
+
+    t: float
+    uav: str
+    cam: str
+    max_period: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ChannelCommand:
+        out = cls(
+            t=finite_float(_get(d, "t"), "t"),
+            uav=text(_get(d, "uav"), "uav"),
+            cam=text(_get(d, "cam"), "cam"),
+            max_period=finite_float(_get(d, "max_period"), "max_period"),
+        )
+        if out.max_period <= 0:
+            raise MessageError("max_period: must be positive")
+        return out
+
+
 # --------------------------------------------------------------------------- on the blackboard
 
 #: the message type of each slot pattern of :mod:`comets_core.keys` (``from_dict`` checks it)
@@ -570,6 +686,9 @@ CHECKS: tuple[tuple[str, Any], ...] = (
     ("dacle/alarms/*", Alarm),
     ("dacle/events", Event),
     ("dacle/grid", Grid),
+    ("aiip/*/*/frame_ack", FrameAck),
+    ("uav/*/cam/*/channel", ChannelStatus),
+    ("control/channel/*/*", ChannelCommand),
 )
 
 _REGISTERED: weakref.WeakKeyDictionary[Any, set[str]] = weakref.WeakKeyDictionary()

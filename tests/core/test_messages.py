@@ -74,3 +74,32 @@ def test_measures_and_alarm_round_trip() -> None:
 def test_task_defaults() -> None:
     task = Task.from_dict({"t": 0.0, "uav": "marvin", "kind": "search"})
     assert task.waypoints.shape == (0, 3) and task.target is None
+
+
+def test_image_channel_messages_round_trip_and_refuse_bad_fields() -> None:
+    from comets_core.messages import CHECKS, ChannelCommand, ChannelStatus, FrameAck
+
+    ack = FrameAck(t=3.5, uav="heliv", cam="ir", frame_seq=7, bytes=4100)
+    assert FrameAck.from_dict(ack.to_dict()) == ack
+    status = ChannelStatus(
+        t=9.0, uav="heliv", cam="visual", state="cannot_carry", quality=70, scale=0.5,
+        crop=0.6, period=2.0, floor=70, goodput=3500.0, delay_p95=1.2,
+    )  # fmt: skip
+    assert ChannelStatus.from_dict(status.to_dict()) == status
+    cmd = ChannelCommand(t=9.5, uav="heliv", cam="visual", max_period=4.0)
+    assert ChannelCommand.from_dict(cmd.to_dict()) == cmd
+    bad = [
+        (FrameAck, {**ack.to_dict(), "bytes": -1}, "bytes"),
+        (FrameAck, {**ack.to_dict(), "t": float("nan")}, "t"),
+        (ChannelStatus, {**status.to_dict(), "state": "fine"}, "state"),
+        (ChannelStatus, {**status.to_dict(), "quality": 0}, "quality"),
+        (ChannelStatus, {**status.to_dict(), "scale": 1.5}, "scale"),
+        (ChannelCommand, {**cmd.to_dict(), "max_period": 0.0}, "max_period"),
+    ]
+    for cls, d, name in bad:
+        with pytest.raises(MessageError, match=name):
+            cls.from_dict(d)
+    patterns = dict(CHECKS)
+    assert patterns["aiip/*/*/frame_ack"] is FrameAck
+    assert patterns["uav/*/cam/*/channel"] is ChannelStatus
+    assert patterns["control/channel/*/*"] is ChannelCommand
