@@ -12,6 +12,7 @@ with the ground-truth fire mask). The same seed gives the same mission. The blac
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +35,23 @@ class Sensed:
     poses: list[Pose] = field(default_factory=list)
     readings: list[FireSensorReading] = field(default_factory=list)
     frames: list[Frame] = field(default_factory=list)
+    raw_frames: list[RawFrame] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class RawFrame:
+    """A rendered frame not yet compressed: what a camera behind an adaptive image channel
+    senses (:mod:`uav_sim.image_channel`; the vehicle node cuts, scales and encodes it).
+    ``tracking``: the gimbal is pointed at the task's target (so the target is at the centre)."""
+
+    t: float
+    uav: str
+    cam: str
+    image: np.ndarray
+    fire_mask: np.ndarray
+    camera: CameraInfo
+    pose: Pose
+    tracking: bool
 
 
 class World:
@@ -131,6 +149,9 @@ class World:
                 if self._camera_on(name, cam.name):
                     self._next[(name, cam.name)] = cam.period
         self.frame_count = 0
+        #: cameras behind an adaptive image channel: ``gate(t)`` says whether a frame sensed
+        #: at ``t`` goes out (rendered only then); theirs come raw, in ``Sensed.raw_frames``
+        self.frame_gates: dict[tuple[str, str], Callable[[float], bool]] = {}
         if exposure < 0:
             raise ValueError(f"exposure must be >= 0 s, got {exposure}")
         self.exposure = float(exposure)
@@ -211,8 +232,11 @@ class World:
             for cam in v.model.cameras:
                 k = (name, cam.name)
                 if k in self._next and t >= self._next[k] - 1e-9:
-                    if streaming:
+                    gate = self.frame_gates.get(k)
+                    if streaming and gate is None:
                         out.frames.append(self.frame(name, cam.name))
+                    elif streaming and gate(t):
+                        out.raw_frames.append(self.raw_frame(name, cam.name))
                     self._reschedule(k, cam.period)
 
     def _reschedule(self, key: tuple[str, str], period: float) -> None:
@@ -259,8 +283,8 @@ class World:
         s = v.state
         return camera_pose(s.position, s.attitude, s.pan, s.tilt, info)
 
-    def frame(self, uav: str, cam: str) -> Frame:
-        """Render one camera now into a :class:`~comets_core.messages.Frame` message."""
+    def _render(self, uav: str, cam: str) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's image now (from the true pose, motion-blurred) and its fire mask."""
         v = self.vehicles[uav]
         setup = v.model.camera(cam)
         R, C = self.true_camera_pose(uav, cam)
@@ -274,6 +298,13 @@ class World:
                 )
             self._last_cam[(uav, cam)] = (self.t, R)
         self.frame_count += 1
+        return image, rendered.fire_mask
+
+    def frame(self, uav: str, cam: str) -> Frame:
+        """Render one camera now into a :class:`~comets_core.messages.Frame` message."""
+        v = self.vehicles[uav]
+        setup = v.model.camera(cam)
+        image, mask = self._render(uav, cam)
         return Frame(
             t=self.t,
             uav=uav,
@@ -282,7 +313,21 @@ class World:
             quality=setup.quality,
             camera=setup.info,
             pose=v.pose(self.t),
-            truth_mask=encode_mask_png(rendered.fire_mask),
+            truth_mask=encode_mask_png(mask),
+        )
+
+    def raw_frame(self, uav: str, cam: str) -> RawFrame:
+        """Render one camera now, uncompressed (for an adaptive image channel)."""
+        v = self.vehicles[uav]
+        image, mask = self._render(uav, cam)
+        task = v.task
+        tracking = bool(
+            task is not None
+            and task.target is not None
+            and task.kind in ("hold", "observe", "goto_view", "overview")
+        )
+        return RawFrame(
+            self.t, uav, cam, image, mask, v.model.camera(cam).info, v.pose(self.t), tracking
         )
 
     def fire_positions(self) -> np.ndarray:
