@@ -27,7 +27,7 @@ from aiip.stabilize import Stabilizer, warp_to_reference
 from blackboard import Board, Channel, Record
 from comets_core import keys
 from comets_core.lockstep import StepBarrier
-from comets_core.messages import Frame, MessageError, Task, register_checks
+from comets_core.messages import Frame, FrameAck, MessageError, Task, register_checks
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +52,12 @@ class AiipNode:
         frames kept waiting while one is processed (default: the blackboard's
         bound). Free-running missions use 1: a frame nobody read yet is replaced by a fresher
         one, so a slow AIIP works on the newest image instead of a growing backlog.
+    ack_frames
+        acknowledge each valid frame as it arrives, on ``aiip/<uav>/<cam>/frame_ack``
+        (control): the vehicle's adaptive image channel measures its goodput and delay from
+        these (free-running missions, paper §2.2). Frames are then processed by a worker
+        thread from a one-frame box (a fresher frame replaces one not yet taken, counted
+        ``replaced``), so the acknowledgement never waits for the processing.
     """
 
     def __init__(
@@ -66,6 +72,7 @@ class AiipNode:
         stabilize_quality: int = 80,
         lost_frame_timeout: float = 5.0,
         frame_queue: int | None = None,
+        ack_frames: bool = False,
     ) -> None:
         self._control = Channel.CONTROL
         self._bulk = Channel.BULK
@@ -85,6 +92,10 @@ class AiipNode:
         self.stabilized_key = keys.aiip_stabilized(uav, cam)
         self.task_key = keys.uav_task(uav)
         self.frame_queue = frame_queue
+        self.ack_frames = bool(ack_frames)
+        self.ack_key = keys.aiip_frame_ack(uav, cam)
+        self.frames_received = 0
+        self.bytes_received = 0
         self.frames_processed = 0
         self.frames_failed = 0
         self.frames_dropped: dict[str, int] = {}  # by reason (aiip.pose_quality)
@@ -93,11 +104,24 @@ class AiipNode:
         self._acker: threading.Thread | None = None
         self._stop = threading.Event()
         self._last_t = 0.0
+        self._box: tuple[Frame, int] | None = None  # ack_frames: the frame waiting
+        self._box_ready = threading.Condition()
+        self._worker: threading.Thread | None = None
+        self.frames_replaced = 0
+        self.stabilizer_restarts = 0
+        self._stab_shape: tuple[int, ...] | None = None
 
     def start(self) -> AiipNode:
         register_checks(self.bb, (self.task_key, self.frame_key))  # invalid ones never arrive
         self._task_watch = self.bb.watch(self.task_key, self._on_task)
-        self._watch = self.bb.watch(self.frame_key, self._on_frame, maxsize=self.frame_queue)
+        if self.ack_frames:
+            self._watch = self.bb.watch(self.frame_key, self._on_arrival, maxsize=self.frame_queue)
+            self._worker = threading.Thread(
+                target=self._work, name=f"aiip-{self.uav}-{self.cam}-frames", daemon=True
+            )
+            self._worker.start()
+        else:
+            self._watch = self.bb.watch(self.frame_key, self._on_frame, maxsize=self.frame_queue)
         if self.barrier is not None:
             self._acker = threading.Thread(
                 target=self._ack_loop, name=f"aiip-{self.uav}-{self.cam}-ack", daemon=True
@@ -114,11 +138,19 @@ class AiipNode:
         with self._lock:
             if observing and not self._observing:
                 self._stabilizer = Stabilizer()  # a new observation: a new reference frame
+                self._stab_shape = None
             self._observing = observing
 
     def _stabilize(self, result: FrameResult) -> None:
-        """Register the frame to the observation's reference and publish it (§3.3)."""
+        """Register the frame to the observation's reference and publish it (§3.3). A frame
+        of another size than the reference (the image channel changed its resolution or
+        region) starts a new reference."""
         assert self._stabilizer is not None
+        shape = tuple(result.image.shape[:2])
+        if self._stab_shape is not None and self._stab_shape != shape:
+            self._stabilizer = Stabilizer()
+            self.stabilizer_restarts += 1
+        self._stab_shape = shape
         info = self._stabilizer.update(result.image)
         warped = warp_to_reference(result.image, info.H)
         bgr = warped if warped.ndim == 2 else cv2.cvtColor(warped, cv2.COLOR_RGB2BGR)
@@ -137,9 +169,52 @@ class AiipNode:
         self.bb.write(self.stabilized_key, value, self._bulk)
         self.stabilized_frames += 1
 
+    def _on_arrival(self, rec: Record) -> None:
+        """ack_frames: acknowledge the frame at once, leave it for the worker."""
+        try:
+            frame = Frame.from_dict(rec.value)
+        except MessageError as exc:
+            self.frames_failed += 1
+            log.warning("aiip %s/%s: frame %d rejected: %s", self.uav, self.cam, rec.seq, exc)
+            return
+        self.frames_received += 1
+        self.bytes_received += len(frame.jpeg)
+        ack = FrameAck(frame.t, self.uav, self.cam, int(rec.seq), len(frame.jpeg))
+        self.bb.write(self.ack_key, ack.to_dict(), self._control)
+        with self._box_ready:
+            if self._box is not None:
+                self.frames_replaced += 1
+            self._box = (frame, int(rec.seq))
+            self._box_ready.notify()
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            with self._box_ready:
+                if self._box is None:
+                    self._box_ready.wait(0.2)
+                if self._box is None:
+                    continue
+                (frame, seq), self._box = self._box, None
+            try:
+                result = self.processor.process(frame, seq)
+            except FrameError as exc:
+                self.frames_failed += 1
+                log.warning("aiip %s/%s: frame %d rejected: %s", self.uav, self.cam, seq, exc)
+                continue
+            except Exception:  # noqa: BLE001 - the worker must go on with the next frame
+                self.frames_failed += 1
+                log.exception("aiip %s/%s: frame %d failed", self.uav, self.cam, seq)
+                continue
+            if result.dropped:
+                self.frames_dropped[result.dropped] = self.frames_dropped.get(result.dropped, 0) + 1
+            else:
+                self._publish(result)
+
     def _on_frame(self, rec: Record) -> None:
         try:
             frame = Frame.from_dict(rec.value)
+            self.frames_received += 1
+            self.bytes_received += len(frame.jpeg)
             result = self.processor.process(frame, rec.seq)
         except (MessageError, FrameError) as exc:
             # A bad frame is counted and skipped; the node goes on with the next one.
@@ -188,10 +263,13 @@ class AiipNode:
             k += 1
 
     def stats(self) -> dict[str, Any]:
-        """Frames processed, rejected (malformed) and dropped by reason (summary.json's
-        ``frames``)."""
+        """Frames received (valid, and their JPEG bytes), processed, rejected (malformed) and
+        dropped by reason (summary.json's ``frames``)."""
         return {
+            "received": self.frames_received,
+            "bytes_received": self.bytes_received,
             "processed": self.frames_processed,
+            "replaced": self.frames_replaced,
             "failed": self.frames_failed,
             "dropped": dict(self.frames_dropped),
         }
@@ -205,5 +283,7 @@ class AiipNode:
                 w.close()
         if self._acker is not None:
             self._acker.join(timeout=2.0)
+        if self._worker is not None:
+            self._worker.join(timeout=5.0)
         if self.barrier is not None:
             self.barrier.close()

@@ -159,6 +159,7 @@ class Mission:
                 mesh.node(nodes.CONTROL), world, topo, lockstep=lockstep
             ).start()
             stoppers.append(control.stop)
+            counted[nodes.CONTROL] = control
             boards = {name: mesh.node(name) for name in world.vehicles}
             sim = nodes.build_simulation(
                 world,
@@ -170,6 +171,7 @@ class Mission:
                 lockstep=lockstep,
             ).start()
             stoppers.insert(0, sim.stop)
+            counted["sim"] = sim
             end = "running"
             end = monitor.supervise(
                 observe_time=self.opts.observe_time,

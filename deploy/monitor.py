@@ -334,6 +334,7 @@ class MissionMonitor:
             "sim_time_s": _ms(self.sim_time()),
             "wall_time_s": round(float(wall_time), 2),
             "frames": frames,
+            "image_channel": image_channel_summary(stats),
             "messages": messages,
             "rejected": {n: s.get("rejected_total", 0) for n, s in stats.items()},
         }
@@ -419,6 +420,29 @@ class MissionMonitor:
                     cv2.drawMarker(rgb, (u, v), (0, 255, 0), cv2.MARKER_CROSS, 12, 1)
             picked.append((f"heliv/ir t={f.t:.0f} s", rgb))
         return picked
+
+
+def image_channel_summary(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """summary.json's ``image_channel``: per camera behind an adaptive image channel (paper
+    §2.2, free-running runs), the vehicle's report (frames sent, acknowledged, lost, bytes,
+    qualities / scales / crops used, delay p50 / p95 in mission s, goodput, state), what its
+    AIIP received, and the control centre's rate commands for it."""
+    out: dict[str, dict[str, Any]] = {}
+    for s in stats.values():
+        node = s.get("node")
+        if isinstance(node, dict) and isinstance(node.get("image_channel"), dict):
+            out.update({k: dict(v) for k, v in node["image_channel"].items()})
+    for cam, entry in out.items():
+        uav, c = cam.split("/", 1)
+        aiip = (stats.get(f"aiip-{uav}-{c}") or {}).get("node") or {}
+        entry["received"] = aiip.get("received")
+        entry["bytes_received"] = aiip.get("bytes_received")
+        ctrl = (stats.get("control") or {}).get("node") or {}
+        commands = [x for x in ctrl.get("channel_commands", []) if f"{x['uav']}/{x['cam']}" == cam]
+        entry["rate_commands"] = [
+            {"t": _ms(x["t"]), "max_period_s": _ms(x["max_period"])} for x in commands
+        ]
+    return dict(sorted(out.items()))
 
 
 def format_table(summary: dict[str, Any]) -> str:

@@ -32,6 +32,7 @@ from comets_core.lockstep import ProgressReporter, StepBarrier
 from dacle.core import DacleConfig
 from dacle.node import DacleNode
 from uav_sim.control_centre import ControlCentre
+from uav_sim.image_channel import ChannelConfig, ImageChannel
 from uav_sim.node import ControlCentreNode, SimulationNode
 from uav_sim.scenario import Scenario
 from uav_sim.world import World
@@ -136,7 +137,7 @@ def build_aiip(
     detector = FireDetector.load("ir" if kind == "ir" else "visual")
     processor = FrameProcessor(detector, world.dem)
     if not lockstep:
-        return AiipNode(bb, uav, cam, processor, frame_queue=FREE_FRAME_QUEUE)
+        return AiipNode(bb, uav, cam, processor, frame_queue=FREE_FRAME_QUEUE, ack_frames=True)
     frame_key = keys.uav_frame(uav, cam)
     barrier = StepBarrier(
         bb, aiip_name(uav, cam), [topo.sim_of[uav]], consumes=lambda k: k == frame_key
@@ -159,6 +160,26 @@ def build_control(
     return ControlCentreNode(bb, centre, barrier=barrier)
 
 
+def image_channels(world: World, uavs: set[str] | list[str]) -> dict[tuple[str, str], ImageChannel]:
+    """An adaptive image channel (paper §2.2) for each fire camera of ``uavs``: from the
+    camera's own JPEG quality and period down to the floor of its detector's characterization
+    (:meth:`aiip.detector.FireDetector.quality_floor`)."""
+    out: dict[tuple[str, str], ImageChannel] = {}
+    floors: dict[str, int] = {}
+    for uav, cam in _cameras(world):
+        if uav not in uavs:
+            continue
+        setup = world.vehicles[uav].model.camera(cam)
+        sensor = "ir" if setup.info.kind == "ir" else "visual"
+        if sensor not in floors:
+            floors[sensor] = FireDetector.load(sensor).quality_floor()
+        floor = min(floors[sensor], setup.quality)
+        out[(uav, cam)] = ImageChannel(
+            ChannelConfig(quality=setup.quality, floor=floor), setup.period
+        )
+    return out
+
+
 def build_simulation(
     world: World,
     boards: dict[str, Board],
@@ -172,7 +193,8 @@ def build_simulation(
 ) -> SimulationNode:
     """The simulator node ``name`` publishing the vehicles in ``boards`` (each on its own
     blackboard node, the writer of that vehicle's slots). Free-running (``lockstep=False``)
-    it keeps ``speed`` × real time (1 when None) and only reports its steps."""
+    it keeps ``speed`` × real time (1 when None), only reports its steps, and sends each fire
+    camera's frames through an adaptive image channel (:func:`image_channels`)."""
     if not lockstep:
         return SimulationNode(
             world,
@@ -182,6 +204,7 @@ def build_simulation(
             step=step,
             barrier=ProgressReporter(sim_bb, name),
             write_clock=write_clock,
+            channels=image_channels(world, set(boards)),
         )
     # only the tasks of its own vehicles: a per-vehicle simulator never sees the others'
     tasks = {keys.uav_task(uav) for uav in boards}

@@ -33,6 +33,8 @@ RECORDED = (
     "uav/*/firesensor",
     "uav/*/task",
     "uav/*/cam/*/frame",
+    "uav/*/cam/*/channel",
+    "control/channel/*/*",
     "aiip/*/*/measures",
     "aiip/*/*/view",
     "aiip/*/*/stabilized",

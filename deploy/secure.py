@@ -95,7 +95,7 @@ def principals(specs: Iterable[Any]) -> list[Principal]:
         elif name == "dacle":
             w, boards = ["dacle/**"], (name,)
         elif name == "control":
-            w, boards = ["uav/*/task"], (name,)
+            w, boards = ["uav/*/task", "control/channel/*/*"], (name,)
         else:
             raise ValueError(f"no access rules for node {name!r}")
         for b in boards:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from comets_core.messages import Event, Pose, Task
+from comets_core.messages import ChannelCommand, ChannelStatus, Event, Pose, Task
 from uav_sim.control_config import ControlCentreConfig
 from uav_sim.scenario import Area, Scenario
 
@@ -454,6 +454,33 @@ class ControlCentre:
                 return self._plan(t)
             return []
         raise ValueError(f"unknown event type {event.type!r}")
+
+    def on_channel(self, status: ChannelStatus) -> list[ChannelCommand]:
+        """A camera's image channel reports its state (paper §2.2). When it cannot carry the
+        quality floor, the control centre lowers that camera's rate: frames may be twice as
+        far apart as now, up to ``max_image_period``; at that limit it can do no more from
+        here, and the log says the camera's AIIP should move on board."""
+        key = f"{status.uav}/{status.cam}"
+        if status.state != "cannot_carry":
+            return []
+        limit = self.config.max_image_period
+        if status.period >= limit - 1e-9:
+            self.log.append(
+                (
+                    status.t,
+                    f"{key}: image channel cannot carry the floor at "
+                    f"{status.period:.1f} s per frame: move its AIIP on board",
+                )
+            )
+            return []
+        period = min(limit, max(2.0 * status.period, status.period + 1.0))
+        self.log.append(
+            (
+                status.t,
+                f"{key}: image channel cannot carry the floor: frames {period:.1f} s apart allowed",
+            )
+        )
+        return [ChannelCommand(status.t, status.uav, status.cam, period)]
 
     def on_vehicle(self, event: str, uav: str, t: float, vtype: str | None = None) -> list[Task]:
         """Liveliness: ``"join"`` or ``"leave"`` of a vehicle; replan the current stage."""

@@ -72,6 +72,11 @@ class ControlCentreConfig:
     revisit_period: NonNegativeReal = Field(
         0.0, description="s between the starts of two patrol sweeps (0: back to back)"
     )
+    max_image_period: PositiveReal = Field(
+        16.0,
+        description="s: the longest frame period the control centre allows a camera whose "
+        "image channel cannot carry the quality floor (paper §2.2)",
+    )
     priority_areas: tuple[tuple[Real, Real, Real, Real], ...] = Field(
         (), description="(e_min, e_max, n_min, n_max) m: rectangles swept first in every pass"
     )

@@ -32,9 +32,22 @@ from typing import Any
 from blackboard import Board, Channel, Record, WatchHandle
 from comets_core import keys
 from comets_core.lockstep import ProgressReporter, StepBarrier
-from comets_core.messages import Event, MessageError, Pose, Task, register_checks
+from comets_core.messages import (
+    ChannelCommand,
+    ChannelStatus,
+    Event,
+    Frame,
+    FrameAck,
+    MessageError,
+    Pose,
+    Task,
+    register_checks,
+)
 from uav_sim.control_centre import ControlCentre
-from uav_sim.world import Sensed, World
+from uav_sim.frame_encoding import encode_to_budget, reframe_image
+from uav_sim.image_channel import ImageChannel
+from uav_sim.render import encode_mask_png
+from uav_sim.world import RawFrame, Sensed, World
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +64,13 @@ class SimulationNode:
     speed : real-time multiple, or ``None`` for as fast as the consumers keep up.
     step : simulated seconds per loop iteration.
     sync_timeout : wall seconds to wait for consumers in ``speed=None`` mode.
+    channels : free-running only: an adaptive image channel per ``(uav, cam)``
+        (:mod:`uav_sim.image_channel`). Those cameras' frames go out when their channel lets
+        them, cut, scaled and compressed to its budget; the node follows the AIIP's
+        acknowledgements (``aiip/<uav>/<cam>/frame_ack``) and the control centre's commands
+        (``control/channel/<uav>/<cam>``) and writes the channel's state on
+        ``uav/<uav>/cam/<cam>/channel`` when it changes. Times are the vehicle's mission clock
+        (``speed`` × wall time since the start), the clock the links are scaled to.
     """
 
     def __init__(
@@ -64,6 +84,7 @@ class SimulationNode:
         sync_timeout: float = 2.0,
         barrier: StepBarrier | ProgressReporter | None = None,
         write_clock: bool = True,
+        channels: dict[tuple[str, str], ImageChannel] | None = None,
     ) -> None:
         missing = {n for n, v in world.vehicles.items() if v.active} - set(boards)
         if missing:
@@ -89,6 +110,11 @@ class SimulationNode:
         self._lock = threading.Lock()
         self.published = {"pose": 0, "firesensor": 0, "frame": 0}
         self.rejected_tasks = 0
+        self.channels = dict(channels or {})
+        if self.channels and speed is None:
+            raise ValueError("image channels need a free-running speed (a real-time multiple)")
+        self._channel_state: dict[tuple[str, str], str] = {}
+        self._clock0: tuple[float, float] | None = None  # (wall, mission) at the loop's start
 
     # ------------------------------------------------------------------ life cycle
 
@@ -96,6 +122,13 @@ class SimulationNode:
         for uav, bb in self.boards.items():
             register_checks(bb, (keys.uav_task(uav),))  # invalid tasks never arrive
             self._watches.append(bb.watch(keys.uav_task(uav), self._on_task))
+        for (uav, cam), channel in self.channels.items():
+            bb = self.boards[uav]
+            ack_key, cmd_key = keys.aiip_frame_ack(uav, cam), keys.control_channel(uav, cam)
+            register_checks(bb, (ack_key, cmd_key))
+            self.world.frame_gates[(uav, cam)] = channel.may_send
+            self._watches.append(bb.watch(ack_key, self._on_ack))
+            self._watches.append(bb.watch(cmd_key, self._on_channel_command))
         if self.speed is None and self.barrier is None:
             for uav, v in self.world.vehicles.items():
                 for cam in v.model.cameras:
@@ -150,6 +183,45 @@ class SimulationNode:
             if self.barrier is not None:
                 self.barrier.processed(rec.key, rec.seq)
 
+    def mission_now(self) -> float:
+        """The vehicle's mission clock: ``speed`` × wall seconds since the loop started (the
+        world's own time before that)."""
+        if self._clock0 is None or self.speed is None:
+            return self.world.t
+        wall0, t0 = self._clock0
+        return t0 + (time.monotonic() - wall0) * self.speed
+
+    def _on_ack(self, rec: Record) -> None:
+        try:
+            ack = FrameAck.from_dict(rec.value)
+        except MessageError as exc:
+            log.warning("rejected frame ack from %s: %s", rec.writer, exc)
+            return
+        channel = self.channels.get((ack.uav, ack.cam))
+        if channel is not None:
+            with self._lock:
+                channel.acked(ack.t, self.mission_now())
+
+    def _on_channel_command(self, rec: Record) -> None:
+        try:
+            cmd = ChannelCommand.from_dict(rec.value)
+        except MessageError as exc:
+            log.warning("rejected channel command from %s: %s", rec.writer, exc)
+            return
+        channel = self.channels.get((cmd.uav, cmd.cam))
+        if channel is not None:
+            with self._lock:
+                channel.set_max_period(cmd.max_period, self.mission_now())
+            log.info("%s/%s: frames may be %.1f s apart", cmd.uav, cmd.cam, cmd.max_period)
+
+    def stats(self) -> dict[str, Any]:
+        """What it published and, per camera behind an image channel, the channel's report
+        (summary.json's ``image_channel``)."""
+        with self._lock:
+            now = self.mission_now()
+            chans = {f"{u}/{c}": ch.report(now) for (u, c), ch in sorted(self.channels.items())}
+        return {"published": dict(self.published), "image_channel": chans}
+
     # ------------------------------------------------------------------ loop
 
     def step_once(self) -> Sensed:
@@ -162,6 +234,9 @@ class SimulationNode:
                     break
                 if task.uav in self.world.vehicles and self.world.vehicles[task.uav].active:
                     self.world.set_task(task)
+            now = self.mission_now()
+            for channel in self.channels.values():
+                channel.expire(now)
             sensed = self.world.step(self.step_s)
             self._publish(sensed)
         return sensed
@@ -169,6 +244,7 @@ class SimulationNode:
     def _loop(self) -> None:
         start_wall = time.monotonic()
         start_sim = self.world.t
+        self._clock0 = (start_wall, start_sim)
         step = 0
         if self.barrier is not None:
             self.barrier.ack(step, self.world.t)
@@ -250,6 +326,59 @@ class SimulationNode:
                     bb.write(keys.uav_frame(f.uav, f.cam), f.to_dict(), Channel.BULK),
                 )
                 self.published["frame"] += 1
+        for raw in sensed.raw_frames:
+            self._send_raw(raw)
+
+    def _send_raw(self, raw: RawFrame) -> None:
+        """A frame through its image channel: the best rung that fits the channel's budget."""
+        bb = self.boards.get(raw.uav)
+        channel = self.channels[(raw.uav, raw.cam)]
+        if bb is None:
+            return
+        enc = encode_to_budget(raw.image, raw.camera, channel.rungs(raw.tracking), channel.budget)
+        frame = Frame(
+            t=raw.t,
+            uav=raw.uav,
+            cam=raw.cam,
+            jpeg=enc.jpeg,
+            quality=enc.rung.quality,
+            camera=enc.camera,
+            pose=raw.pose,
+            truth_mask=encode_mask_png(reframe_image(raw.fire_mask, enc.rung, nearest=True)),
+        )
+        key = keys.uav_frame(raw.uav, raw.cam)
+        self._wrote(key, bb.write(key, frame.to_dict(), Channel.BULK))
+        self.published["frame"] += 1
+        now = self.mission_now()
+        channel.sent(raw.t, now, enc.nbytes, enc.rung)
+        if self._channel_state.get((raw.uav, raw.cam)) != channel.state:
+            self._channel_state[(raw.uav, raw.cam)] = channel.state
+            g = channel.goodput()
+            status = ChannelStatus(
+                t=now,
+                uav=raw.uav,
+                cam=raw.cam,
+                state=channel.state,
+                quality=enc.rung.quality,
+                scale=enc.rung.scale,
+                crop=enc.rung.crop,
+                period=channel.period,
+                floor=channel.config.floor,
+                goodput=0.0 if g is None else g,
+                delay_p95=channel.delay_p95(),
+            )
+            bb.write(keys.uav_channel(raw.uav, raw.cam), status.to_dict(), Channel.CONTROL)
+            log.info(
+                "%s/%s image channel %s: q%d scale %.2f crop %.2f period %.1f s, %.0f B/s",
+                raw.uav,
+                raw.cam,
+                channel.state,
+                enc.rung.quality,
+                enc.rung.scale,
+                enc.rung.crop,
+                channel.period,
+                status.goodput,
+            )
 
 
 class ControlCentreNode:
@@ -279,6 +408,8 @@ class ControlCentreNode:
         self._thread: threading.Thread | None = None
         self.sent: list[Task] = []
         self.errors = 0
+        self.channel_states: dict[str, str] = {}
+        self.channel_commands: list[ChannelCommand] = []
 
     def _now(self) -> float:
         if self.barrier is not None:
@@ -300,6 +431,9 @@ class ControlCentreNode:
         with self._lock:
             self._send(self.centre.start(self._now()))
         self._watches.append(self.bb.watch(keys.DACLE_EVENTS, self._on_event))
+        if self.barrier is None:  # free-running: the image channels report their state
+            register_checks(self.bb, ("uav/*/cam/*/channel",))
+            self._watches.append(self.bb.watch("uav/*/cam/*/channel", self._on_channel))
         self.bb.on_nodes(self._on_node)
         if self.barrier is not None:
             self._stop.clear()
@@ -387,6 +521,31 @@ class ControlCentreNode:
                 self._pending.append((event.t, rec.seq, event))
         if self.barrier is not None:
             self.barrier.processed(rec.key, rec.seq)
+
+    def _on_channel(self, rec: Record) -> None:
+        try:
+            status = ChannelStatus.from_dict(rec.value)
+        except MessageError as exc:
+            self.errors += 1
+            log.warning("rejected channel status from %s: %s", rec.writer, exc)
+            return
+        self.channel_states[f"{status.uav}/{status.cam}"] = status.state
+        with self._lock:
+            commands = self.centre.on_channel(status)
+        for cmd in commands:
+            self.bb.write(keys.control_channel(cmd.uav, cmd.cam), cmd.to_dict(), Channel.CONTROL)
+            self.channel_commands.append(cmd)
+            log.info("%s/%s: frames may be %.1f s apart", cmd.uav, cmd.cam, cmd.max_period)
+
+    def stats(self) -> dict[str, Any]:
+        """Tasks sent, rejected records, and the image channels' last states and the rate
+        commands sent for them (summary.json's ``image_channel``)."""
+        return {
+            "tasks": len(self.sent),
+            "errors": self.errors,
+            "channel_states": dict(self.channel_states),
+            "channel_commands": [c.to_dict() for c in self.channel_commands],
+        }
 
     def _on_node(self, event: str, node: str) -> None:
         if node not in self.centre.types:
