@@ -197,10 +197,11 @@ class SimulationNode:
         except MessageError as exc:
             log.warning("rejected frame ack from %s: %s", rec.writer, exc)
             return
+        now = self.mission_now()  # on arrival: not after waiting for a step to finish
         channel = self.channels.get((ack.uav, ack.cam))
         if channel is not None:
             with self._lock:
-                channel.acked(ack.t, self.mission_now())
+                channel.acked(ack.t, now)
 
     def _on_channel_command(self, rec: Record) -> None:
         try:
