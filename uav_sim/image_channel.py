@@ -184,6 +184,7 @@ class ImageChannel:
         self.delays: list[float] = []
         self.used: list[tuple[int, float, float]] = []  # (quality, scale, crop) per frame sent
         self.cannot_carry_s = 0.0
+        self.max_outstanding = 0  # frames unacknowledged at once (given-up ones included)
         self._state_since = 0.0
 
     # ------------------------------------------------------------------ the ladder
@@ -212,6 +213,7 @@ class ImageChannel:
             return False  # one frame given up may still be on its way: one more, not two
         self._flight[float(t)] = (float(t), 0)
         self._next_due = t + self.period
+        self.max_outstanding = max(self.max_outstanding, len(self._flight) + len(self._given_up))
         return True
 
     def sent(self, t: float, published: float, nbytes: int, rung: Rung) -> None:
@@ -330,6 +332,7 @@ class ImageChannel:
             "sent": self.frames_sent,
             "acked": self.frames_acked,
             "lost": self.frames_lost,
+            "max_outstanding": self.max_outstanding,
             "bytes": self.bytes_sent,
             "floor": self.config.floor,
             "quality": hist(used[:, 0]),
