@@ -419,15 +419,16 @@ class Blackboard:
     def ledger(self) -> dict[str, Any]:
         """Per-slot counts for delivery accounting (``summary.json``'s ``expected``/``lost``):
         ``written`` = {key: [channel, records this node wrote]}, ``watches`` = {key expression
-        of each delivering watch: {key: [channel, records it delivered]}}."""
-        written = {
-            k: [s.channel.name.lower(), s.sent] for k, s in list(self._slots.items()) if s.sent
-        }
+        of each delivering watch: {key: [channel, records it delivered]}}, ``bytes`` = {key:
+        sample payload and attachment bytes this node handed to Zenoh for it}."""
+        slots = list(self._slots.values())
+        written = {s.key: [s.channel.name.lower(), s.sent] for s in slots if s.sent}
+        sizes = {s.key: s.bytes for s in slots if s.sent}
         with self._watch_lock:
             watches = {e: {k: list(v) for k, v in d.items()} for e, d in self._ledger_gone.items()}
             for w in self._watches:
                 add_to_ledger(watches, w)
-        return {"written": written, "watches": watches}
+        return {"written": written, "watches": watches, "bytes": sizes}
 
     def close(self) -> None:
         """Undeclare everything and close the session (idempotent)."""

@@ -95,6 +95,7 @@ class Slot:
         "prefix",
         "last_end",
         "send",
+        "bytes",
     )
 
     def __init__(self, key: str, full: str, channel: Channel) -> None:
@@ -107,6 +108,7 @@ class Slot:
         self.claim_t = 0
         self.seq = 0
         self.sent = 0
+        self.bytes = 0  # sample payload + attachment bytes this slot handed to Zenoh
         self.packer = new_packer()  # used under the writer's lock only
         self.prefix = b""  # of a batch
         self.last_end = 0.0  # perf_counter() when the last write returned: is this a burst?
@@ -190,7 +192,9 @@ class Writer:
                 seq = slot.seq + 1
                 if batch.owner is not None:
                     flush()
-                put(value, attachment=pack_blob_head(head, seq, t, ch), timestamp=ts)
+                att = pack_blob_head(head, seq, t, ch)
+                put(value, attachment=att, timestamp=ts)
+                slot.bytes += len(value) + len(att)
                 slot.last_end = perf()
                 slot.seq = seq
                 slot.sent += 1
@@ -272,6 +276,7 @@ class Writer:
                     if len(data) > max_rec:
                         raise RecordError("too_large", f"record of {len(data)} bytes")
                     put(data, timestamp=ts)
+                    slot.bytes += len(data)
                     now = perf()
                 slot.last_end = now
                 slot.seq = seq
@@ -309,6 +314,7 @@ class Writer:
         else:
             body = pack(entries)  # values were checked on write: this cannot fail
         slot.pub.put(slot.prefix + body)  # the session stamps it with its HLC
+        slot.bytes += len(slot.prefix) + len(body)
         self.batches += 1
 
     def flush(self) -> None:

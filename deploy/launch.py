@@ -422,7 +422,10 @@ class Launcher:
         summary["end"] = end
         summary["supervision"] = self.sup.summary()
         if self.injector is not None:  # the links and the faults applied, with their times
+            from deploy.link_usage import link_usage
+
             summary |= self.injector.summary()
+            summary["link_usage"] = link_usage(stats, self.specs, summary["links"])
         return summary
 
     def _still_running(self) -> bool:
