@@ -95,11 +95,42 @@ def matrix(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     return arr
 
 
+def pack_covariance(cov: np.ndarray) -> np.ndarray:
+    """A covariance as it travels, without loss: its diagonal when everything else is zero,
+    else its upper triangle row by row (:func:`unpack_covariance` reverses it).
+
+    >>> pack_covariance(np.diag([1.0, 4.0])).tolist(), pack_covariance(np.ones((2, 2))).tolist()
+    ([1.0, 4.0], [1.0, 1.0, 1.0])
+    """
+    c = np.asarray(cov, dtype=np.float64)
+    d = np.diag(c)
+    if not np.any(c - np.diag(d)):
+        return d.copy()
+    return c[np.triu_indices(c.shape[0])]
+
+
+def unpack_covariance(value: Any, n: int) -> Any:
+    """The ``n×n`` matrix of a packed covariance (:func:`pack_covariance`): a vector of ``n``
+    is its diagonal, of ``n(n+1)/2`` its upper triangle; anything else is returned as is."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            return value
+        if arr.ndim == 1 and arr.size == n:
+            return np.diag(arr)
+        if arr.ndim == 1 and arr.size == n * (n + 1) // 2:
+            full = np.zeros((n, n))
+            full[np.triu_indices(n)] = arr
+            return full + np.triu(full, 1).T
+    return value
+
+
 def covariance(value: Any, n: int, name: str) -> np.ndarray:
     """A symmetric positive-definite ``n×n`` covariance (:func:`~comets_core.validation.\
-check_covariance`)."""
+check_covariance`), given in full or packed (:func:`pack_covariance`)."""
     try:
-        return check_covariance(value, n, name)
+        return check_covariance(unpack_covariance(value, n), n, name)
     except CovarianceError as exc:
         raise MessageError(str(exc)) from None
 
@@ -121,6 +152,10 @@ class Pose:
 
     ``true_*`` fields carry the simulator's ground truth (for evaluation only; a real vehicle
     leaves them ``None``); no perception code may read them.
+
+    ``to_dict()`` packs ``cov`` without loss (:func:`pack_covariance`: the diagonal of a
+    diagonal C_s, 8 numbers instead of 64); ``to_dict(truth=False)`` leaves the truth out (the
+    vehicle's ``uav/<uav>/pose`` record: nobody reads it there, and it crosses the air link).
     """
 
     t: float
@@ -135,7 +170,7 @@ class Pose:
     true_pan: float | None = None
     true_tilt: float | None = None
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, truth: bool = True) -> dict[str, Any]:
         d = {
             "t": self.t,
             "uav": self.uav,
@@ -143,9 +178,9 @@ class Pose:
             "attitude": self.attitude,
             "pan": self.pan,
             "tilt": self.tilt,
-            "cov": self.cov,
+            "cov": pack_covariance(self.cov),
         }
-        if self.true_position is not None:
+        if truth and self.true_position is not None:
             d["true_position"] = self.true_position
             d["true_attitude"] = self.true_attitude
             d["true_pan"] = self.true_pan

@@ -34,6 +34,7 @@ from pyproj import Transformer
 
 from blackboard.codec import encode
 from comets_core.frames import rotation_world_body
+from comets_core.messages import unpack_covariance
 from deploy.geojson import utm_epsg
 
 #: Message encoding of the raw envelope channels (MCAP well-known encoding).
@@ -229,7 +230,8 @@ class FoxgloveView:
         if self._to_wgs84 is None:
             return
         lon, lat = self._to_wgs84.transform(pos[0] + self.origin[0], pos[1] + self.origin[1])
-        cov = np.asarray(v["cov"], dtype=float)[:3, :3]  # E, N, U block of POSE_STATE
+        # E, N, U block of POSE_STATE (the record packs C_s: comets_core.messages)
+        cov = np.asarray(unpack_covariance(v["cov"], 8), dtype=float)[:3, :3]
         self._channel(f"/uav/{uav}/fix", fch.LocationFixChannel).log(
             fm.LocationFix(
                 timestamp=_stamp(ns),

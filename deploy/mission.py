@@ -114,9 +114,9 @@ class Mission:
         # a new mission: DACLE must not resume a previous run's state from the same folder
         shutil.rmtree(self.out / "dacle_state", ignore_errors=True)
         wall0 = time.monotonic()
-        world = nodes.make_world(self.scenario, self.seed)
-        topo = nodes.Topology.embedded(world)
         lockstep = not self.opts.realtime
+        world = nodes.make_world(self.scenario, self.seed, lockstep=lockstep)
+        topo = nodes.Topology.embedded(world)
         monitor = self.monitor = MissionMonitor(self.scenario, topo.sims)
         mesh = Mesh(self.name, listen=self.opts.listen)
         say = self.opts.progress

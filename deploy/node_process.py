@@ -147,7 +147,10 @@ class NodeProcess:
 
         o = self.opts
         world = nodes.make_world(
-            self.scenario, self.seed, vehicles={self.uav} if self.uav else set()
+            self.scenario,
+            self.seed,
+            vehicles={self.uav} if self.uav else set(),
+            lockstep=not o.realtime,
         )
         topo = nodes.Topology.per_vehicle(world)
         kind = o.kind

@@ -91,9 +91,20 @@ def dacle_config(scenario: Scenario) -> DacleConfig:
     return DacleConfig(grid_origin=(area.e_min, area.n_min), grid_shape=shape)
 
 
-def make_world(scenario: Scenario, seed: int, vehicles: set[str] | None = None) -> World:
-    """The simulated world (only ``vehicles`` active when given: one vehicle per process)."""
-    world = World(scenario, seed=seed, idle_cameras=False, stream_tasks=STREAM_TASKS)
+#: Free-running: s between two poses a vehicle publishes (lockstep: the world's 0.2 s). A pose
+#: crosses the air link; 2 Hz is 3 m apart at the fastest vehicle's 6 m/s, well inside the
+#: control centre's 8 m (search path) and 3 m (viewpoint, where the vehicle hovers) tests, and
+#: frames carry their own pose of the frame's time.
+FREE_POSE_PERIOD = 0.5
+
+
+def make_world(
+    scenario: Scenario, seed: int, vehicles: set[str] | None = None, *, lockstep: bool = True
+) -> World:
+    """The simulated world (only ``vehicles`` active when given: one vehicle per process;
+    free-running, poses every :data:`FREE_POSE_PERIOD`)."""
+    extra = {} if lockstep else {"pose_period": FREE_POSE_PERIOD}
+    world = World(scenario, seed=seed, idle_cameras=False, stream_tasks=STREAM_TASKS, **extra)
     if vehicles is not None:
         for name in world.vehicles:
             world.set_active(name, name in vehicles)

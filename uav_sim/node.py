@@ -308,7 +308,7 @@ class SimulationNode:
             if bb is not None:
                 self._wrote(
                     keys.uav_pose(p.uav),
-                    bb.write(keys.uav_pose(p.uav), p.to_dict(), Channel.TELEMETRY),
+                    bb.write(keys.uav_pose(p.uav), p.to_dict(truth=False), Channel.TELEMETRY),
                 )
                 self.published["pose"] += 1
         for r in sensed.readings:

@@ -103,3 +103,29 @@ def test_image_channel_messages_round_trip_and_refuse_bad_fields() -> None:
     assert patterns["aiip/*/*/frame_ack"] is FrameAck
     assert patterns["uav/*/cam/*/channel"] is ChannelStatus
     assert patterns["control/channel/*/*"] is ChannelCommand
+
+
+def test_pose_packs_its_covariance_without_loss() -> None:
+    from comets_core.messages import pack_covariance
+
+    diag = _pose().to_dict()
+    assert np.asarray(diag["cov"]).shape == (8,)  # a diagonal C_s: its diagonal only
+    full = np.eye(8) * 0.01
+    full[0, 1] = full[1, 0] = 0.002
+    d = Pose(**{**_pose().__dict__, "cov": full}).to_dict()
+    assert np.asarray(d["cov"]).shape == (36,)  # the upper triangle
+    np.testing.assert_array_equal(Pose.from_dict(d).cov, full)
+    np.testing.assert_array_equal(Pose.from_dict(diag).cov, np.eye(8) * 0.01)
+    np.testing.assert_array_equal(pack_covariance(np.eye(3)), np.ones(3))
+    truth = Pose(
+        **{
+            **_pose().__dict__,
+            "true_position": np.zeros(3),
+            "true_attitude": np.zeros(3),
+            "true_pan": 0.0,
+            "true_tilt": 0.0,
+        }
+    )
+    assert "true_position" in truth.to_dict() and "true_position" not in truth.to_dict(False)
+    with pytest.raises(MessageError, match="cov: expected shape"):
+        Pose.from_dict(diag | {"cov": np.ones(7)})

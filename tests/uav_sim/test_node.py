@@ -58,7 +58,9 @@ def test_poses_frames_clock_and_tasks_flow(mission):
     assert _wait(lambda: observer.read(keys.uav_pose("marvin")) is not None)
     assert _wait(lambda: observer.read(keys.uav_frame("heliv", "ir")) is not None)
     pose = Pose.from_dict(observer.read(keys.uav_pose("marvin")).value)
-    assert pose.true_position is not None and pose.cov.shape == (8, 8)
+    # the vehicle's pose record leaves the ground truth out and packs C_s (8 numbers)
+    assert pose.true_position is None and pose.cov.shape == (8, 8)
+    assert np.asarray(observer.read(keys.uav_pose("marvin")).value["cov"]).shape == (8,)
     frame = Frame.from_dict(observer.read(keys.uav_frame("heliv", "ir")).value)
     assert frame.camera.kind == "ir" and frame.jpeg[:2] == b"\xff\xd8"
     assert _wait(lambda: (observer.read(keys.CLOCK) or None) is not None)
