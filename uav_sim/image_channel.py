@@ -26,7 +26,10 @@ Decision, after each acknowledgement:
    interest), then lower resolutions;
 3. when even the cheapest rung (floor quality, smallest scale) exceeds ``B``, the period grows
    to ``size / (u·G)``, up to ``max_period``; if that is not enough, or one such frame alone
-   takes longer than the delay bound, the channel **cannot carry the floor** and says so.
+   takes longer than the delay bound, the channel **cannot carry the floor** and says so;
+4. while one frame of the cheapest rung would take longer than the delay bound, frames are
+   **held**, not sent: such a frame arrives late and only fills the link. One probe frame every
+   ``probe_period`` seconds re-measures the goodput, so the channel sees the link come back.
 
 Hysteresis: a lower budget or a longer period is taken at once; a higher budget or a shorter
 period only when it gains at least ``up_factor`` and ``hold`` seconds passed since the last
@@ -110,6 +113,9 @@ class ChannelConfig:
         a step up must gain at least this factor.
     window
         frames in the goodput and delay estimates.
+    probe_period
+        while even the floor cannot arrive within ``delay_bound``, one frame every this many
+        seconds (the others are held).
     """
 
     quality: int = 75
@@ -126,6 +132,7 @@ class ChannelConfig:
     hold: float = 5.0
     up_factor: float = 1.25
     window: int = 8
+    probe_period: float = 10.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.floor <= self.quality <= 100:
@@ -139,7 +146,14 @@ class ChannelConfig:
             raise ValueError("scales: expected 1.0 first, then decreasing positive values")
         if not 0 < self.roi <= 1:
             raise ValueError("roi: expected (0, 1]")
-        positive = ("delay_target", "delay_bound", "utilisation", "lost_after", "up_factor")
+        positive = (
+            "delay_target",
+            "delay_bound",
+            "utilisation",
+            "lost_after",
+            "up_factor",
+            "probe_period",
+        )
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -181,6 +195,8 @@ class ImageChannel:
         self._last: Rung = self.rungs()[0]
         # what summary.json reports
         self.frames_sent = self.frames_acked = self.frames_lost = self.bytes_sent = 0
+        self.frames_held = 0  # not sent: even the floor would have arrived late
+        self._probe_due = -math.inf
         self.delays: list[float] = []
         self.used: list[tuple[int, float, float]] = []  # (quality, scale, crop) per frame sent
         self.cannot_carry_s = 0.0
@@ -211,6 +227,12 @@ class ImageChannel:
             return False
         if n + len(self._given_up) > self.config.max_in_flight:
             return False  # one frame given up may still be on its way: one more, not two
+        if self.late():
+            if t < self._probe_due - 1e-9:
+                self.frames_held += 1
+                self._next_due = t + self.period
+                return False
+            self._probe_due = t + self.config.probe_period
         self._flight[float(t)] = (float(t), 0)
         self._next_due = t + self.period
         self.max_outstanding = max(self.max_outstanding, len(self._flight) + len(self._given_up))
@@ -275,6 +297,17 @@ class ImageChannel:
             self.max_period = max(self.nominal_period, float(max_period))
             self._decide(now, None)
 
+    def late(self) -> bool:
+        """Whether one frame of the cheapest rung would take longer than the delay bound at the
+        measured goodput (the channel then holds frames, but for a probe)."""
+        g = self.goodput()
+        return (
+            self.state == "cannot_carry"
+            and self._cheapest is not None
+            and g is not None
+            and (g <= 0 or self._cheapest / g > self.config.delay_bound)
+        )
+
     def goodput(self) -> float | None:
         """Measured bytes/s (None before two acknowledged frames)."""
         if len(self._samples) < 2:
@@ -330,6 +363,7 @@ class ImageChannel:
         g = self.goodput()
         return {
             "sent": self.frames_sent,
+            "held": self.frames_held,
             "acked": self.frames_acked,
             "lost": self.frames_lost,
             "max_outstanding": self.max_outstanding,

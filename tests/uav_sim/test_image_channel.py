@@ -109,8 +109,16 @@ def test_a_floor_frame_slower_than_the_delay_bound_cannot_be_carried() -> None:
     run(ch, Link(cheapest / 3.0, 0.05), 0.0, 200.0)  # 3 s per frame > the 2 s bound
     assert ch.state == "cannot_carry"
     ch.set_max_period(30.0, 200.0)  # a lower rate does not make one frame faster
-    run(ch, Link(cheapest / 3.0, 0.05), 200.0, 300.0)
+    assert ch.late()
+    held = ch.frames_held
+    sent = run(ch, Link(cheapest / 3.0, 0.05), 200.0, 300.0)
     assert ch.state == "cannot_carry"
+    # a frame known to arrive late is held: one probe per probe_period re-measures the link
+    assert len(sent) <= 100.0 / ch.config.probe_period + 1
+    assert ch.frames_held > held and ch.report(300.0)["held"] == ch.frames_held
+    # the link comes back: the probes see it, the channel carries the floor again
+    run(ch, Link(cheapest * 20.0, 0.05), 300.0, 500.0)
+    assert ch.state != "cannot_carry" and not ch.late()
 
 
 def test_reports_cannot_carry_and_obeys_a_longer_period() -> None:
