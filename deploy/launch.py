@@ -133,6 +133,7 @@ class Launcher:
         self._last_checkpoint = -1e9
         self._ckpt_args: tuple | None = None
         self._role_children: list[Child] = []
+        self._local_routers: dict[str, str] = {}  # vehicle host -> its on-board router
         self.monitor: Any = None
         self.health: MissionHealth | None = None  # while run() runs
 
@@ -180,12 +181,27 @@ class Launcher:
     def _children(self) -> list[Child]:
         return self.sup.children + self._role_children
 
+    def _local_router(self, host: str) -> str:
+        """The endpoint of ``host``'s on-board router (a free loopback port, kept for the run)."""
+        if host not in self._local_routers:
+            from blackboard.config import free_port
+
+            self._local_routers[host] = f"tcp/127.0.0.1:{free_port()}"
+        return self._local_routers[host]
+
     def _command(self, spec: NodeSpec, connect: str, mission: str, listen: str | None) -> list[str]:
-        config = None
+        config, local = None, None
         if self.certs is not None:  # every node a TLS client of the router, with its identity
             from deploy.secure import config_path
 
             config, listen = config_path(self.certs, spec.name), None
+        elif spec.host != GROUND and self.opts.realtime:
+            # free-running, a vehicle's nodes reach the mission through its on-board router
+            # (lockstep launches keep every node a direct client: their outcome is checked
+            # against the embedded run's, tests/deploy/test_launch_e2e.py)
+            local = self._local_router(spec.host)
+            if not spec.is_vehicle:
+                connect = local
         return node_command(
             spec,
             scenario=self.mission_file.scenario,
@@ -198,6 +214,7 @@ class Launcher:
             listen=listen,
             realtime=self.opts.realtime,
             config=config,
+            local_router=local,
         )
 
     # -- the whole mission -----------------------------------------------------------------

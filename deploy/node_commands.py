@@ -12,6 +12,7 @@ ZENOH_DIR = Path(__file__).resolve().parent / "zenoh"
 ROUTER_CONFIG = ZENOH_DIR / "router.json5"
 GROUND_CONFIG = ZENOH_DIR / "ground-peer.json5"
 UAV_CONFIG = ZENOH_DIR / "uav-client.json5"
+UAV_ROUTER_CONFIG = ZENOH_DIR / "uav-router.json5"
 DEFAULT_PORT = 7447
 
 
@@ -33,14 +34,18 @@ def node_command(
     listen: str | None = None,
     config: str | Path | None = None,
     realtime: bool = False,
+    local_router: str | None = None,
 ) -> list[str]:
     """``comets node ...`` for one node (what the launcher runs; ``realtime``: free-running,
-    every node gets ``--realtime``)."""
+    every node gets ``--realtime``; ``local_router``: a vehicle opens its on-board router
+    there, connected to ``connect``)."""
     cmd = ["comets", "node", spec.name, "--scenario", str(scenario), "--seed", str(seed)]
     cmd += ["--mission", mission, "--connect", connect]
     cmd += ["--config", str(config if config is not None else config_for(spec))]
     if listen:
         cmd += ["--listen", listen]
+    if local_router and spec.is_vehicle:
+        cmd += ["--local-router", local_router]
     if out is not None and spec.name == "dacle":
         cmd += ["--out", str(out)]
     if realtime:

@@ -95,6 +95,7 @@ class NodeOptions:
     step: float = 1.0
     clock: bool = False
     realtime: bool = False  # free-running (deploy.nodes): nobody waits for the lockstep
+    local_router: str | None = None  # vehicles: the on-board router's endpoint (docs/deploy.md)
 
 
 class NodeProcess:
@@ -119,6 +120,7 @@ class NodeProcess:
         self.all_stop = threading.Event()
         self.boards: dict[str, Any] = {}
         self._node: Any = None
+        self._router: Any = None  # the vehicle's on-board router session
 
     def request_stop(self, stage: str = "all") -> None:
         self.vehicles_stop.set()
@@ -138,9 +140,31 @@ class NodeProcess:
 
     def _open(self, name: str) -> Any:
         o = self.opts
-        bb = open_board(o.mission, name, connect=o.connect, listen=o.listen, config=o.config)
+        connect = o.connect
+        if self.uav is not None and o.local_router:
+            connect = self._open_router()
+        bb = open_board(o.mission, name, connect=connect, listen=o.listen, config=o.config)
         self.boards[name] = bb
         return bb
+
+    def _open_router(self) -> str:
+        """The vehicle's on-board router (``deploy/zenoh/uav-router.json5``) on
+        ``--local-router``, connected to the mission router through ``--connect``: the
+        vehicle's boards and its on-board AIIPs are its clients."""
+        o = self.opts
+        assert o.local_router is not None
+        if self._router is None:
+            import zenoh
+
+            from blackboard.config import build_config
+            from deploy.node_commands import UAV_ROUTER_CONFIG
+
+            connect = [o.connect] if o.connect else []
+            conf, _ = build_config(
+                "router", connect, [o.local_router], config_file=UAV_ROUTER_CONFIG
+            )
+            self._router = zenoh.open(conf)
+        return o.local_router
 
     def start(self) -> NodeProcess:
         from deploy import nodes
@@ -241,6 +265,9 @@ class NodeProcess:
         for bb in self.boards.values():
             bb.close()
         self.boards.clear()
+        if self._router is not None:
+            self._router.close()
+            self._router = None
 
 
 def run_node(opts: NodeOptions) -> int:

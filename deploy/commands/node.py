@@ -28,6 +28,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", default=None, help="router endpoint, e.g. tcp/10.77.0.1:7447")
     p.add_argument("--listen", default=None, help="listen endpoint (peer mode)")
     p.add_argument("--config", default=None, help="Zenoh json5 configuration (deploy/zenoh/)")
+    p.add_argument(
+        "--local-router",
+        default=None,
+        metavar="ENDPOINT",
+        help="vehicles: open the on-board router on ENDPOINT (connected to --connect); the "
+        "vehicle's nodes and on-board AIIPs reach the mission through it",
+    )
     p.add_argument("--out", type=Path, default=None, help="run folder (DACLE state goes here)")
     p.add_argument("--speed", type=float, default=None, help="vehicles: real-time multiple")
     p.add_argument("--step", type=float, default=1.0, help="vehicles: simulated s per step")
@@ -61,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         step=args.step,
         clock=args.clock,
         realtime=args.realtime,
+        local_router=args.local_router,
     )
     try:
         return run_node(opts)

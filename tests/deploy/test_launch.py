@@ -107,12 +107,35 @@ def test_node_commands():
     assert "--clock" not in dacle and "--speed" not in dacle
     aiip = node_command(specs["aiip-marvin-photo"], **kw)
     assert "--out" not in aiip and aiip[aiip.index("--connect") + 1] == "tcp/10.77.0.1:7447"
+    onboard = node_command(clock, local_router="tcp/127.0.0.1:7500", **kw)
+    assert onboard[onboard.index("--local-router") + 1] == "tcp/127.0.0.1:7500"
+    assert "--local-router" not in node_command(specs["dacle"], local_router="tcp/x:1", **kw)
+
+
+def test_a_vehicle_host_reaches_the_mission_through_its_on_board_router():
+    """The vehicle opens the on-board router (connected to the mission router); its on-board
+    AIIP connects to it on the vehicle's loopback, so frames never cross the air link."""
+    from deploy.launch import Launcher, LaunchOptions
+
+    lockstep = Launcher(LaunchOptions(LOUSA)).role_commands("marvin", "tcp/10.77.0.1:7447", "m5")
+    assert not any("--local-router" in cmd for _, cmd in lockstep)
+    launcher = Launcher(LaunchOptions(LOUSA, realtime=True))
+    cmds = dict(launcher.role_commands("marvin", "tcp/10.77.0.1:7447", "m5"))
+    sim, aiip = cmds["sim-marvin"], cmds["aiip-marvin-photo"]
+    local = sim[sim.index("--local-router") + 1]
+    assert local.startswith("tcp/127.0.0.1:")
+    assert sim[sim.index("--connect") + 1] == "tcp/10.77.0.1:7447"
+    assert aiip[aiip.index("--connect") + 1] == local and "--local-router" not in aiip
+    ground = dict(launcher.role_commands("ground", "tcp/10.77.0.1:7447", "m5"))
+    heliv_ir = ground["aiip-heliv-ir"]
+    assert heliv_ir[heliv_ir.index("--connect") + 1] == "tcp/10.77.0.1:7447"
 
 
 def test_zenoh_configs_are_accepted_by_the_blackboard():
     from blackboard.config import build_config
 
-    for name, mode in (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client")):
+    configs = (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client"))
+    for name, mode in (*configs, ("uav-router", "router")):
         path = node_commands.ZENOH_DIR / f"{name}.json5"
         conf, listen = build_config(mode, ("tcp/127.0.0.1:7447",), (), path)
         assert conf.get_json("mode") == f'"{mode}"'
