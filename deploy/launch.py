@@ -50,7 +50,7 @@ from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
 from deploy.node_process import STOP_KEY, open_board
 from deploy.plan import GROUND, ROUTER, NodeSpec, hosts_of, plan
-from deploy.ratelimit import DEFAULT_FREQ, RECORDED, router_config_with_limits
+from deploy.ratelimit import DEFAULT_FREQ, recorded_families, router_config_with_limits
 from deploy.supervise import Child, Supervisor, spawn, stop_children, wait_listening
 
 log = logging.getLogger(__name__)
@@ -313,7 +313,11 @@ class Launcher:
             stack.callback(recorder.close)
             if say and recorder.live_port is not None:
                 say(f"live view: Foxglove WebSocket ws://127.0.0.1:{recorder.live_port}")
-            for family in RECORDED:  # not "**": junk keys must not reach the monitor
+            # not "**": junk keys must not reach the monitor; free-running, not the frames of
+            # an on-board AIIP either (they would cross the vehicle's link for the recording)
+            cameras = [(u, c.name) for u, v in world.vehicles.items() for c in v.model.cameras]
+            aboard = [k for k, on in mf.on_board.items() if on] if opts.realtime else []
+            for family in recorded_families(cameras, aboard):
                 recorder.attach(mon_bb, family)
             monitor.attach(mon_bb)
             self._ckpt_args = (world, monitor, recorder, wall0)

@@ -46,6 +46,32 @@ RECORDED = (
 )
 
 
+FRAMES = "uav/*/cam/*/frame"
+
+
+def recorded_families(
+    cameras: Iterable[tuple[str, str]] = (), on_board: Iterable[tuple[str, str]] = ()
+) -> list[str]:
+    """:data:`RECORDED`, but the frames of ``on_board`` cameras (their AIIP on the vehicle):
+    the other ``cameras``' frame keys one by one instead of the frame family. A router forwards
+    a record only to those who subscribe, so a recorder on the ground that subscribed to every
+    frame would pull an on-board AIIP's frames across the air link.
+
+    >>> recorded_families([("heliv", "ir"), ("marvin", "photo")], [("marvin", "photo")])[3]
+    'uav/heliv/cam/ir/frame'
+    """
+    skip = set(on_board)
+    if not skip:
+        return list(RECORDED)
+    out: list[str] = []
+    for family in RECORDED:
+        if family == FRAMES:
+            out += [f"uav/{u}/cam/{c}/frame" for u, c in cameras if (u, c) not in skip]
+        else:
+            out.append(family)
+    return out
+
+
 def consumed_keys(specs: Iterable[Any]) -> list[str]:
     """The concrete keys the lockstep consumes, from a mission plan's node specs."""
     keys: list[str] = []
