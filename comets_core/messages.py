@@ -310,7 +310,9 @@ class Frame:
     pose: Pose
     truth_mask: bytes | None = None
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, truth: bool = True) -> dict[str, Any]:
+        """``truth=False``: without the simulator's truth (mask, true pose), which no AIIP reads:
+        what an image channel sends over the air link."""
         d = {
             "t": self.t,
             "uav": self.uav,
@@ -318,9 +320,9 @@ class Frame:
             "jpeg": self.jpeg,
             "quality": self.quality,
             "camera": self.camera.to_dict(),
-            "pose": self.pose.to_dict(),
+            "pose": self.pose.to_dict(truth),
         }
-        if self.truth_mask is not None:
+        if truth and self.truth_mask is not None:
             d["truth_mask"] = self.truth_mask
         return d
 

@@ -44,9 +44,8 @@ from comets_core.messages import (
     register_checks,
 )
 from uav_sim.control_centre import ControlCentre
-from uav_sim.frame_encoding import encode_to_budget, reframe_image
+from uav_sim.frame_encoding import encode_to_budget
 from uav_sim.image_channel import ImageChannel
-from uav_sim.render import encode_mask_png
 from uav_sim.world import RawFrame, Sensed, World
 
 log = logging.getLogger(__name__)
@@ -345,10 +344,11 @@ class SimulationNode:
             quality=enc.rung.quality,
             camera=enc.camera,
             pose=raw.pose,
-            truth_mask=encode_mask_png(reframe_image(raw.fire_mask, enc.rung, nearest=True)),
         )
         key = keys.uav_frame(raw.uav, raw.cam)
-        self._wrote(key, bb.write(key, frame.to_dict(), Channel.BULK))
+        # without the simulator's truth (mask PNG, true pose): ~600 B a frame that no AIIP
+        # reads, as much as a floor-quality JPEG on a modem
+        self._wrote(key, bb.write(key, frame.to_dict(truth=False), Channel.BULK))
         self.published["frame"] += 1
         now = self.mission_now()
         channel.sent(raw.t, now, enc.nbytes, enc.rung)

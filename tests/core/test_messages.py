@@ -129,3 +129,25 @@ def test_pose_packs_its_covariance_without_loss() -> None:
     assert "true_position" in truth.to_dict() and "true_position" not in truth.to_dict(False)
     with pytest.raises(MessageError, match="cov: expected shape"):
         Pose.from_dict(diag | {"cov": np.ones(7)})
+
+
+def test_frame_without_truth_leaves_the_mask_and_true_pose_out() -> None:
+    from comets_core.messages import Frame
+    from uav_sim.vehicles import vehicle_model
+
+    info = vehicle_model("heliv").camera("ir").info
+    pose = Pose(
+        **{
+            **_pose().__dict__,
+            "true_position": np.zeros(3),
+            "true_attitude": np.zeros(3),
+            "true_pan": 0.0,
+            "true_tilt": 0.0,
+        }
+    )
+    f = Frame(1.5, "heliv", "ir", b"\xff\xd8\xff\xd9", 40, info, pose, truth_mask=b"\x89PNG")
+    full, sent = f.to_dict(), f.to_dict(truth=False)
+    assert "truth_mask" in full and "true_position" in full["pose"]
+    assert "truth_mask" not in sent and "true_position" not in sent["pose"]
+    back = Frame.from_dict(sent)
+    assert back.truth_mask is None and back.pose.true_position is None and back.quality == 40
