@@ -443,10 +443,12 @@ class Launcher:
         summary["end"] = end
         summary["supervision"] = self.sup.summary()
         if self.injector is not None:  # the links and the faults applied, with their times
-            from deploy.link_usage import link_usage
+            from deploy.link_usage import link_usage, on_board_keys
 
             summary |= self.injector.summary()
-            summary["link_usage"] = link_usage(stats, self.specs, summary["links"])
+            routed = self.opts.realtime and self.certs is None  # on-board routers
+            local = on_board_keys(self.mission_file.on_board) if routed else set()
+            summary["link_usage"] = link_usage(stats, self.specs, summary["links"], local)
         return summary
 
     def _still_running(self) -> bool:

@@ -25,3 +25,7 @@ def test_ledger_bytes_per_key_and_link_usage() -> None:
     assert u["records_bytes"] == sum(sizes.values())
     assert u["overhead_bytes"] == 10_000 - u["records_bytes"]
     assert list(u["by_key"])[0] == "uav/heliv/cam/ir/frame"  # the largest first
+    kept = link_usage({"heliv": {"ledger": ledger}}, specs, links, {"uav/heliv/cam/ir/frame"})
+    k = kept["heliv"]
+    assert list(k["by_key"]) == ["uav/heliv/pose"] and k["on_board"]["uav/heliv/cam/ir/frame"]
+    assert k["records_bytes"] == sizes["uav/heliv/pose"]
