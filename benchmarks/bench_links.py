@@ -15,6 +15,11 @@
   Heliv observing the fire for a few simulated seconds; the records that cross its link are the
   JPEG frames (AIIP on the ground) or only the measures and views (AIIP on board). Sizes are the
   msgpack encoding of each record's value (the blackboard's envelope adds some 30 bytes).
+- **The adaptive image channel** (paper §2.2) between the two: Heliv's frames through
+  :class:`uav_sim.image_channel.ImageChannel` over a FIFO model of the 64 kbit/s modem (the
+  share its poses and Zenoh leave, ``FRAME_SHARE``), bytes/s against the frames at the
+  cameras' own settings and against the AIIP on board, and the frames' delay p95 against the
+  channel's 2 s bound.
 """
 
 from __future__ import annotations
@@ -197,6 +202,51 @@ def aiip_placement_bytes(steps: int) -> dict[str, float]:
     return {"ground": ground / dt, "on_board": on_board / dt}
 
 
+#: Share of the modem left to Heliv's frames: its poses (2 Hz, ~350 B on the link), progress
+#: and Zenoh's own traffic took ~1.5 kB/s of the 8 kB/s in the Lousa launch (docs/deploy.md).
+FRAME_SHARE = 0.8
+
+
+def adaptive_channel_bytes(seconds: float) -> dict[str, float]:
+    """Heliv's frames through the adaptive image channel (free-running: :mod:`deploy.nodes`)
+    over a FIFO model of the 64 kbit/s modem (``FRAME_SHARE`` of it, ``DELAY`` each way; both
+    cameras share it): frame record bytes per simulated second, and the delay p95 (s)."""
+    from comets_core.messages import Frame, Task
+    from deploy import nodes
+    from uav_sim.frame_encoding import encode_to_budget
+    from uav_sim.scenario import load_scenario
+
+    scenario = load_scenario("lousa")
+    world = nodes.make_world(scenario, scenario.seed, lockstep=False)
+    fire = world.fire_positions()[0]
+    world.set_task(Task(t=0.0, uav="heliv", kind="hold", target=np.asarray(fire, float)))
+    channels = nodes.image_channels(world, ["heliv"])
+    for key, ch in channels.items():
+        world.frame_gates[key] = ch.may_send
+    rate = RATE / 8 * FRAME_SHARE
+    free_at, acks, total = 0.0, [], 0
+    t0 = world.t
+    while world.t - t0 < seconds:
+        sensed = world.step(0.1)
+        for at, key, ft in sorted(a for a in acks if a[0] <= world.t):
+            channels[key].acked(ft, at)
+        acks = [a for a in acks if a[0] > world.t]
+        for ch in channels.values():
+            ch.expire(world.t)
+        for raw in sensed.raw_frames:
+            ch = channels[(raw.uav, raw.cam)]
+            enc = encode_to_budget(raw.image, raw.camera, ch.rungs(raw.tracking), ch.budget)
+            frame = Frame(raw.t, raw.uav, raw.cam, enc.jpeg, enc.rung.quality, enc.camera, raw.pose)
+            n = len(msgpack.packb(frame.to_dict(), use_bin_type=True, default=_plain))
+            ch.sent(raw.t, raw.t, enc.nbytes, enc.rung)
+            free_at = max(raw.t, free_at) + n / rate
+            acks.append((free_at + 2 * DELAY, (raw.uav, raw.cam), raw.t))
+            total += n
+    delays = [d for ch in channels.values() for d in ch.delays]
+    p95 = float(np.percentile(delays, 95)) if delays else float("nan")
+    return {"bytes_per_s": total / max(world.t - t0, 1e-9), "delay_p95": p95}
+
+
 def _plain(obj: object) -> object:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
@@ -255,6 +305,34 @@ def run(quick: bool) -> list[Row]:
             "B/s",
             "AIIP on the ground (frames cross the link)",
             placement["ground"],
+        )
+    )
+    adaptive = adaptive_channel_bytes(20.0 if quick else 90.0)
+    rows.append(
+        Row.compare(
+            "links.heliv_bytes_per_s_adaptive_channel_64k",
+            adaptive["bytes_per_s"],
+            "B/s",
+            "AIIP on the ground, frames at the cameras' own quality and rate",
+            placement["ground"],
+        )
+    )
+    rows.append(
+        Row.compare(
+            "links.heliv_bytes_per_s_aiip_on_board_vs_adaptive",
+            placement["on_board"],
+            "B/s",
+            "AIIP on the ground through the adaptive channel (64 kbit/s)",
+            adaptive["bytes_per_s"],
+        )
+    )
+    rows.append(
+        Row.compare(
+            "links.heliv_frame_delay_p95_adaptive_channel_64k",
+            adaptive["delay_p95"],
+            "s",
+            "the channel's delay bound",
+            2.0,
         )
     )
     return rows
