@@ -79,6 +79,10 @@ def open_board(
     )
 
 
+#: s a vehicle keeps its on-board router open after its own boards closed.
+ROUTER_LINGER = 1.5
+
+
 @dataclass
 class NodeOptions:
     """What ``comets node`` takes."""
@@ -266,6 +270,8 @@ class NodeProcess:
             bb.close()
         self.boards.clear()
         if self._router is not None:
+            # the on-board AIIPs stop at the same time: their final counters go through here
+            time.sleep(ROUTER_LINGER)
             self._router.close()
             self._router = None
 

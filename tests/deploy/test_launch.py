@@ -165,6 +165,58 @@ def test_node_opens_in_the_mode_of_its_config(tmp_path):
         router.close()
 
 
+def test_on_board_router_keeps_frames_off_the_link():
+    """A vehicle's on-board router: its on-board AIIP gets the frames on the vehicle, the
+    ground gets the AIIP's measures, and the frames never cross the (proxied) link."""
+    import time
+
+    from blackboard import Channel
+    from blackboard.config import free_port
+    from blackboard.mesh import open_router
+    from deploy.linkproxy import LinkProxy
+    from deploy.node_process import NodeOptions, NodeProcess
+
+    router, endpoints = open_router()
+    proxy = LinkProxy(endpoints[0]).start()
+    local = f"tcp/127.0.0.1:{free_port()}"
+    opts = NodeOptions(
+        "sim-heliv",
+        str(SMALL),
+        mission="t",
+        connect=proxy.endpoint,
+        realtime=True,
+        config=str(node_commands.UAV_CONFIG),
+        local_router=local,
+    )
+    proc = NodeProcess(opts)
+    boards = []
+    try:
+        vehicle = proc._open("heliv")
+        aiip = open_board("t", "aiip-heliv-ir", connect=local, config=node_commands.UAV_CONFIG)
+        ground = open_board("t", "dacle", connect=endpoints[0])
+        boards = [aiip, ground]
+        frames, measures = [], []
+        aiip.watch("uav/heliv/cam/ir/frame", frames.append)
+        ground.watch("aiip/heliv/ir/measures", measures.append)
+        time.sleep(1.0)
+        up0 = proxy.stats()["up"]["bytes"]
+        for i in range(5):
+            vehicle.write("uav/heliv/cam/ir/frame", bytes([i]) * 20_000, Channel.BULK)
+            time.sleep(0.1)
+        aiip.write("aiip/heliv/ir/measures", {"n": 5}, Channel.CONTROL)
+        deadline = time.monotonic() + 10.0
+        while (len(frames) < 5 or not measures) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(frames) == 5 and len(measures) == 1
+        assert proxy.stats()["up"]["bytes"] - up0 < 20_000  # not one frame crossed the link
+    finally:
+        for bb in boards:
+            bb.close()
+        proc.close(linger=0.0)
+        proxy.close()
+        router.close()
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "deploy", *args], capture_output=True, text=True, timeout=120
