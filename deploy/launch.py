@@ -50,7 +50,7 @@ from deploy.mission_file import load_mission_file
 from deploy.node_commands import ROUTER_CONFIG, node_command
 from deploy.node_process import STOP_KEY, open_board
 from deploy.plan import GROUND, ROUTER, NodeSpec, hosts_of, plan
-from deploy.ratelimit import DEFAULT_FREQ, RECORDED, router_config_with_limits
+from deploy.ratelimit import DEFAULT_FREQ, recorded_families, router_config_with_limits
 from deploy.supervise import Child, Supervisor, spawn, stop_children, wait_listening
 
 log = logging.getLogger(__name__)
@@ -133,6 +133,7 @@ class Launcher:
         self._last_checkpoint = -1e9
         self._ckpt_args: tuple | None = None
         self._role_children: list[Child] = []
+        self._local_routers: dict[str, str] = {}  # vehicle host -> its on-board router
         self.monitor: Any = None
         self.health: MissionHealth | None = None  # while run() runs
 
@@ -180,12 +181,27 @@ class Launcher:
     def _children(self) -> list[Child]:
         return self.sup.children + self._role_children
 
+    def _local_router(self, host: str) -> str:
+        """The endpoint of ``host``'s on-board router (a free loopback port, kept for the run)."""
+        if host not in self._local_routers:
+            from blackboard.config import free_port
+
+            self._local_routers[host] = f"tcp/127.0.0.1:{free_port()}"
+        return self._local_routers[host]
+
     def _command(self, spec: NodeSpec, connect: str, mission: str, listen: str | None) -> list[str]:
-        config = None
+        config, local = None, None
         if self.certs is not None:  # every node a TLS client of the router, with its identity
             from deploy.secure import config_path
 
             config, listen = config_path(self.certs, spec.name), None
+        elif spec.host != GROUND and self.opts.realtime:
+            # free-running, a vehicle's nodes reach the mission through its on-board router
+            # (lockstep launches keep every node a direct client: their outcome is checked
+            # against the embedded run's, tests/deploy/test_launch_e2e.py)
+            local = self._local_router(spec.host)
+            if not spec.is_vehicle:
+                connect = local
         return node_command(
             spec,
             scenario=self.mission_file.scenario,
@@ -198,6 +214,7 @@ class Launcher:
             listen=listen,
             realtime=self.opts.realtime,
             config=config,
+            local_router=local,
         )
 
     # -- the whole mission -----------------------------------------------------------------
@@ -298,7 +315,11 @@ class Launcher:
             stack.callback(recorder.close)
             if say and recorder.live_port is not None:
                 say(f"live view: Foxglove WebSocket ws://127.0.0.1:{recorder.live_port}")
-            for family in RECORDED:  # not "**": junk keys must not reach the monitor
+            # not "**": junk keys must not reach the monitor; free-running, not the frames of
+            # an on-board AIIP either (they would cross the vehicle's link for the recording)
+            cameras = [(u, c.name) for u, v in world.vehicles.items() for c in v.model.cameras]
+            aboard = [k for k, on in mf.on_board.items() if on] if opts.realtime else []
+            for family in recorded_families(cameras, aboard):
                 recorder.attach(mon_bb, family)
             monitor.attach(mon_bb)
             self._ckpt_args = (world, monitor, recorder, wall0)
@@ -424,7 +445,12 @@ class Launcher:
         summary["end"] = end
         summary["supervision"] = self.sup.summary()
         if self.injector is not None:  # the links and the faults applied, with their times
+            from deploy.link_usage import link_usage, on_board_keys
+
             summary |= self.injector.summary()
+            routed = self.opts.realtime and self.certs is None  # on-board routers
+            local = on_board_keys(self.mission_file.on_board) if routed else set()
+            summary["link_usage"] = link_usage(stats, self.specs, summary["links"], local)
         return summary
 
     def _still_running(self) -> bool:

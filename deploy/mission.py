@@ -114,9 +114,9 @@ class Mission:
         # a new mission: DACLE must not resume a previous run's state from the same folder
         shutil.rmtree(self.out / "dacle_state", ignore_errors=True)
         wall0 = time.monotonic()
-        world = nodes.make_world(self.scenario, self.seed)
-        topo = nodes.Topology.embedded(world)
         lockstep = not self.opts.realtime
+        world = nodes.make_world(self.scenario, self.seed, lockstep=lockstep)
+        topo = nodes.Topology.embedded(world)
         monitor = self.monitor = MissionMonitor(
             self.scenario, topo.sims, video_dir=self.out if self.opts.report else None
         )
@@ -161,6 +161,7 @@ class Mission:
                 mesh.node(nodes.CONTROL), world, topo, lockstep=lockstep
             ).start()
             stoppers.append(control.stop)
+            counted[nodes.CONTROL] = control
             boards = {name: mesh.node(name) for name in world.vehicles}
             sim = nodes.build_simulation(
                 world,
@@ -172,6 +173,7 @@ class Mission:
                 lockstep=lockstep,
             ).start()
             stoppers.insert(0, sim.stop)
+            counted["sim"] = sim
             end = "running"
             end = monitor.supervise(
                 observe_time=self.opts.observe_time,

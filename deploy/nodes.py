@@ -32,6 +32,7 @@ from comets_core.lockstep import ProgressReporter, StepBarrier
 from dacle.core import DacleConfig
 from dacle.node import DacleNode
 from uav_sim.control_centre import ControlCentre
+from uav_sim.image_channel import ChannelConfig, ImageChannel
 from uav_sim.node import ControlCentreNode, SimulationNode
 from uav_sim.scenario import Scenario
 from uav_sim.world import World
@@ -90,9 +91,20 @@ def dacle_config(scenario: Scenario) -> DacleConfig:
     return DacleConfig(grid_origin=(area.e_min, area.n_min), grid_shape=shape)
 
 
-def make_world(scenario: Scenario, seed: int, vehicles: set[str] | None = None) -> World:
-    """The simulated world (only ``vehicles`` active when given: one vehicle per process)."""
-    world = World(scenario, seed=seed, idle_cameras=False, stream_tasks=STREAM_TASKS)
+#: Free-running: s between two poses a vehicle publishes (lockstep: the world's 0.2 s). A pose
+#: crosses the air link; 2 Hz is 3 m apart at the fastest vehicle's 6 m/s, well inside the
+#: control centre's 8 m (search path) and 3 m (viewpoint, where the vehicle hovers) tests, and
+#: frames carry their own pose of the frame's time.
+FREE_POSE_PERIOD = 0.5
+
+
+def make_world(
+    scenario: Scenario, seed: int, vehicles: set[str] | None = None, *, lockstep: bool = True
+) -> World:
+    """The simulated world (only ``vehicles`` active when given: one vehicle per process;
+    free-running, poses every :data:`FREE_POSE_PERIOD`)."""
+    extra = {} if lockstep else {"pose_period": FREE_POSE_PERIOD}
+    world = World(scenario, seed=seed, idle_cameras=False, stream_tasks=STREAM_TASKS, **extra)
     if vehicles is not None:
         for name in world.vehicles:
             world.set_active(name, name in vehicles)
@@ -136,7 +148,7 @@ def build_aiip(
     detector = FireDetector.load("ir" if kind == "ir" else "visual")
     processor = FrameProcessor(detector, world.dem)
     if not lockstep:
-        return AiipNode(bb, uav, cam, processor, frame_queue=FREE_FRAME_QUEUE)
+        return AiipNode(bb, uav, cam, processor, frame_queue=FREE_FRAME_QUEUE, ack_frames=True)
     frame_key = keys.uav_frame(uav, cam)
     barrier = StepBarrier(
         bb, aiip_name(uav, cam), [topo.sim_of[uav]], consumes=lambda k: k == frame_key
@@ -159,6 +171,26 @@ def build_control(
     return ControlCentreNode(bb, centre, barrier=barrier)
 
 
+def image_channels(world: World, uavs: set[str] | list[str]) -> dict[tuple[str, str], ImageChannel]:
+    """An adaptive image channel (paper §2.2) for each fire camera of ``uavs``: from the
+    camera's own JPEG quality and period down to the floor of its detector's characterization
+    (:meth:`aiip.detector.FireDetector.quality_floor`)."""
+    out: dict[tuple[str, str], ImageChannel] = {}
+    floors: dict[str, int] = {}
+    for uav, cam in _cameras(world):
+        if uav not in uavs:
+            continue
+        setup = world.vehicles[uav].model.camera(cam)
+        sensor = "ir" if setup.info.kind == "ir" else "visual"
+        if sensor not in floors:
+            floors[sensor] = FireDetector.load(sensor).quality_floor()
+        floor = min(floors[sensor], setup.quality)
+        out[(uav, cam)] = ImageChannel(
+            ChannelConfig(quality=setup.quality, floor=floor), setup.period
+        )
+    return out
+
+
 def build_simulation(
     world: World,
     boards: dict[str, Board],
@@ -172,7 +204,8 @@ def build_simulation(
 ) -> SimulationNode:
     """The simulator node ``name`` publishing the vehicles in ``boards`` (each on its own
     blackboard node, the writer of that vehicle's slots). Free-running (``lockstep=False``)
-    it keeps ``speed`` × real time (1 when None) and only reports its steps."""
+    it keeps ``speed`` × real time (1 when None), only reports its steps, and sends each fire
+    camera's frames through an adaptive image channel (:func:`image_channels`)."""
     if not lockstep:
         return SimulationNode(
             world,
@@ -182,6 +215,7 @@ def build_simulation(
             step=step,
             barrier=ProgressReporter(sim_bb, name),
             write_clock=write_clock,
+            channels=image_channels(world, set(boards)),
         )
     # only the tasks of its own vehicles: a per-vehicle simulator never sees the others'
     tasks = {keys.uav_task(uav) for uav in boards}

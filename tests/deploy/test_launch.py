@@ -107,12 +107,35 @@ def test_node_commands():
     assert "--clock" not in dacle and "--speed" not in dacle
     aiip = node_command(specs["aiip-marvin-photo"], **kw)
     assert "--out" not in aiip and aiip[aiip.index("--connect") + 1] == "tcp/10.77.0.1:7447"
+    onboard = node_command(clock, local_router="tcp/127.0.0.1:7500", **kw)
+    assert onboard[onboard.index("--local-router") + 1] == "tcp/127.0.0.1:7500"
+    assert "--local-router" not in node_command(specs["dacle"], local_router="tcp/x:1", **kw)
+
+
+def test_a_vehicle_host_reaches_the_mission_through_its_on_board_router():
+    """The vehicle opens the on-board router (connected to the mission router); its on-board
+    AIIP connects to it on the vehicle's loopback, so frames never cross the air link."""
+    from deploy.launch import Launcher, LaunchOptions
+
+    lockstep = Launcher(LaunchOptions(LOUSA)).role_commands("marvin", "tcp/10.77.0.1:7447", "m5")
+    assert not any("--local-router" in cmd for _, cmd in lockstep)
+    launcher = Launcher(LaunchOptions(LOUSA, realtime=True))
+    cmds = dict(launcher.role_commands("marvin", "tcp/10.77.0.1:7447", "m5"))
+    sim, aiip = cmds["sim-marvin"], cmds["aiip-marvin-photo"]
+    local = sim[sim.index("--local-router") + 1]
+    assert local.startswith("tcp/127.0.0.1:")
+    assert sim[sim.index("--connect") + 1] == "tcp/10.77.0.1:7447"
+    assert aiip[aiip.index("--connect") + 1] == local and "--local-router" not in aiip
+    ground = dict(launcher.role_commands("ground", "tcp/10.77.0.1:7447", "m5"))
+    heliv_ir = ground["aiip-heliv-ir"]
+    assert heliv_ir[heliv_ir.index("--connect") + 1] == "tcp/10.77.0.1:7447"
 
 
 def test_zenoh_configs_are_accepted_by_the_blackboard():
     from blackboard.config import build_config
 
-    for name, mode in (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client")):
+    configs = (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client"))
+    for name, mode in (*configs, ("uav-router", "router")):
         path = node_commands.ZENOH_DIR / f"{name}.json5"
         conf, listen = build_config(mode, ("tcp/127.0.0.1:7447",), (), path)
         assert conf.get_json("mode") == f'"{mode}"'
@@ -139,6 +162,58 @@ def test_node_opens_in_the_mode_of_its_config(tmp_path):
         assert bb.mode == "client"
         bb.close()
     finally:
+        router.close()
+
+
+def test_on_board_router_keeps_frames_off_the_link():
+    """A vehicle's on-board router: its on-board AIIP gets the frames on the vehicle, the
+    ground gets the AIIP's measures, and the frames never cross the (proxied) link."""
+    import time
+
+    from blackboard import Channel
+    from blackboard.config import free_port
+    from blackboard.mesh import open_router
+    from deploy.linkproxy import LinkProxy
+    from deploy.node_process import NodeOptions, NodeProcess
+
+    router, endpoints = open_router()
+    proxy = LinkProxy(endpoints[0]).start()
+    local = f"tcp/127.0.0.1:{free_port()}"
+    opts = NodeOptions(
+        "sim-heliv",
+        str(SMALL),
+        mission="t",
+        connect=proxy.endpoint,
+        realtime=True,
+        config=str(node_commands.UAV_CONFIG),
+        local_router=local,
+    )
+    proc = NodeProcess(opts)
+    boards = []
+    try:
+        vehicle = proc._open("heliv")
+        aiip = open_board("t", "aiip-heliv-ir", connect=local, config=node_commands.UAV_CONFIG)
+        ground = open_board("t", "dacle", connect=endpoints[0])
+        boards = [aiip, ground]
+        frames, measures = [], []
+        aiip.watch("uav/heliv/cam/ir/frame", frames.append)
+        ground.watch("aiip/heliv/ir/measures", measures.append)
+        time.sleep(1.0)
+        up0 = proxy.stats()["up"]["bytes"]
+        for i in range(5):
+            vehicle.write("uav/heliv/cam/ir/frame", bytes([i]) * 20_000, Channel.BULK)
+            time.sleep(0.1)
+        aiip.write("aiip/heliv/ir/measures", {"n": 5}, Channel.CONTROL)
+        deadline = time.monotonic() + 10.0
+        while (len(frames) < 5 or not measures) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(frames) == 5 and len(measures) == 1
+        assert proxy.stats()["up"]["bytes"] - up0 < 20_000  # not one frame crossed the link
+    finally:
+        for bb in boards:
+            bb.close()
+        proc.close(linger=0.0)
+        proxy.close()
         router.close()
 
 
