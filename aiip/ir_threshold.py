@@ -18,14 +18,6 @@ docs/segmentation.md), all in [0, 1]:
 A frame without fire has no best threshold (any ``t >= max(img)`` is perfect); its training
 target is ``max(max(img), median fire threshold)``, i.e. "do not go below what fire frames need,
 and stay above everything in this frame".
-
-Two modes for 8-bit frames (``IRThresholdModel.mode``): ``"absolute"`` (the features above, the
-threshold in grey levels, confirmation by ``core_min`` pixels >= ``core_level``: right for a
-camera with a fixed gain only) and ``"relative"`` (:mod:`aiip.ir_relative`: the same ANFIS
-scheme on features and thresholds in the frame's own robust units, confirmation by the
-contrast against the frame's background and its top plateau, levels chosen per group of
-validation frames by :mod:`aiip.ir_levels`), which is what 8-bit AGC thermal cameras need and
-what ``train_ir_threshold`` makes by default.
 """
 
 from __future__ import annotations
@@ -44,19 +36,6 @@ from aiip.anfis import ANFIS
 from aiip.binary import Correction, binary_correction, confirm_regions
 from aiip.characterization_table import CharacterizationTable
 from aiip.confirmation import choose_core_level
-from aiip.ir_levels import confirm_relative
-from aiip.ir_relative import (
-    RELATIVE_FEATURE_NAMES,
-    Z_CAP,
-    FrameStats,
-    background_stats,
-    core_mask,
-    frame_stats,
-    plateau_pixels,
-    relative_evidence,
-    relative_features,
-    z_to_level,
-)
 from aiip.radiometric import RadiometricRule
 
 __all__ = [
@@ -71,10 +50,6 @@ __all__ = [
 
 KIND = "ir_anfis"
 FEATURE_NAMES = ("mode", "tail", "saturated")
-MODES = ("absolute", "relative")
-#: Relative mode: the threshold stays this many grey levels under the frame's top, so the top
-#: plateau (JPEG ringing included) is always segmented and left to the confirmation.
-TOP_KEEP = 2.0
 
 
 def _histogram(img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
@@ -153,16 +128,6 @@ class IRThresholdModel:
     core_level, core_min : float, int
         Region confirmation: a region is a fire alarm only with ``core_min`` pixels at or above
         ``core_level`` (fire saturates the non-thermal sensor; warm roofs mostly do not).
-        Absolute mode only; ``core_min`` is used by both modes and the radiometric rule.
-    mode : str
-        ``"absolute"`` or ``"relative"`` (module notes). In relative mode ``t_min`` and the
-        ANFIS output are in the frame's robust units (``log(1 + z)`` for the ANFIS).
-    core_z, plateau_levels, plateau_bonus : float
-        Relative confirmation (:func:`aiip.ir_relative.core_mask`).
-    plateau_min : int
-        The bonus applies only when the frame's top plateau holds at least this many pixels
-        (:func:`aiip.ir_relative.plateau_pixels`): a clipped fire, not the few pixels at a
-        featureless frame's noise maximum.
     radiometric : RadiometricRule
         Physical thresholds used instead for radiometric (uint16 / float) frames.
     correction, min_area, characterization, meta : as in :class:`aiip.visual_lut.VisualLUT`.
@@ -172,46 +137,20 @@ class IRThresholdModel:
     t_min: float = 0.0
     core_level: float = 255.0
     core_min: int = 0
-    mode: str = "absolute"
-    core_z: float = Z_CAP
-    plateau_levels: float = 2.0
-    plateau_bonus: float = 0.0
-    plateau_min: int = 0
     radiometric: RadiometricRule = field(default_factory=RadiometricRule)
     correction: Correction = field(default_factory=Correction)
     min_area: int = 4
     characterization: CharacterizationTable | None = None
     meta: dict = field(default_factory=dict)
 
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
-
     @property
     def sensor(self) -> str:
         return "ir"
 
-    def features(self, img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
-        """The ANFIS inputs of one frame in this model's mode."""
-        if self.mode == "relative":
-            return relative_features(img, valid)
-        return histogram_features(img, valid)
-
     def threshold(self, img: np.ndarray, valid: np.ndarray | None = None) -> float:
         """Threshold predicted for one frame (fire is ``img > t``), from its ``valid`` pixels."""
-        if self.mode == "relative":
-            return self._relative_threshold(img, valid, frame_stats(img, valid))
         t = float(self.anfis.predict(histogram_features(img, valid)[None])[0])
         return float(np.clip(t, self.t_min, 255.0))
-
-    def _relative_threshold(self, img: np.ndarray, valid: np.ndarray | None, stats) -> float:
-        x = relative_features(img, valid, stats=stats)
-        y = float(self.anfis.predict(x[None])[0])
-        z = max(float(np.expm1(np.clip(y, 0.0, np.log1p(Z_CAP)))), self.t_min)
-        # never above the frame's top plateau: whatever is hottest is segmented and the
-        # confirmation decides (a bright AGC frame's predicted level can pass its maximum)
-        t = min(z_to_level(z, stats), stats.top - 1.0 - TOP_KEEP)
-        return float(np.clip(t, 0.0, 255.0))
 
     def segment(self, img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Raw fire mask (bool HxW) of an infrared uint8 frame (§3.1.2)."""
@@ -230,52 +169,14 @@ class IRThresholdModel:
         """
         if isinstance(img, np.ndarray) and img.ndim == 2 and img.dtype != np.uint8:
             return self.radiometric.segment_core(img)
-        if self.mode == "relative":
-            stats = frame_stats(img, valid)
-            t = self._relative_threshold(img, valid, stats)
-            _, out = cv2.threshold(img, int(np.floor(t)), 1, cv2.THRESH_BINARY)
-            raw = out.view(bool)
-            if self.core_min <= 0:
-                return raw, None
-            core = core_mask(
-                img,
-                background_stats(img, t, valid, top=stats.top, segmented=raw),
-                core_z=self.core_z,
-                plateau_levels=self.plateau_levels,
-                plateau_bonus=self._bonus(img, stats.top, valid),
-            )
-            return raw, core
         raw = self.segment(img, valid)
         if self.core_min <= 0:
             return raw, None
         _, core = cv2.threshold(img, float(np.ceil(self.core_level)) - 1, 1, cv2.THRESH_BINARY)
         return raw, core.view(bool)
 
-    def _bonus(self, img: np.ndarray, top: float, valid: np.ndarray | None) -> float:
-        if self.plateau_min > 0:
-            if plateau_pixels(img, top, self.plateau_levels, valid) < self.plateau_min:
-                return 0.0
-        return self.plateau_bonus
-
-    def background(self, img: np.ndarray, valid: np.ndarray | None = None) -> FrameStats:
-        """Relative mode: the frame's background statistics (:func:`background_stats` of the
-        pixels at or below its predicted threshold and not next to a segmented pixel)."""
-        stats = frame_stats(img, valid)
-        t = self._relative_threshold(img, valid, stats)
-        return background_stats(img, t, valid, top=stats.top, segmented=img > int(np.floor(t)))
-
     def evidence(self, img: np.ndarray) -> np.ndarray:
-        """Per-pixel evidence compared with ``core_level`` (absolute: the grey level) or with
-        ``core_z`` (relative: :func:`aiip.ir_relative.relative_evidence` against the frame's
-        :meth:`background`)."""
-        if self.mode == "relative":
-            bg = self.background(img)
-            return relative_evidence(
-                img,
-                bg,
-                plateau_levels=self.plateau_levels,
-                plateau_bonus=self._bonus(img, bg.top, None),
-            )
+        """Per-pixel evidence compared with ``core_level`` (the grey level)."""
         return check_gray(img)
 
     def save(self, path: str | os.PathLike) -> None:
@@ -287,10 +188,6 @@ class IRThresholdModel:
         arrays["t_min"] = np.array(self.t_min)
         arrays["core_level"] = np.array(self.core_level)
         arrays["core_min"] = np.array(self.core_min)
-        arrays["mode"] = np.array(self.mode)
-        arrays["relative"] = np.array(
-            [self.core_z, self.plateau_levels, self.plateau_bonus, self.plateau_min]
-        )
         arrays.update(self.radiometric.to_arrays())
         _model_io.save_npz(path, arrays)
 
@@ -298,19 +195,11 @@ class IRThresholdModel:
     def load(cls, path: str | os.PathLike) -> IRThresholdModel:
         """Read a model written by :meth:`save` (clear error for a wrong or corrupt file)."""
         a = _model_io.open_model(path, KIND)
-        # files written before the relative mode existed are absolute-mode models
-        rel = [float(v) for v in a["relative"]] if "relative" in a else [Z_CAP, 2.0, 0.0]
-        rel += [0.0] * (4 - len(rel))  # files before plateau_min: no minimum
         return cls(
             anfis=ANFIS.from_arrays(a),
             t_min=float(a["t_min"]),
             core_level=float(a["core_level"]),
             core_min=int(a["core_min"]),
-            mode=str(a["mode"]) if "mode" in a else "absolute",
-            core_z=rel[0],
-            plateau_levels=rel[1],
-            plateau_bonus=rel[2],
-            plateau_min=int(rel[3]),
             radiometric=RadiometricRule.from_arrays(a),
             **_model_io.common_fields(a),
         )
@@ -320,7 +209,6 @@ def train_ir_threshold(
     images: Sequence[np.ndarray],
     masks: Sequence[np.ndarray],
     *,
-    mode: str = "relative",
     n_mfs: int = 3,
     epochs: int = 150,
     lr: float = 0.02,
@@ -330,72 +218,36 @@ def train_ir_threshold(
     correction: Correction | None = None,
     min_area: int = 4,
     core_min: int = 3,
-    pf_target: float | None = None,
-    groups: Sequence[str] | None = None,
-    confirm_val: tuple[Sequence[np.ndarray], Sequence[np.ndarray], Sequence[str]] | None = None,
+    pf_target: float = 0.03,
     meta: dict | None = None,
 ) -> IRThresholdModel:
     """Train the ANFIS threshold selector of paper §3.1.2 from infrared image/mask pairs.
 
     Expert thresholds come from :func:`best_threshold`; the ANFIS is trained by hybrid learning
     on a training split with early stopping on the validation split (images held out), whose
-    RMSE (grey levels, or ``log(1 + z)`` in relative mode) is recorded in ``meta``. The region
-    confirmation is then chosen on the validation images: absolute mode as in
-    :func:`aiip.visual_lut.train_visual_lut`, best object P_D with P_F <= ``pf_target``
-    (default 0.03); relative mode ``core_z``, plateau width and bonus by
-    :func:`aiip.ir_levels.choose_relative_levels` over the validation frames' ``groups``
-    (``"fixed"`` fixed-gain, ``"agc"`` through an AGC, any other name e.g. real frames;
-    default all ``"fixed"``): the best mean ``P_D - P_F`` over the groups (with
-    ``pf_target``: first P_F <= ``pf_target`` on every group but ``"agc"``), on the validation
-    split plus ``confirm_val`` (images, masks, groups; frames never trained on) if given.
-
-    Examples
-    --------
-    >>> from uav_sim.imagesets import make_set
-    >>> imgs, masks = make_set(40, "ir", seed=3, agc="signal")
-    >>> model = train_ir_threshold(imgs, masks, epochs=20, groups=["agc"] * 40)
-    >>> model.mode, model.meta["rules"]
-    ('relative', 27)
+    RMSE (grey levels) is recorded in ``meta``. The region confirmation level is then chosen on
+    the validation images as in :func:`aiip.visual_lut.train_visual_lut`.
     """
-    if mode not in MODES:
-        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
     n = len(images)
-    group_of = ["fixed"] * n if groups is None else [str(g) for g in groups]
-    if len(group_of) != n:
-        raise ValueError(f"images/groups: counts differ, {n} vs {len(group_of)}")
     if n < 4:
         raise ValueError(f"images: need at least 4 pairs, got {n}")
     if len(masks) != n:
         raise ValueError(f"images/masks: counts differ, {n} vs {len(masks)}")
-    images = [check_gray(img, f"images[{k}]") for k, img in enumerate(images)]
+    X = np.array(
+        [histogram_features(check_gray(img, f"images[{k}]")) for k, img in enumerate(images)]
+    )
     best = [best_threshold(img, m) for img, m in zip(images, masks, strict=True)]
     has_fire = np.array([check_mask(m).any() for m in masks])
     if not has_fire.any():
         raise ValueError("training set has no fire pixels: cannot learn a fire threshold")
-    if mode == "relative":
-        stats = [frame_stats(img) for img in images]
-        X = np.array(
-            [relative_features(img, stats=st) for img, st in zip(images, stats, strict=True)]
-        )
-        z_best = np.array(
-            [(b[0] - st.median) / st.scale for b, st in zip(best, stats, strict=True)]
-        )
-        z_top = np.array([(st.top - st.median) / st.scale for st in stats])
-        z_fire = float(np.median(z_best[has_fire]))
-        z = np.clip(np.where(has_fire, z_best, np.maximum(z_top, z_fire)), 0.0, Z_CAP)
-        y = np.log1p(z)
-        t_min = float(np.clip(z_best[has_fire].min(), 0.0, Z_CAP))
-    else:
-        X = np.array([histogram_features(img) for img in images])
-        t_fire = np.median([b[0] for b, f in zip(best, has_fire, strict=True) if f])
-        y = np.array(
-            [
-                b[0] if f else max(float(img.max()), t_fire)
-                for b, f, img in zip(best, has_fire, images, strict=True)
-            ],
-            dtype=np.float64,
-        )
-        t_min = float(y[has_fire].min())
+    t_fire = np.median([b[0] for b, f in zip(best, has_fire, strict=True) if f])
+    y = np.array(
+        [
+            b[0] if f else max(float(img.max()), t_fire)
+            for b, f, img in zip(best, has_fire, images, strict=True)
+        ],
+        dtype=np.float64,
+    )
     order = np.random.default_rng(seed).permutation(n)
     n_val = min(n - 2, max(2, int(round(val_fraction * n))))
     val, train = order[:n_val], order[n_val:]
@@ -405,26 +257,22 @@ def train_ir_threshold(
     )
     info = dict(meta or {})
     info.update(
-        mode=mode,
         train_images=int(train.size),
         val_images=int(val.size),
         n_mfs=n_mfs,
         rules=net.n_rules,
-        features=list(RELATIVE_FEATURE_NAMES if mode == "relative" else FEATURE_NAMES),
+        features=list(FEATURE_NAMES),
         train_rmse=float(min(hist["train_rmse"])),
         val_rmse=float(min(hist["val_rmse"])),
         seed=seed,
     )
     model = IRThresholdModel(
         anfis=net,
-        t_min=t_min,
-        mode=mode,
+        t_min=float(y[has_fire].min()),
         correction=correction or Correction(),
         min_area=min_area,
     )
-    if core_min <= 0:
-        return replace(model, meta=info)
-    if mode == "absolute":
+    if core_min > 0:
         finals = [
             confirm_regions(
                 binary_correction(model.segment(images[i]), model.correction),
@@ -433,7 +281,6 @@ def train_ir_threshold(
             )
             for i in val
         ]
-        pf_target = 0.03 if pf_target is None else pf_target
         level, roc = choose_core_level(
             finals,
             [images[i] for i in val],
@@ -444,18 +291,9 @@ def train_ir_threshold(
         )
         model = replace(model, core_level=level, core_min=core_min)
         k = int(np.argmin(np.abs(roc["level"] - level)))
-        info.update(val_object_pd=float(roc["pd"][k]), val_object_pf=float(roc["pf"][k]))
-    else:
-        v_images = [images[i] for i in val]
-        v_masks = [check_mask(masks[i]) for i in val]
-        v_groups = [group_of[i] for i in val]
-        if confirm_val is not None:  # more validation frames for the three levels
-            e_images, e_masks, e_groups = confirm_val
-            v_images, v_masks = v_images + list(e_images), v_masks + list(e_masks)
-            v_groups = v_groups + [str(g) for g in e_groups]
-        model, levels = confirm_relative(
-            replace(model, core_min=core_min), v_images, v_masks, v_groups, pf_target=pf_target
+        info.update(
+            val_object_pd=float(roc["pd"][k]),
+            val_object_pf=float(roc["pf"][k]),
+            pf_target=pf_target,
         )
-        info.update(levels, confirm_val_images=len(v_images))
-    info["pf_target"] = pf_target
     return replace(model, meta=info)

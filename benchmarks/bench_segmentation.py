@@ -4,9 +4,7 @@ Each row is the per-frame time of the shipped detector (segmentation + binary co
 region confirmation; ``FireDetector.mask``) as a ratio to ``cv2.cvtColor(frame,
 COLOR_BGR2HSV)`` on a colour frame of the same size, measured in the same run: a memory-bound
 per-pixel pass close to what the hardware allows (PEERS.md). Frames are simulated mission
-frames with fire and distractors, JPEG at the channel's floor. The IR rows on 8-bit AGC frames
-(detection, false blobs and false confirmations against Otsu, "the hottest 0.5 %" and the
-fixed-gain model) come from :mod:`benchmarks.bench_ir_agc`.
+frames with fire and distractors, JPEG at the channel's floor.
 """
 
 from __future__ import annotations
@@ -91,6 +89,4 @@ def run(quick: bool) -> list[Row]:
             t_hist,
         )
     )
-    from benchmarks.bench_ir_agc import rows as agc_rows
-
-    return rows + agc_rows(quick)
+    return rows

@@ -28,8 +28,6 @@ __all__ = [
     "DISTRACTOR_HOT",
     "DISTRACTOR_NONE",
     "DISTRACTOR_RED",
-    "IR_FIRE_BASE",
-    "IR_FIRE_SPAN",
     "JPEG_QUALITY_FLOOR",
     "SceneLayers",
     "jpeg_roundtrip",
@@ -43,11 +41,6 @@ DISTRACTOR_NONE, DISTRACTOR_RED, DISTRACTOR_HOT, DISTRACTOR_BOTH = 0, 1, 2, 3
 #: Lowest JPEG quality the image channel uses when it adapts to the link (DESIGN §3, paper §6).
 #: Segmentation is characterized down to this floor; below it P_D / P_F are extrapolated only.
 JPEG_QUALITY_FLOOR = 40
-
-#: Infrared sensor signal of flame (digital levels before the 8-bit clip): ``IR_FIRE_BASE +
-#: IR_FIRE_SPAN * occupancy``; a flame filling its pixel is far above any sun-heated surface
-#: (150-265), which is what a thermal camera's automatic gain sees before it maps to 8 bits.
-IR_FIRE_BASE, IR_FIRE_SPAN = 205.0, 450.0
 
 # Cover classes index these palettes through _COVER_INDEX (sky is row 4; unknown codes draw as
 # soil rather than failing in the renderer's hot path).
@@ -325,9 +318,7 @@ def render_ir(
     if fy.size:
         f = layers.fire[fy, fx] * rng.uniform(0.85, 1.1)
         # Flames saturate the non-thermal sensor from low occupancy on; only the fringe is grey.
-        img[fy, fx] = np.clip(
-            np.maximum(img[fy, fx], IR_FIRE_BASE + IR_FIRE_SPAN * f + offset), 0, 255
-        )
+        img[fy, fx] = np.clip(np.maximum(img[fy, fx], 205.0 + 450.0 * f + offset), 0, 255)
 
     if blur > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur)

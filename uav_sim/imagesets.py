@@ -18,7 +18,6 @@ import cv2
 import numpy as np
 
 from comets_core.pairs import check_pairs
-from uav_sim.agc import apply_agc, sensor_signal
 from uav_sim.appearance import (
     COVER_CONCRETE,
     COVER_GRASS,
@@ -199,22 +198,16 @@ def render_set(
     *,
     seed: int | np.random.Generator,
     jpeg_quality: int | Sequence[int] | None = JPEG_QUALITY_FLOOR,
-    agc: bool | str = False,
+    agc: bool = False,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Render scenes for ``sensor`` ("visual" or "ir") and pass them through the channel's JPEG.
 
     ``jpeg_quality`` is one quality, a sequence to draw from per frame (training on the qualities
     the link adapts between), or ``None`` for uncompressed frames. Returns the images (RGB uint8
     or grey uint8) and the ground-truth masks (bool, ``fire > 0``), checked pair by pair
-    (:func:`comets_core.pairs.check_pairs`). ``agc`` (infrared only) maps each frame as an
-    8-bit camera's automatic gain would before the JPEG: ``"signal"`` (or ``True``) applies
-    :func:`uav_sim.agc.apply_agc` to the detector signal (:func:`uav_sim.agc.sensor_signal`),
-    ``"8bit"`` applies it to the rendered 8-bit frame (fire no brighter than 255 before the
-    AGC), ``"jitter"`` is :func:`agc_jitter`.
+    (:func:`comets_core.pairs.check_pairs`). ``agc`` (infrared only) rescales each frame by
+    :func:`agc_jitter` before the JPEG.
     """
-    mode = "signal" if agc is True else agc
-    if mode not in (False, "signal", "8bit", "jitter"):
-        raise ValueError(f"agc: expected False, True, 'signal', '8bit' or 'jitter', got {agc!r}")
 
     if sensor not in ("visual", "ir"):
         raise ValueError(f"sensor: expected 'visual' or 'ir', got {sensor!r}")
@@ -224,11 +217,8 @@ def render_set(
     images, masks = [], []
     for scene in scenes:
         img = render(scene, rng)
-        if mode and sensor == "ir":
-            if mode == "jitter":
-                img = agc_jitter(img, rng)
-            else:
-                img = apply_agc(sensor_signal(scene, img) if mode == "signal" else img, rng)
+        if agc and sensor == "ir":
+            img = agc_jitter(img, rng)
         if qualities is not None:
             img = jpeg_roundtrip(img, int(rng.choice(qualities)))
         images.append(img)
@@ -243,11 +233,11 @@ def make_set(
     *,
     seed: int,
     jpeg_quality: int | Sequence[int] | None = JPEG_QUALITY_FLOOR,
-    agc: bool | str = False,
+    agc: bool = False,
     **scene_kwargs: object,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """``n`` seeded mission frames for ``sensor`` with masks (see :func:`random_scene`);
-    ``agc``: infrared frames through an automatic gain (see :func:`render_set`)."""
+    ``agc``: infrared frames rescaled by :func:`agc_jitter`."""
     if n < 1:
         raise ValueError(f"n: expected at least 1 image, got {n}")
     rng = np.random.default_rng(seed)

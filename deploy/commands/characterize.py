@@ -73,12 +73,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--agc",
-        nargs="?",
-        const="signal",
-        default=None,
-        choices=("signal", "8bit", "jitter"),
-        help="simulated IR frames through a random AGC over the full 8-bit range (uav_sim.agc): "
-        "of the detector signal (default), of the 8-bit frame, or the older jitter",
+        action="store_true",
+        help="simulated IR frames with random AGC gain/offset over the full 8-bit range",
     )
     p.add_argument(
         "--fire-classes", type=_classes, default=[0], metavar="IDS", help="YOLO fire class ids"
@@ -123,12 +119,12 @@ def _one_sensor(args: argparse.Namespace, sensor: str, qualities: list[int]) -> 
     else:
         if args.sim < 1:
             raise ValueError(f"--sim: expected >= 1, got {args.sim}")
-        agc = args.agc if sensor == "ir" and args.agc else False
+        agc = args.agc and sensor == "ir"
         originals, truths = make_set(args.sim, sensor, seed=args.seed, jpeg_quality=None, agc=agc)
         table_images = [jpeg_roundtrip(i, JPEG_QUALITY_FLOOR) for i in originals]
         where = (
             f"simulated mission set, {args.sim} frames, seed {args.seed}, "
-            f"JPEG quality {JPEG_QUALITY_FLOOR} (channel floor)" + (f", AGC ({agc})" if agc else "")
+            f"JPEG quality {JPEG_QUALITY_FLOOR} (channel floor)" + (", AGC-varied" if agc else "")
         )
     box_kw = {"fire_classes": args.fire_classes, "distractor_classes": args.distractor_classes}
 

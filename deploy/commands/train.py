@@ -13,11 +13,6 @@ The shipped defaults are made by (see docs/segmentation.md, aiip/models/PROVENAN
     comets train --sensor visual --images ../shared/data/fire_rgb_masks --sim 1200 \
         --out aiip/models/visual_lut.npz
     comets train --sensor ir --out aiip/models/ir_anfis.npz
-
-IR models are relative to each frame (``--ir-mode relative``, :mod:`aiip.ir_relative`) and
-train on simulated frames of which ``--agc-share`` went through a thermal camera's automatic
-gain (:mod:`uav_sim.agc`); ``--ir-mode absolute`` is the fixed-gain model (grey level >= a
-trained level confirms).
 """
 
 from __future__ import annotations
@@ -39,12 +34,6 @@ CURVE_QUALITIES = (10, 20, 30, 40, 50, 60, 70, 80, 90, 95)
 SIM_TRAIN_IMAGES = 1200
 SIM_CHAR_IMAGES = 600
 SIM_CHAR_SEED_OFFSET = 1000
-#: Share of simulated IR training frames mapped by a random AGC (uav_sim.agc, detector signal).
-AGC_SHARE = 0.5
-#: Relative IR models: fresh simulated frames (half fixed-gain, seed + 2; half AGC, seed + 3)
-#: added to the validation split for the choice of the three confirmation levels
-#: (aiip.ir_levels): 360 validation frames leave the choice at the mercy of a few frames.
-IR_CONFIRM_VAL = 1000
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,19 +65,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="Q",
         help="channel qualities to train on (default: floor..95 in steps of 5)",
-    )
-    p.add_argument(
-        "--ir-mode",
-        choices=("relative", "absolute"),
-        default="relative",
-        help="IR: levels relative to each frame (8-bit AGC cameras) or absolute grey levels",
-    )
-    p.add_argument(
-        "--agc-share",
-        type=float,
-        default=AGC_SHARE,
-        metavar="F",
-        help=f"IR: share of the simulated frames through a random AGC (default {AGC_SHARE})",
     )
     p.add_argument(
         "--no-characterize",
@@ -174,14 +150,9 @@ def train_model(
     meta: dict,
     groups: list[str] | None = None,
     real_share: float = REAL_SHARE,
-    ir_mode: str = "relative",
-    confirm_val: tuple | None = None,
 ):
     """Train the model of ``sensor`` on pairs (already compressed as wanted). Visual models
-    with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`; IR models
-    choose their confirmation per group ("real", "fixed" fixed-gain and "agc" simulated
-    frames, :func:`aiip.ir_threshold.train_ir_threshold`), on their validation split plus
-    ``confirm_val`` (images, masks, groups) if given."""
+    with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`."""
     if sensor == "visual":
         from aiip.visual_lut import GRID, train_visual_lut
 
@@ -205,15 +176,7 @@ def train_model(
         )
     from aiip.ir_threshold import train_ir_threshold
 
-    return train_ir_threshold(
-        images,
-        masks,
-        mode=ir_mode,
-        seed=seed,
-        meta=meta,
-        groups=groups,
-        confirm_val=confirm_val,
-    )
+    return train_ir_threshold(images, masks, seed=seed, meta=meta)
 
 
 def characterization_table(model, images: list, masks: list):
@@ -275,7 +238,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--sim: expected >= 0, got {n_sim}")
     t_images: list[np.ndarray] = []
     t_masks: list[np.ndarray] = []
-    n_agc = 0
     meta: dict = {"jpeg_qualities": qs}
     items: list[LabelledImage] = []
     n_real = 0
@@ -288,29 +250,11 @@ def run(args: argparse.Namespace) -> int:
         meta["real_pairs"] = len(t_images)
     if not 0 < args.real_share <= 1:
         raise UsageError(f"--real-share: expected 0 < F <= 1, got {args.real_share}")
-    if not 0 <= args.agc_share <= 1:
-        raise UsageError(f"--agc-share: expected 0 <= F <= 1, got {args.agc_share}")
     if n_sim:
-        n_agc = int(round(args.agc_share * n_sim)) if args.sensor == "ir" else 0
-        s_images, s_masks = make_set(n_sim - n_agc, args.sensor, seed=args.seed, jpeg_quality=qs)
-        if n_agc:  # a second seeded set (seed + 1), every frame through a random AGC
-            a_images, a_masks = make_set(
-                n_agc, "ir", seed=args.seed + 1, jpeg_quality=qs, agc="signal"
-            )
-            s_images, s_masks = s_images + a_images, s_masks + a_masks
+        s_images, s_masks = make_set(n_sim, args.sensor, seed=args.seed, jpeg_quality=qs)
         t_images += s_images
         t_masks += s_masks
         meta["simulated"] = {"frames": n_sim, "seed": args.seed, "generator": "uav_sim.imagesets"}
-        if n_agc:
-            meta["simulated"]["agc"] = {"frames": n_agc, "seed": args.seed + 1, "mode": "signal"}
-    confirm_val = None
-    if args.sensor == "ir" and args.ir_mode == "relative" and n_sim:
-        confirm_val = _ir_confirm_val(args.seed, qs, n_agc > 0)
-        meta["confirm_val"] = {
-            "frames": len(confirm_val[0]),
-            "fixed_seed": args.seed + 2,
-            "agc_seed": args.seed + 3 if n_agc else None,
-        }
     meta["trained_on"] = "+".join(
         k for k, on in (("folder", bool(items)), ("simulated", bool(n_sim))) if on
     )
@@ -322,10 +266,8 @@ def run(args: argparse.Namespace) -> int:
             t_masks,
             seed=int(rng.integers(2**31)),
             meta=meta,
-            groups=_groups(args.sensor, n_real, len(t_images) - n_real - n_agc, n_agc),
+            groups=["real"] * n_real + ["sim"] * (len(t_images) - n_real),
             real_share=args.real_share,
-            ir_mode=args.ir_mode,
-            confirm_val=confirm_val,
         )
         if not args.no_characterize:
             if items and not n_sim:
@@ -358,27 +300,6 @@ def run(args: argparse.Namespace) -> int:
             p, r = pr.precision[i], pr.recall[i]
             print(f"  {pr.thresholds[i]:10.3g}  {p:.3f}  {r:.3f}  {f1[i]:.3f}{mark}")
     return 0
-
-
-def _ir_confirm_val(seed: int, qualities: list[int], agc: bool) -> tuple[list, list, list]:
-    """:data:`IR_CONFIRM_VAL` fresh simulated IR frames for the confirmation levels: fixed-gain
-    (seed + 2) and, when the model trains on AGC frames, as many through an AGC (seed + 3)."""
-    from uav_sim.imagesets import make_set
-
-    n = IR_CONFIRM_VAL // 2 if agc else IR_CONFIRM_VAL
-    images, masks = make_set(n, "ir", seed=seed + 2, jpeg_quality=qualities)
-    groups = ["fixed"] * n
-    if agc:
-        a_images, a_masks = make_set(n, "ir", seed=seed + 3, jpeg_quality=qualities, agc="signal")
-        images, masks, groups = images + a_images, masks + a_masks, groups + ["agc"] * n
-    return images, masks, groups
-
-
-def _groups(sensor: str, n_real: int, n_sim: int, n_agc: int) -> list[str]:
-    """Group of each training pair: real ones, then simulated (IR: fixed-gain, then AGC)."""
-    if sensor == "ir":
-        return ["real"] * n_real + ["fixed"] * n_sim + ["agc"] * n_agc
-    return ["real"] * n_real + ["sim"] * (n_sim + n_agc)
 
 
 def _summary(model) -> str:
