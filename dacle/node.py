@@ -125,11 +125,13 @@ class DacleNode:
     def stop(self) -> None:
         """Stop watching and snapshot the state.
 
-        The records that had arrived are handled first (a slow link's last readings may still
-        be queued behind fusion); free-running, the reorder window is then released, since the
-        mission is over and nothing older is coming. In lockstep each step was released."""
+        Free-running, the records that had arrived are handled first (a slow link's last
+        readings may still be queued behind fusion) and the reorder window is then released,
+        since the mission is over and nothing older is coming. In lockstep the steps say what
+        the mission fused: each was released, and what came after the last one is left out, as
+        the embedded mission does (``launch`` equals ``mission``)."""
         deadline = time.monotonic() + STOP_DRAIN_S
-        for w in self._watches:
+        for w in self._watches if self.barrier is None else ():
             if not w.drain(max(deadline - time.monotonic(), 0.0)):
                 log.warning("dacle: stopping with records still queued on %s", w.keyexpr)
         for w in self._watches:
