@@ -83,6 +83,11 @@ def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict
 def assert_same_outcome(launched: dict[str, Any], embedded: dict[str, Any]) -> None:
     """Same alarms and statuses, positions within 0.2 m (docs/deploy.md)."""
     assert launched["end"] == embedded["end"] == "observation done"
+    # a lockstep run loses no control record and no frame: one frame dropped on the way
+    # changes the outcome (telemetry is keep-latest: a pose superseded in the same step is not)
+    lost = {c: launched["messages"][c]["consumers"] for c in ("control", "bulk")}
+    lost = {c: m for c, m in lost.items() if any(v["lost"] for v in m.values())}
+    assert not lost, lost
     ids = [a["id"] for a in embedded["alarms"]]
     assert [a["id"] for a in launched["alarms"]] == ids
     for la, ea in zip(launched["alarms"], embedded["alarms"], strict=True):

@@ -27,8 +27,23 @@ SPEED = 4.0
 WALL_S = 25.0
 
 
-def test_image_channel_adapts_to_a_radio_modem() -> None:
+def narrowband_client_config(folder: Path) -> Path:
+    """``uav-client.json5`` with the small batches and send buffer of the on-board router
+    (``uav-router.json5``): here the vehicle's own session crosses the modem."""
+    from deploy.zenoh_config import load_zenoh_config
+
+    conf = load_zenoh_config(UAV_CONFIG)
+    conf.insert_json5("transport/link/tx/batch_size", "1024")
+    conf.insert_json5("transport/link/tcp/so_sndbuf", "2048")
+    path = folder / "uav-narrowband.json5"
+    path.write_text(str(conf))
+    return path
+
+
+def test_image_channel_adapts_to_a_radio_modem(tmp_path: Path) -> None:
     from uav_sim.scenario import load_scenario
+
+    narrowband = narrowband_client_config(tmp_path)
 
     scenario = load_scenario(str(SMALL))
     world = nodes.make_world(scenario, scenario.seed, vehicles={"heliv"})
@@ -52,7 +67,7 @@ def test_image_channel_adapts_to_a_radio_modem() -> None:
             name,
             mode="client",
             connect=(proxy.endpoint if via_link else endpoint,),
-            config_file=str(UAV_CONFIG) if via_link else None,
+            config_file=str(narrowband) if via_link else None,
         )
         opened.append(bb)
         return bb
