@@ -18,11 +18,14 @@ from blackboard.record import Record
 
 @runtime_checkable
 class WatchHandle(Protocol):
-    """What :meth:`Board.watch` returns: closable; an iterator when made without callback."""
+    """What :meth:`Board.watch` returns: closable (after a ``drain`` of what had arrived, when
+    asked); an iterator when made without callback."""
 
     keyexpr: str
 
     def close(self) -> None: ...
+
+    def drain(self, timeout: float) -> bool: ...
 
     def get(self, timeout: float | None = None) -> Record | None: ...
 

@@ -21,7 +21,7 @@ import zenoh
 from blackboard.channel import CHANNEL_COUNT, Channel
 from blackboard.config import build_config
 from blackboard.errors import BlackboardError, RecordError, SecondWriterError
-from blackboard.identity import Authenticate, Identities
+from blackboard.identity import Authenticate, Identities, KeyWriters
 from blackboard.keys import check_chunk, check_key, mission_prefix
 from blackboard.lifecycle import close_at_exit, undeclare
 from blackboard.membership import Membership
@@ -64,6 +64,7 @@ class Blackboard:
         claim_timeout: float = 1.0,
         batching: Batching = DEFAULT_BATCHING,
         authenticate: Authenticate | None = None,
+        key_writers: KeyWriters | None = None,
     ) -> None:
         self.mission = check_chunk(mission, "mission")
         self.node = check_chunk(node, "node")
@@ -114,6 +115,7 @@ class Blackboard:
             self._rejections,
             self._identities.check,
             self._forgotten,
+            key_writers,
         )
         self._records = self._replica.records
         self._writer = Writer(
@@ -150,7 +152,9 @@ class Blackboard:
         ``batching`` (:class:`~blackboard.writer.Batching`; ``NO_BATCHING`` sends every
         record alone), ``authenticate`` (a :data:`~blackboard.identity.Authenticate` hook: the
         node name an authenticated session speaks for; records of another writer from it are
-        refused as ``impersonation``).
+        refused as ``impersonation``), ``key_writers`` (a :data:`~blackboard.identity.KeyWriters`
+        hook: the writers allowed on a key; records of any other are refused as
+        ``impersonation``).
         """
         return cls(mission, node, mode, connect, listen, config_file, **kwargs)
 

@@ -12,8 +12,13 @@ refused as ``impersonation`` when
 - its writer has no live token (a raw client, a writer gone) and another session already
   sent that writer incarnation's records here (first seen wins, remembered for a bounded
   number of incarnations);
-- an ``authenticate`` hook is given (see :data:`Authenticate`: the secure profile maps an
-  authenticated session to its node name) and it does not name the writer.
+- an ``authenticate`` hook is given (see :data:`Authenticate`: a map from an authenticated
+  session to its node name) and it does not name the writer;
+- a ``key_writers`` hook is given (see :data:`KeyWriters`) and the writer is not one of the
+  names it allows on the record's key. The secure profile gives the names its access control
+  lets put on that key: since only their certificates may put there, a record naming another
+  writer is forged by one of them, whatever session id its timestamp claims (a client can
+  stamp a sample with any id).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 
 import zenoh
 
@@ -34,6 +39,10 @@ log = logging.getLogger("blackboard")
 #: for (``None``: not authenticated); ``source_zid`` is the Zenoh id (hex) of the session that
 #: sent a sample. With it, a record is accepted only from the session of its writer.
 Authenticate = Callable[[str], "str | None"]
+
+#: ``key_writers(key) -> names | None``: the writer names that may write slot ``key`` (relative
+#: to the mission), ``None`` for no constraint. It must not change while the node runs.
+KeyWriters = Callable[[str], "Collection[str] | None"]
 
 #: how many writer incarnations without a live token a node remembers the first source of
 MAX_UNANNOUNCED = 4096

@@ -72,6 +72,10 @@ class MemoryWatch:
         while (rec := self.get()) is not None:
             yield rec
 
+    def drain(self, timeout: float) -> bool:
+        """Delivery is synchronous here: nothing is ever queued behind the callback."""
+        return True
+
     def close(self) -> None:
         if not self.closed:
             self.closed = True

@@ -12,7 +12,7 @@ thread (and on the caller's, for query replies).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 import zenoh
@@ -20,6 +20,7 @@ import zenoh
 from blackboard.channel import CHANNELS
 from blackboard.errors import RecordError
 from blackboard.fixedlayout import SampleDecoder
+from blackboard.identity import KeyWriters
 from blackboard.record import Record
 from blackboard.rejections import Rejections
 from blackboard.replica import Replica
@@ -45,12 +46,15 @@ class Receiver:
         reject: Rejections,
         identify: Callable[[str, int, object | None], str | None],
         forgotten: Callable[[list[str]], None] = lambda keys: None,
+        key_writers: KeyWriters | None = None,
     ) -> None:
         self._plen = len(prefix)
         self._limits = limits
         self._forgotten = forgotten
         self._next_sweep = time.time() + SWEEP_PERIOD
         self._identify = identify
+        self._key_writers = key_writers
+        self._allowed: dict[str, Collection[str] | None] = {}  # key_writers' answers per key
         self.max_future = max_future
         self._replica = replica
         self._validators = validators
@@ -92,6 +96,8 @@ class Receiver:
             why = self._identify(writer, inc, None if stamp is None else stamp.get_id())
         else:
             why = self._identify(writer, inc, source)
+        if why is None and self._key_writers is not None:
+            why = self._writer_of_key(writer, key)
         if why is not None:
             reject("impersonation", why, writer, key)
             return None
@@ -132,6 +138,18 @@ class Receiver:
             reject(refused[0], refused[1], writer, key)
             return None
         return recs
+
+    def _writer_of_key(self, writer: str, key: str) -> str | None:
+        """Why ``writer`` may not write ``key`` by the ``key_writers`` hook, or ``None``."""
+        try:
+            allowed = self._allowed[key]
+        except KeyError:
+            if len(self._allowed) >= self._limits.max_slots:
+                self._allowed.clear()  # bounded like every per-key state
+            allowed = self._allowed[key] = self._key_writers(key)
+        if allowed is None or writer in allowed:
+            return None
+        return f"{writer!r} may not write {key!r} (its writers: {', '.join(sorted(allowed))})"
 
     def sweep(self, now: float) -> list[str]:
         """Forget the slots nobody writes any more (their writer is not alive and they were

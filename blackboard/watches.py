@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -26,6 +27,8 @@ from blackboard.replica import ADVANCE, DUPLICATE, OUT_OF_ORDER, REPLAY, order
 log = logging.getLogger("blackboard")
 
 _STOP = object()
+#: a draining watch is done once its thread has waited this long (s) on an empty ring
+DRAIN_SETTLE = 0.05
 
 
 class Watch:
@@ -72,6 +75,8 @@ class Watch:
         self._thread: threading.Thread | None = None
         self._undeclare: list[Any] = []  # Zenoh entities to undeclare on close
         self._pending: list[Record] = []  # replica records offered before the thread starts
+        self._waiting = False  # the thread waits for a sample (it has handled all it got)
+        self._taken = 0  # samples the thread has taken from the ring
 
     def start(self, recv: Callable[[], Any], initial: list[Record], entities: list[Any]) -> None:
         """Deliver ``initial`` (the replica's records it covers), then what ``recv`` returns
@@ -90,10 +95,13 @@ class Watch:
         for rec in pending:
             offer((rec,))
         while True:
+            self._waiting = True
             try:
                 sample = recv()
             except Exception:  # the ring is closed: subscriber undeclared or session closed
                 break
+            self._waiting = False
+            self._taken += 1
             try:
                 recs = accept(sample, key)
                 if recs is not None:
@@ -195,7 +203,8 @@ class Watch:
         return self._closed
 
     def close(self) -> None:
-        """End the watch (idempotent): undeclare its subscriber and join its thread."""
+        """End the watch (idempotent): undeclare its subscriber and join its thread. What is
+        still in its ring is dropped: :meth:`drain` first to deliver it."""
         if self._closed:
             return
         self._closed = True
@@ -206,6 +215,24 @@ class Watch:
             self._queue.put(_STOP)
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+
+    def drain(self, timeout: float) -> bool:
+        """Wait, at most ``timeout`` s, until what Zenoh has handed to this watch (its ring)
+        is delivered: its thread has waited on an empty ring for ``DRAIN_SETTLE`` s. A node
+        that stops drains its watches before closing them, so that it keeps the records that
+        had arrived. Whether it settled."""
+        deadline = time.monotonic() + timeout
+        taken, since = self._taken, time.monotonic()
+        while self._thread is not None and self._thread.is_alive() and not self._closed:
+            now = time.monotonic()
+            if self._taken != taken or not self._waiting:
+                taken, since = self._taken, now
+            elif now - since >= DRAIN_SETTLE:
+                return True
+            if now >= deadline:
+                return False
+            time.sleep(DRAIN_SETTLE / 5)
+        return self._closed
 
     def __enter__(self) -> Watch:
         return self

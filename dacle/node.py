@@ -43,6 +43,8 @@ from dacle.durable import DurableCore
 log = logging.getLogger(__name__)
 
 WATCHED = ("uav/*/firesensor", "aiip/*/*/measures", "aiip/*/*/view")
+#: seconds DACLE may spend, when it stops, on the records that had already arrived
+STOP_DRAIN_S = 5.0
 
 
 class DacleNode:
@@ -121,7 +123,17 @@ class DacleNode:
         return self
 
     def stop(self) -> None:
-        """Stop watching and snapshot the state (the buffered records are kept in it)."""
+        """Stop watching and snapshot the state.
+
+        Free-running, the records that had arrived are handled first (a slow link's last
+        readings may still be queued behind fusion) and the reorder window is then released,
+        since the mission is over and nothing older is coming. In lockstep the steps say what
+        the mission fused: each was released, and what came after the last one is left out, as
+        the embedded mission does (``launch`` equals ``mission``)."""
+        deadline = time.monotonic() + STOP_DRAIN_S
+        for w in self._watches if self.barrier is None else ():
+            if not w.drain(max(deadline - time.monotonic(), 0.0)):
+                log.warning("dacle: stopping with records still queued on %s", w.keyexpr)
         for w in self._watches:
             try:
                 w.close()
@@ -133,6 +145,8 @@ class DacleNode:
             self._thread.join(timeout=2.0)
         if self.barrier is not None:
             self.barrier.close()
+        elif self.durable is not None:
+            self._drain()
         with self._lock:
             if self.durable is not None:
                 self.durable.snapshot()

@@ -27,6 +27,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from deploy.watchdog import pid_alive
+
 log = logging.getLogger(__name__)
 
 SUBNET = "10.77.0"
@@ -62,16 +64,6 @@ def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     return res
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def cleanup_stale() -> list[str]:
     """Remove namespaces and bridges left by launchers that are no longer running."""
     removed = []
@@ -79,12 +71,12 @@ def cleanup_stale() -> list[str]:
     for line in ns_list:
         name = line.split(" ", 1)[0].strip()
         m = re.fullmatch(rf"{NS_PREFIX}(\d+)-.+", name)
-        if m and not _pid_alive(int(m.group(1))):
+        if m and not pid_alive(int(m.group(1))):
             _ip("netns", "del", name, check=False)
             removed.append(name)
     for line in _ip("-o", "link", "show", "type", "bridge", check=False).stdout.split("\n"):
         m = re.match(rf"\d+: ({BRIDGE_PREFIX}(\d+))[:@]", line)
-        if m and not _pid_alive(int(m.group(2))):
+        if m and not pid_alive(int(m.group(2))):
             _ip("link", "del", m.group(1), check=False)
             removed.append(m.group(1))
     if removed:

@@ -64,11 +64,15 @@ def open_board(
     import json
 
     from blackboard import Blackboard
+    from deploy import secure
     from deploy.zenoh_config import load_zenoh_config
 
     mode = "client"
+    key_writers = None
     if config is not None:
         mode = json.loads(load_zenoh_config(config).get_json("mode")) or "peer"
+        # the secure profile: a record's writer must be one the access control lets write its key
+        key_writers = secure.load_key_writers(config)
     return Blackboard.open(
         mission,
         name,
@@ -76,6 +80,7 @@ def open_board(
         connect=(connect,) if connect else (),
         listen=(listen,) if listen else (),
         config_file=None if config is None else str(config),
+        key_writers=key_writers,
     )
 
 

@@ -73,6 +73,27 @@ class MissionHistory:
     def add_alarm(self, alarm_id: int, sample: AlarmSample) -> None:
         self.alarms.setdefault(alarm_id, []).append(sample)
 
+    def settle(self, final_alarms: list[dict[str, Any]]) -> None:
+        """End each alarm's history on its final state (``summary["alarms"]``), so that the
+        map and the tables say the same: the last record seen may be older than the end."""
+        for a in final_alarms:
+            samples = self.alarms.get(a["id"])
+            std = np.asarray(a.get("std") or [np.nan] * 3, dtype=float)
+            position = a.get("position")
+            if not samples:
+                if position is None or not np.all(np.isfinite(std)):
+                    continue
+                t, cov = float("nan"), np.diag(std**2)
+            else:
+                last = samples[-1]
+                if last.status == a["status"] and last.p == a["p"]:
+                    continue
+                t, cov = last.t, last.cov
+                position = last.position if position is None else position
+            self.add_alarm(
+                a["id"], AlarmSample(t, np.asarray(position, float), cov, a["p"], a["status"])
+            )
+
     def add_pose(self, uav: str, position: np.ndarray) -> None:
         self.trajectories.setdefault(uav, []).append(np.asarray(position, dtype=float))
 
@@ -346,6 +367,7 @@ def write_report(
     """All figures plus ``report.html`` (:mod:`deploy.report_html`)."""
     from deploy.report_html import render_page
 
+    history.settle(summary.get("alarms", []))
     figures = write_figures(out_dir, history)
     path = Path(out_dir) / "report.html"
     path.write_text(render_page(summary, figures, videos))

@@ -32,7 +32,7 @@ to the same place on every host).
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -275,7 +275,52 @@ def write_profile(
         password = certs.node_files(folder, p.name).password
         conf = node_config(where, p.name, password, connect=ep, certificate=p.certificate)
         written.append(_write(folder, p.name, conf))
+    table = folder / WRITERS_FILE
+    table.write_text(json.dumps({"writers": writers_table(people)}, indent=1) + "\n")
+    written.append(table)
     return written
+
+
+#: The profile's table of which writer names may write which slot keys (:func:`key_writers`).
+WRITERS_FILE = "writers.json"
+
+
+def writers_table(people: Iterable[Principal]) -> list[list[Any]]:
+    """``[[slot key expression, [writer names]], ...]``: the access control's write rules,
+    in the names a record's envelope gives (the blackboard nodes of each principal)."""
+    return [[k, sorted(p.boards)] for p in people for k in p.writes if p.boards]
+
+
+def key_writers(table: Sequence[Sequence[Any]]) -> Callable[[str], frozenset[str] | None]:
+    """The blackboard's ``key_writers`` hook for a :func:`writers_table`: the names allowed on
+    a slot key (every rule that includes it), ``None`` for a key no rule covers (the router's
+    access control lets nobody put there)."""
+    import zenoh
+
+    rules = [(zenoh.KeyExpr(k), frozenset(names)) for k, names in table]
+
+    def writers(key: str) -> frozenset[str] | None:
+        try:
+            ke = zenoh.KeyExpr(key)
+        except Exception:  # not a key expression: no rule can include it
+            return None
+        found = [names for expr, names in rules if expr.includes(ke)]
+        return frozenset().union(*found) if found else None
+
+    return writers
+
+
+def load_key_writers(config: str | Path) -> Callable[[str], frozenset[str] | None] | None:
+    """The ``key_writers`` hook of the secure profile that ``config`` (a node's Zenoh file)
+    belongs to, or ``None`` when its folder has no writers table (not the secure profile)."""
+    path = Path(config).with_name(WRITERS_FILE)
+    if not path.exists():
+        return None
+    try:
+        table = json.loads(path.read_text())["writers"]
+        return key_writers(table)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: not a writers table ({exc})") from None
 
 
 def _write(folder: Path, name: str, conf: dict[str, Any]) -> Path:

@@ -19,14 +19,15 @@ from pathlib import Path
 PARTIAL = "summary.partial.json"
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not yet reaped, counts as gone)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    try:  # a zombie (dead, not yet reaped) counts as gone
+    try:
         return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
     except OSError:
         return False
@@ -55,7 +56,7 @@ def write_fallback(out: Path, started: float, pid: int) -> Path | None:
 
 def watch(pid: int, out: Path, poll: float = 0.5) -> int:
     started = time.time()
-    while _alive(pid):
+    while pid_alive(pid):
         time.sleep(poll)
     written = write_fallback(out, started, pid)
     if written is not None:

@@ -7,6 +7,7 @@ until interrupted (SIGINT/SIGTERM) or for ``--duration`` seconds.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import threading
 
@@ -46,5 +47,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"router {session.info.zid()} listening on {', '.join(endpoints)}", flush=True)
         stop.wait(args.duration if args.duration > 0 else None)
     finally:
-        session.close()
+        _close_within(session, CLOSE_TIMEOUT)
     return 0
+
+
+#: seconds the router's session may take to close before the process leaves anyway
+CLOSE_TIMEOUT = 5.0
+
+
+def _close_within(session, timeout: float) -> None:
+    """Close ``session``, but never let a close that hangs (its clients vanishing at the same
+    moment, as when a launcher is killed) keep the router process alive."""
+    closer = threading.Thread(target=session.close, name="router-close", daemon=True)
+    closer.start()
+    closer.join(timeout)
+    if closer.is_alive():
+        print(f"router: session close took over {timeout:.0f} s; leaving", flush=True)
+        os._exit(0)

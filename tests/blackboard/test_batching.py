@@ -129,6 +129,20 @@ def test_the_tail_of_a_burst_leaves_without_another_write(mesh):
     assert got[-1].value == 9
 
 
+def test_a_pause_longer_than_the_delay_still_sends_by_the_delay(mesh):
+    # idle above delay: the flusher must not wait for the pause, the delay bounds the batch
+    slow = Batching(window=1.0, delay=0.1, idle=30.0)
+    a, b = mesh.node("a", batching=slow), mesh.node("b")
+    got = []
+    b.watch("paused", got.append)
+    time.sleep(0.2)
+    for i in range(5):
+        a.write("paused", i)
+        time.sleep(0.005)
+    assert wait_for(lambda: len(got) == 5, timeout=3.0)
+    assert a._writer.batches >= 1  # they travelled as a batch, sent by the flusher
+
+
 def test_close_sends_the_pending_batch(mesh):
     b = mesh.node("b")
     got = []

@@ -12,6 +12,7 @@ import pytest
 from blackboard.config import build_config
 from blackboard.core import Blackboard, BlackboardError, SecondWriterError
 from blackboard.qos import Channel
+from blackboard.writer import NO_BATCHING
 
 from .helpers import raw_record, wait_for
 
@@ -45,6 +46,29 @@ def test_iterator_watch_and_close(mesh):
     assert list(w) == []  # iteration ends when the watch closes
     with pytest.raises(BlackboardError):
         b.watch("x", lambda r: None).get()
+
+
+def test_a_draining_close_delivers_what_had_arrived(mesh):
+    a, b = mesh.node("a", batching=NO_BATCHING), mesh.node("b")
+    got = {"drained": [], "cut": []}
+
+    def slow(name):
+        def callback(rec):
+            time.sleep(0.02)  # e.g. DACLE fusing and journaling a record
+            got[name].append(rec.value)
+
+        return callback
+
+    drained, cut = b.watch("d/k", slow("drained")), b.watch("d/k", slow("cut"))
+    time.sleep(0.1)
+    for i in range(40):
+        a.write("d/k", i)
+    assert wait_for(lambda: got["drained"] and got["cut"])
+    cut.close()
+    assert drained.drain(10.0)
+    drained.close()
+    assert got["drained"] == list(range(40))  # in order, none left in the ring
+    assert len(got["cut"]) < 40  # a plain close drops what is still queued
 
 
 def test_late_joiner_gets_current_values(mesh):

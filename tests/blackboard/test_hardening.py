@@ -163,6 +163,24 @@ def test_an_authenticate_hook_binds_writers_to_authenticated_sessions(mesh, raw)
     assert reader.read("h/2") is None and reader.read("h/1").value == 1
 
 
+def test_a_key_writers_hook_binds_keys_to_their_writers(mesh, raw):
+    # the secure profile's access control lets only "dacle" put on alarms/*: a record there
+    # naming anyone else is forged, whatever session its timestamp names
+    allowed = {"alarms": frozenset({"dacle"})}
+    reader = mesh.node("reader", key_writers=lambda key: allowed.get(key.split("/")[0]))
+    reader.watch("**", lambda r: None)
+    dacle = mesh.node("dacle")
+    time.sleep(0.1)
+    dacle.write("alarms/1", "confirmed")
+    assert wait_for(lambda: reader.read("alarms/1"))
+    raw.put(f"{reader.prefix}alarms/2", raw_record("confirmed", writer="mallory"))
+    assert _rejected(reader, "impersonation")
+    assert reader.read("alarms/2") is None
+    raw.put(f"{reader.prefix}free/1", raw_record(1, writer="mallory"))  # no rule for this key
+    assert wait_for(lambda: reader.read("free/1"))
+    assert reader.read("alarms/1").writer == "dacle"
+
+
 def test_deletes_are_the_writers_and_reach_replicas_late_joiners_and_queries(mesh, raw):
     a, b = mesh.node("a"), mesh.node("b")
     b.watch("d/*", lambda r: None)

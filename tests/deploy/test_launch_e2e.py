@@ -72,6 +72,22 @@ def mission_processes(mission: str) -> list[int]:
     return pids
 
 
+def processes_under(path: Path) -> list[int]:
+    """Pids of live processes with an argument inside ``path`` (e.g. a run's router config)."""
+    prefix = str(path).encode()
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(arg.startswith(prefix) for arg in cmdline):
+            pids.append(int(entry.name))
+    return pids
+
+
 def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "deploy", "launch", str(mission_file), "--seed", str(SEED)]
     cmd += ["--out", str(out), "--no-report", "--quiet", "--mission", mission, *extra]

@@ -77,8 +77,13 @@ def test_report_writes_figures_and_html(tmp_path: Path) -> None:
         "wall_time_s": 30.0,
         "frame": FRAME,
     }
-    page = write_report(tmp_path, summary, _history(), ["heliv_stabilized.mp4"])
+    history = _history()
+    assert history.alarms[1][-1].status == "tentative"  # its last record, before the end
+    page = write_report(tmp_path, summary, history, ["heliv_stabilized.mp4"])
     text = page.read_text()
+    # the map labels the alarms with their final state, as the tables do
+    assert (history.alarms[1][-1].status, history.alarms[1][-1].p) == ("confirmed", 0.95)
+    assert history.alarms[2][-1].status == "discarded"
     for name in ("grid.png", "alarm_map.png", "timeline.png", "frames.png", "mosaic.png"):
         assert (tmp_path / name).stat().st_size > 1000, name
         assert name in text

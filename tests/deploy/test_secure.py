@@ -233,3 +233,34 @@ def test_password_only_user_reads_but_never_writes(profile):
     pw = profile["pw_listen"]
     wrong = attacks.config(folder, "observer", pw, certificate=False, password="x")
     assert isinstance(attacks.try_open(wrong), Exception)
+
+
+def test_a_record_naming_another_writer_than_its_keys_is_refused(profile):
+    """Identity bound to the writer name: only sim-marvin's certificate may put on
+    ``uav/marvin/…`` (the router's rules), so a record there naming DACLE is forged, even with
+    DACLE's incarnation, born and a timestamp claiming DACLE's session."""
+    from deploy.node_process import open_board
+    from tests.blackboard.helpers import raw_record
+
+    folder, listen = profile["folder"], profile["listen"]
+    config = secure.config_path(folder, "dacle")
+    with open_board(MISSION, "dacle", connect=listen, config=config) as dacle:
+        dacle.watch("uav/marvin/*", lambda r: None)
+        uav = attacks.try_open(attacks.config(folder, "sim-marvin", listen))
+        assert isinstance(uav, zenoh.Session)
+        try:
+            time.sleep(0.3)
+            stamp = uav.new_timestamp().to_string_rfc3339_lossy().split("/")[0]
+            forged_ts = zenoh.Timestamp.parse_rfc3339(f"{stamp}/{dacle.session.zid()}")
+            forged = raw_record(
+                1.0, writer="dacle", incarnation=dacle._incarnation, born=dacle._born
+            )
+            key = f"comets/{MISSION}/uav/marvin/"
+            uav.put(key + "firesensor", forged, timestamp=forged_ts)
+            uav.put(key + "pose", raw_record(2.0, writer="marvin"))  # its own name: accepted
+            assert wait_for(lambda: dacle.read("uav/marvin/pose") is not None)
+            assert wait_for(lambda: dacle.stats()["rejected"].get("impersonation", 0) >= 1)
+        finally:
+            uav.close()
+        assert dacle.read("uav/marvin/firesensor") is None
+    assert (folder / secure.WRITERS_FILE).exists()

@@ -20,6 +20,7 @@ from tests.deploy.test_launch_e2e import (
     SEED,
     embedded_summary,
     mission_processes,
+    processes_under,
     small_mission,
 )
 
@@ -203,8 +204,8 @@ def test_kill_9_during_launch_is_restarted_with_the_fault_free_outcome(tmp_path,
     recorded = recorded_readings(tmp_path / "run")
     # every reading fused exactly once (a redelivered one is dropped as a duplicate)
     assert counts["accepted:reading"] == recorded["reading"], (counts, recorded)
-    if victim != "dacle":
-        assert counts["accepted:measures"] == recorded["measures"], (counts, recorded)
+    assert counts["accepted:measures"] == recorded["measures"], (counts, recorded)
+
     assert mission_processes(mission) == []
 
 
@@ -240,9 +241,10 @@ def test_killing_the_launcher_still_leaves_a_summary(tmp_path):
     assert "launcher" in summary["end"] and "died before the end" in summary["end"]
     assert "alarms" in summary
     deadline = time.monotonic() + 30
-    while mission_processes(mission) and time.monotonic() < deadline:
+    while (mission_processes(mission) or processes_under(out)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert mission_processes(mission) == []
+    assert processes_under(out) == []  # the router (its config is in OUT) ended too
 
 
 def test_a_launch_refuses_to_mix_runs(tmp_path):
