@@ -239,7 +239,9 @@ class Launcher:
         spawn_nodes = opts.role is None
         world = nodes.make_world(self.scenario, self.seed, vehicles=set())
         monitor = self.monitor = MissionMonitor(
-            self.scenario, [s.name for s in self.specs if s.is_vehicle]
+            self.scenario,
+            [s.name for s in self.specs if s.is_vehicle],
+            video_dir=self.out if opts.report else None,
         )
         recorder = None
         end = "not started"

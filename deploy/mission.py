@@ -117,7 +117,9 @@ class Mission:
         lockstep = not self.opts.realtime
         world = nodes.make_world(self.scenario, self.seed, lockstep=lockstep)
         topo = nodes.Topology.embedded(world)
-        monitor = self.monitor = MissionMonitor(self.scenario, topo.sims)
+        monitor = self.monitor = MissionMonitor(
+            self.scenario, topo.sims, video_dir=self.out if self.opts.report else None
+        )
         mesh = Mesh(self.name, listen=self.opts.listen)
         say = self.opts.progress
         if say is not None:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import av
 import cv2
 import numpy as np
 
@@ -29,10 +30,12 @@ from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, 
 from deploy.delivery import delivery
 from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
 from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
-from deploy.video import write_h264
+from deploy.video import H264Writer
 from uav_sim.scenario import Scenario
 
 log = logging.getLogger(__name__)
+#: Karma's overview images kept for the mosaic (every other one is used)
+OVERVIEW_KEPT = 24
 
 CHANNELS = ("control", "telemetry", "bulk")
 
@@ -75,7 +78,10 @@ class MissionMonitor:
     events: list[Event] = field(default_factory=list)
     tasks: dict[str, Task] = field(default_factory=dict)
     progress: dict[str, float] = field(default_factory=dict)
-    stabilized: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    #: where the stabilized videos are encoded as frames arrive (``None``: no videos); one
+    #: frame at a time, so that a long mission's frames never pile up in memory
+    video_dir: Path | None = None
+    videos: dict[str, H264Writer] = field(default_factory=dict)
     overview: list[np.ndarray] = field(default_factory=list)
     overview_where: list[tuple[float, float, float, float] | None] = field(default_factory=list)
     sample_frames: list[dict[str, Any]] = field(default_factory=list)
@@ -83,6 +89,7 @@ class MissionMonitor:
     rejected: int = 0
     _searched: bool = False  # a search task was seen (all-idle after it: the patrol is done)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    _video_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def attach(self, bb: Board) -> MissionMonitor:
         bb.watch("dacle/alarms/*", self._on_alarm)
@@ -146,11 +153,22 @@ class MissionMonitor:
                 self.progress[node] = float(t)
 
     def _on_stabilized(self, rec: Any) -> None:
+        if self.video_dir is None:
+            return
         v = rec.value
         img = cv2.imdecode(np.frombuffer(v.get("jpeg", b""), np.uint8), cv2.IMREAD_COLOR)
         if img is not None:
-            with self.lock:
-                self.stabilized.setdefault(f"{v['uav']}_{v['cam']}", []).append(img)
+            name = f"{v['uav']}_{v['cam']}"
+            with self._video_lock:  # this watch's thread encodes; the end closes the files
+                video = self.videos.get(name)
+                if video is None:
+                    video = self.videos[name] = H264Writer(
+                        self.video_dir / f"stabilized_{name}.mp4", fps=2.0
+                    )
+                try:
+                    video.add(img)
+                except (ValueError, av.error.FFmpegError) as exc:
+                    log.warning("stabilized video %s: frame left out (%s)", name, exc)
 
     def _on_overview(self, rec: Any) -> None:
         if self.observing_since is None:
@@ -163,8 +181,9 @@ class MissionMonitor:
             except (MessageError, AttributeError, IndexError):
                 where = None
             with self.lock:
-                self.overview.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-                self.overview_where.append(where)
+                if len(self.overview) < OVERVIEW_KEPT:  # what the mosaic uses, no more
+                    self.overview.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+                    self.overview_where.append(where)
 
     def _on_sample_frame(self, rec: Any) -> None:
         with self.lock:
@@ -349,9 +368,9 @@ class MissionMonitor:
             summary["alarms"], (area.origin_e, area.origin_n), area.utm_zone, north=area.utm_north
         )
         (out / "alarms.geojson").write_text(json.dumps(fc, indent=2) + "\n")
+        videos = self._write_videos()  # finished in any case: they were written as it ran
         if not report:
             return
-        videos = self._write_videos(out)
         self.history.true_fires = [np.asarray(f) for f in summary["true_fires"]]
         self.history.frames = self._figure_frames()
         self.history.mosaic, self.history.mosaic_gsd = self._mosaic(dem)
@@ -362,19 +381,22 @@ class MissionMonitor:
             )
         write_report(out, summary, self.history, videos)
 
-    def _write_videos(self, out: Path) -> list[str]:
+    def _write_videos(self) -> list[str]:
+        """Finish the stabilized videos (encoded as their frames came, into ``video_dir``)."""
         names = []
-        for name, frames in sorted(self.stabilized.items()):
-            if frames:
-                path = write_h264(out / f"stabilized_{name}.mp4", frames, fps=2.0)
-                names.append(path.name)
+        with self._video_lock:
+            for _, video in sorted(self.videos.items()):
+                path = video.close()
+                if path is not None:
+                    names.append(path.name)
+            self.videos.clear()
         return names
 
     def _mosaic(self, dem: Any = None) -> tuple[np.ndarray | None, float | None]:
         """Karma's overview mosaic and its ground scale (m/px at the reference image)."""
         from aiip.mosaic import build_mosaic
 
-        images = self.overview[::2][:12]
+        images = self.overview[::2][: OVERVIEW_KEPT // 2]
         if len(images) < 2:
             return None, None
         try:
@@ -382,7 +404,7 @@ class MissionMonitor:
         except ValueError as exc:  # overview images that do not overlap: say so, go on
             log.warning("overview mosaic failed: %s", exc)
             return None, None
-        where = self.overview_where[::2][:12][len(images) // 2]
+        where = self.overview_where[::2][: OVERVIEW_KEPT // 2][len(images) // 2]
         gsd = None
         if where is not None and dem is not None:
             e, n, u, fx = where

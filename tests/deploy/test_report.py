@@ -159,3 +159,29 @@ def test_report_without_grids_or_frames(tmp_path: Path) -> None:
     page = write_report(tmp_path, {"alarms": []}, MissionHistory(), [])
     assert "grid.png" not in page.read_text()
     assert (tmp_path / "alarm_map.png").exists()
+
+
+def test_the_monitor_encodes_stabilized_videos_as_frames_come(tmp_path: Path) -> None:
+    """A long mission's stabilized frames are encoded one at a time (the soak found them all
+    kept in memory); without a video folder none is kept at all."""
+    from types import SimpleNamespace
+
+    import av
+    import cv2
+
+    from deploy.monitor import MissionMonitor
+    from uav_sim.scenario import load_scenario
+
+    rng = np.random.default_rng(2)
+    jpeg = cv2.imencode(".jpg", rng.integers(0, 255, (240, 320, 3), dtype=np.uint8))[1]
+    frame = SimpleNamespace(value={"uav": "heliv", "cam": "ir", "jpeg": jpeg.tobytes()})
+    scenario = load_scenario("lousa")
+    monitor = MissionMonitor(scenario, [], video_dir=tmp_path)
+    idle = MissionMonitor(scenario, [])
+    for _ in range(7):
+        monitor._on_stabilized(frame)
+        idle._on_stabilized(frame)
+    assert monitor.videos["heliv_ir"].frames == 7 and idle.videos == {}
+    assert monitor._write_videos() == ["stabilized_heliv_ir.mp4"]
+    with av.open(str(tmp_path / "stabilized_heliv_ir.mp4")) as box:
+        assert sum(1 for _ in box.decode(video=0)) == 7
