@@ -334,34 +334,47 @@ class Writer:
         self._wake.set()
 
     def _flush_loop(self) -> None:
-        """Send batches that are ``delay`` old or whose burst paused for ``idle``."""
-        cfg, batch = self.batching, self._batch
-        period = min(cfg.delay, cfg.idle) / 2
+        """Send the pending batch once its burst paused for ``idle``.
+
+        The writer itself sends a batch that is ``delay`` old, on its next write; if there is
+        no next write, the burst has paused and the idle rule sends it, so this thread only
+        watches for pauses. It sleeps until the pause would be ``idle`` long and takes the
+        lock only to send: every wake needs the GIL, and a poll under the writer's lock every
+        100 us during a burst cost the writer a good part of its rate. After 10 ms without a
+        batch it waits for the writer's wake-up (decided under the lock, so that a batch
+        started meanwhile always wakes it again).
+        """
+        idle, batch, lock = self.batching.idle, self._batch, self._lock
+        delay = self.batching.delay if self.batching.idle > self.batching.delay else None
         while not self._closed:
             self._wake.wait()
             self._wake.clear()
-            quiet = 0
+            quiet_since = _perf()
             while not self._closed:
-                time.sleep(period)
-                # look before taking the lock: the writer itself sends most batches
-                owner = batch.owner
-                now = _perf()
-                if owner is not None and (
-                    now - batch.t0 < cfg.delay and now - owner.last_end < cfg.idle
-                ):
-                    quiet = 0
+                owner = batch.owner  # read without the lock: the writer sends most batches
+                if owner is None:
+                    if _perf() - quiet_since > 0.01:
+                        with lock:
+                            if batch.owner is None:
+                                self._flusher_on = False
+                                break
+                    time.sleep(idle)
                     continue
-                with self._lock:
+                quiet_since = now = _perf()
+                due = owner.last_end + idle
+                if delay is not None:  # a pause longer than delay: the delay comes first
+                    due = min(due, batch.t0 + delay)
+                wait = due - now
+                if wait > 0:
+                    time.sleep(wait)
+                    continue
+                with lock:
                     owner = batch.owner
-                    if owner is None:
-                        quiet += 1
-                        if quiet * period > 0.01:  # no batch for 10 ms: wait for the next burst
-                            self._flusher_on = False
-                            break
-                        continue
-                    quiet = 0
                     now = _perf()
-                    if now - batch.t0 >= cfg.delay or now - owner.last_end >= cfg.idle:
+                    if owner is not None and (
+                        now - owner.last_end >= idle
+                        or (delay is not None and now - batch.t0 >= delay)
+                    ):
                         try:
                             self._flush_locked()
                         except Exception:  # the session is closing under us
