@@ -72,6 +72,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: s between two looks at the outage and partition state by a pump held by them (besides the
+#: wake-up each change sends)
+RECHECK_S = 0.05
+
 
 class LinkProxy:
     """A TCP link emulator between clients and ``upstream`` (module docstring).
@@ -242,10 +246,10 @@ class LinkProxy:
         done.wait(5.0)
 
     def _poke(self) -> None:
-        loop, ev = self._loop, self._changed
-        if loop is not None and ev is not None:
+        loop = self._loop
+        if loop is not None:
             with contextlib.suppress(RuntimeError):
-                loop.call_soon_threadsafe(ev.set)
+                loop.call_soon_threadsafe(self._signal)
 
     def _note(self, what: str) -> None:
         self.events.append((time.monotonic() - self.t0, what))
@@ -264,8 +268,7 @@ class LinkProxy:
             for c in list(self._connections):
                 self.counters.resets += 1
                 c.close(reset=True)
-        if self._changed is not None:
-            self._changed.set()
+        self._signal()
 
     def _go_up(self, reason: str) -> None:
         if reason not in self._down_reasons:
@@ -275,8 +278,7 @@ class LinkProxy:
             self.counters.outage_s += time.monotonic() - self._down_since
             self._down_since = None
             self._note(f"up ({reason})")
-        if self._changed is not None:
-            self._changed.set()
+        self._signal()
 
     def _set_partition(self, addrs: set[str], mode: str) -> None:
         self._partitioned = set(addrs)
@@ -287,18 +289,27 @@ class LinkProxy:
                 if c.peer in addrs:
                     self.counters.resets += 1
                     c.close(reset=True)
-        if self._changed is not None:
-            self._changed.set()
+        self._signal()
 
     def _blocked(self, peer: str) -> bool:
         return bool(self._down_reasons) or peer in self._partitioned
 
+    def _signal(self) -> None:
+        """Wake every :meth:`passable` waiter: the outage or partition state changed. Each
+        change sets the waiters' event and puts a fresh one in its place (nobody clears a
+        shared event another waiter may still be woken by)."""
+        if self._changed is not None:
+            woken, self._changed = self._changed, asyncio.Event()
+            woken.set()
+
     async def passable(self, peer: str) -> None:
-        """Return once data from/to ``peer`` may pass."""
+        """Return once data from/to ``peer`` may pass. The state is also re-read every
+        :data:`RECHECK_S`: a pump held by a cut link must never sleep through its end (one
+        in ~15 partition tests, a heal left a pump asleep with its wake-up already set)."""
         while self._blocked(peer):
             assert self._changed is not None
-            self._changed.clear()
-            await self._changed.wait()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._changed.wait(), RECHECK_S)
 
     def jitter(self, most: float) -> float:
         return self._rng.uniform(0.0, most)
