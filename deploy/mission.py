@@ -31,7 +31,8 @@ from typing import Any
 from blackboard import Mesh
 from deploy import nodes
 from deploy.delivery import final_counters, wait_quiet
-from deploy.monitor import MissionMonitor, format_table
+from deploy.mission_summary import format_table
+from deploy.monitor import MissionMonitor
 from deploy.recording import McapRecorder
 from uav_sim.scenario import Scenario, load_scenario
 

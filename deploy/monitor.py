@@ -29,6 +29,7 @@ from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
 from deploy.delivery import delivery
 from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
+from deploy.mission_summary import image_channel_summary, to_mm, to_ms
 from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
 from deploy.video import H264Writer
 from uav_sim.scenario import Scenario
@@ -55,16 +56,6 @@ SUMMARY_UNITS = {
     "wall_time_s": "s (wall clock)",
     "bytes": "bytes on the wire",
 }
-
-
-def _mm(x: float) -> float:
-    """Metres to mm resolution (what the estimates mean; no float noise in the file)."""
-    return round(float(x), 3)
-
-
-def _ms(t: float) -> float:
-    """Seconds to ms resolution."""
-    return round(float(t), 3)
 
 
 @dataclass
@@ -301,16 +292,16 @@ class MissionMonitor:
         for a, (lon, lat) in zip(ordered, lonlat, strict=True):
             err = None
             if len(fires):
-                err = _mm(np.min(np.hypot(*(fires[:, :2] - a.position[:2]).T)))
+                err = to_mm(np.min(np.hypot(*(fires[:, :2] - a.position[:2]).T)))
             alarms.append(
                 {
                     "id": a.id,
                     "status": a.status,
                     "p": round(float(a.p), 6),
-                    "position": [_mm(x) for x in a.position],
-                    "std": [_mm(s) for s in np.sqrt(np.diag(a.cov))],
+                    "position": [to_mm(x) for x in a.position],
+                    "std": [to_mm(s) for s in np.sqrt(np.diag(a.cov))],
                     "cov": [[round(float(x), 6) for x in row] for row in a.cov],
-                    "utm": [_mm(a.position[0] + origin[0]), _mm(a.position[1] + origin[1])],
+                    "utm": [to_mm(a.position[0] + origin[0]), to_mm(a.position[1] + origin[1])],
                     "lat": round(float(lat), 8),
                     "lon": round(float(lon), 8),
                     "error_m": err,
@@ -347,10 +338,10 @@ class MissionMonitor:
             },
             "scenario": self.scenario.name,
             "seed": int(seed),
-            "true_fires": [[_mm(x) for x in f] for f in fires],
+            "true_fires": [[to_mm(x) for x in f] for f in fires],
             "alarms": alarms,
-            "events": [{"t": _ms(e.t), "type": e.type, "alarm": e.alarm} for e in self.events],
-            "sim_time_s": _ms(self.sim_time()),
+            "events": [{"t": to_ms(e.t), "type": e.type, "alarm": e.alarm} for e in self.events],
+            "sim_time_s": to_ms(self.sim_time()),
             "wall_time_s": round(float(wall_time), 2),
             "frames": frames,
             "image_channel": image_channel_summary(stats),
@@ -442,48 +433,3 @@ class MissionMonitor:
                     cv2.drawMarker(rgb, (u, v), (0, 255, 0), cv2.MARKER_CROSS, 12, 1)
             picked.append((f"heliv/ir t={f.t:.0f} s", rgb))
         return picked
-
-
-def image_channel_summary(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """summary.json's ``image_channel``: per camera behind an adaptive image channel (paper
-    §2.2, free-running runs), the vehicle's report (frames sent, acknowledged, lost, bytes,
-    qualities / scales / crops used, delay p50 / p95 in mission s, goodput, state), what its
-    AIIP received, and the control centre's rate commands for it."""
-    out: dict[str, dict[str, Any]] = {}
-    for s in stats.values():
-        node = s.get("node")
-        if isinstance(node, dict) and isinstance(node.get("image_channel"), dict):
-            out.update({k: dict(v) for k, v in node["image_channel"].items()})
-    for cam, entry in out.items():
-        uav, c = cam.split("/", 1)
-        aiip = (stats.get(f"aiip-{uav}-{c}") or {}).get("node") or {}
-        entry["received"] = aiip.get("received")
-        entry["bytes_received"] = aiip.get("bytes_received")
-        ctrl = (stats.get("control") or {}).get("node") or {}
-        commands = [x for x in ctrl.get("channel_commands", []) if f"{x['uav']}/{x['cam']}" == cam]
-        entry["rate_commands"] = [
-            {"t": _ms(x["t"]), "max_period_s": _ms(x["max_period"])} for x in commands
-        ]
-    return dict(sorted(out.items()))
-
-
-def format_table(summary: dict[str, Any]) -> str:
-    """The final table in the layout of the paper's Table II."""
-    fires = summary["true_fires"]
-    lines = [
-        "true fire (E, N, H):  " + "; ".join(", ".join(f"{x:.2f}" for x in f) for f in fires),
-        f"{'alarm':>5}  {'status':<10} {'p':>5}  {'estimate E, N, H (m)':<28} "
-        f"{'σ E, N, H (m)':<20} {'error (m)':>9}",
-    ]
-    for a in summary["alarms"]:
-        err = "-" if a["error_m"] is None else f"{a['error_m']:.2f}"
-        lines.append(
-            f"{a['id']:>5}  {a['status']:<10} {a['p']:>5.2f}  "
-            f"{', '.join(f'{x:.2f}' for x in a['position']):<28} "
-            f"{', '.join(f'{x:.2f}' for x in a['std']):<20} {err:>9}"
-        )
-    lines.append(
-        f"simulated {summary['sim_time_s']:.0f} s in {summary['wall_time_s']:.1f} s "
-        f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}× real time)"
-    )
-    return "\n".join(lines)

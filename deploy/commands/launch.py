@@ -102,7 +102,7 @@ def _interrupt(_signum: int, _frame: object) -> None:
 def run(args: argparse.Namespace) -> int:
     from deploy.launch import NODE_LOST, Launcher, LaunchOptions
     from deploy.mission_file import MissionFileError
-    from deploy.monitor import format_table
+    from deploy.mission_summary import format_table
     from deploy.netns import NetnsError
     from uav_sim.scenario import ScenarioError
 
