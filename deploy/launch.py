@@ -47,7 +47,7 @@ from deploy.delivery import final_counters, wait_quiet
 from deploy.faults import FaultActions, build_injector
 from deploy.launch_health import MissionHealth
 from deploy.mission_file import load_mission_file
-from deploy.node_commands import ROUTER_CONFIG, node_command
+from deploy.node_commands import ROUTER_CONFIG, node_command, router_command
 from deploy.node_process import STOP_KEY, open_board
 from deploy.plan import GROUND, ROUTER, NodeSpec, hosts_of, plan
 from deploy.ratelimit import DEFAULT_FREQ, recorded_families, router_config_with_limits
@@ -267,16 +267,9 @@ class Launcher:
             if self.certs is not None:
                 from deploy import secure
 
-                secure.prepare(
-                    self.certs,
-                    self.specs,
-                    router_listen=[listen],
-                    hosts=[router_ip],
-                    make=opts.certs is None,
+                router_config, monitor_config, router_eps = secure.launch_configs(
+                    self.certs, self.specs, listen, router_ip, make=opts.certs is None
                 )
-                router_config = secure.config_path(self.certs, secure.ROUTER)
-                monitor_config = secure.config_path(self.certs, secure.LAUNCHER)
-                router_eps = secure.router_listen(self.certs, listen)
             if spawn_nodes:  # leaves a summary.json even if this process is killed
                 self._watchdog = subprocess.Popen(
                     [sys.executable, "-m", "deploy.watchdog", str(os.getpid()), str(self.out)],
@@ -289,9 +282,7 @@ class Launcher:
                 router_config = router_config_with_limits(
                     router_config, self.out / "router.json5", self.specs, opts.rate_limit
                 )
-            router_cmd = ["comets", "router", "--config", str(router_config)]
-            for ep in router_eps:
-                router_cmd += ["--listen", ep]
+            router_cmd = router_command(router_config, router_eps)
             self.sup.add(ROUTER, router_cmd, log_path=logs / "router.log")
             stack.callback(lambda: self.sup.stop(names=[ROUTER]))
             if not wait_listening(listen, timeout=30.0, alive=self.sup.check):

@@ -16,6 +16,14 @@ UAV_ROUTER_CONFIG = ZENOH_DIR / "uav-router.json5"
 DEFAULT_PORT = 7447
 
 
+def router_command(config: str | Path, listen: list[str]) -> list[str]:
+    """``comets router`` with its Zenoh configuration, listening on ``listen``."""
+    cmd = ["comets", "router", "--config", str(config)]
+    for endpoint in listen:
+        cmd += ["--listen", endpoint]
+    return cmd
+
+
 def config_for(spec: NodeSpec) -> Path:
     """The Zenoh configuration of a node: vehicles are clients, the ground station peers."""
     return GROUND_CONFIG if spec.host == GROUND else UAV_CONFIG

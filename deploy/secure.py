@@ -387,3 +387,12 @@ def router_listen(folder: str | Path, listen: str) -> list[str]:
     found = json.loads(zenoh.Config.from_file(str(path)).get_json("listen/endpoints"))
     extra = [e for e in found if isinstance(e, str) and "enable_mtls=false" in e]
     return [listen, *(e for e in extra if e.split("#")[0] != listen)]
+
+
+def launch_configs(
+    folder: str | Path, specs: Sequence[Any], listen: str, router_ip: str, *, make: bool
+) -> tuple[Path, Path, list[str]]:
+    """What ``comets launch --secure`` runs with, prepared first (:func:`prepare`): the
+    router's and the launcher's Zenoh configurations and the router's listen endpoints."""
+    prepare(folder, specs, router_listen=[listen], hosts=[router_ip], make=make)
+    return config_path(folder, ROUTER), config_path(folder, LAUNCHER), router_listen(folder, listen)
