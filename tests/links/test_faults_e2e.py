@@ -46,7 +46,10 @@ def _launch(tmp_path: Path, profile: str) -> dict:
         text=True,
         timeout=600,
     )
-    assert r.returncode == 0, r.stderr[-2000:]
+    if r.returncode != 0:  # the links' state says whether a link held the records back
+        summary = out / "summary.json"
+        links = json.loads(summary.read_text()).get("links") if summary.exists() else None
+        pytest.fail(f"{r.stderr[-2000:]}\nlinks: {json.dumps(links)[:4000]}")
     return json.loads((out / "summary.json").read_text())
 
 
