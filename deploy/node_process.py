@@ -127,6 +127,10 @@ class NodeProcess:
         assert self.uav is None or self.uav in vehicles
         self.vehicles_stop = threading.Event()
         self.all_stop = threading.Event()
+        #: the last SIGINT/SIGTERM, set by the signal handler: :meth:`wait` stops on it. The
+        #: handler takes no lock, since it runs in the main thread between two bytecodes, maybe
+        #: inside ``all_stop.wait``'s own lock (``Event.set`` there hung a node for good)
+        self.signalled: int | None = None
         self.boards: dict[str, Any] = {}
         self._node: Any = None
         self._router: Any = None  # the vehicle's on-board router session
@@ -236,6 +240,10 @@ class NodeProcess:
     def wait(self) -> None:
         """Run until ``launch/stop`` says ``all`` (or :meth:`request_stop`)."""
         while not self.all_stop.wait(0.2):
+            if self.signalled is not None:
+                log.info("%s: signal %d", self.opts.kind, self.signalled)
+                self.request_stop("all")
+                break
             if self.uav is not None and self.vehicles_stop.is_set() and self._node is not None:
                 self._node.halt()  # no new step; the others finish the last one
                 self.vehicles_stop.clear()
@@ -289,8 +297,7 @@ def run_node(opts: NodeOptions) -> int:
     started = False
 
     def on_signal(signum: int, _frame: Any) -> None:
-        log.info("%s: signal %d", opts.kind, signum)
-        proc.request_stop("all")
+        proc.signalled = signum  # no lock here (NodeProcess.signalled); wait() acts on it
         if not started:  # e.g. waiting for a router that is gone: give up at once
             raise KeyboardInterrupt
 
