@@ -57,35 +57,29 @@ def embedded_summary(out: Path, seed: int = SEED) -> dict[str, Any]:
     return copy.deepcopy(_EMBEDDED[seed])
 
 
-def mission_processes(mission: str) -> list[int]:
-    """Pids of live processes whose command line names ``mission``."""
-    pids = []
+def _command_lines() -> list[tuple[int, list[bytes]]]:
+    """``(pid, argv)`` of every live process but this one."""
+    out = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+            out.append((int(entry.name), (entry / "cmdline").read_bytes().split(b"\0")))
         except OSError:
             continue
-        if mission.encode() in cmdline and b"node" in cmdline:
-            pids.append(int(entry.name))
-    return pids
+    return out
+
+
+def mission_processes(mission: str) -> list[int]:
+    """Pids of live processes whose command line names ``mission``."""
+    name = mission.encode()
+    return [pid for pid, argv in _command_lines() if name in argv and b"node" in argv]
 
 
 def processes_under(path: Path) -> list[int]:
     """Pids of live processes with an argument inside ``path`` (e.g. a run's router config)."""
     prefix = str(path).encode()
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if any(arg.startswith(prefix) for arg in cmdline):
-            pids.append(int(entry.name))
-    return pids
+    return [pid for pid, argv in _command_lines() if any(a.startswith(prefix) for a in argv)]
 
 
 def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict[str, Any]:
