@@ -12,13 +12,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from blackboard.config import free_port
 from deploy.cli import build_parser
+from tests.deploy import foxglove_client
 
 SMALL = Path(__file__).parent / "data" / "small.toml"
 ROOT = Path(__file__).resolve().parents[2]
@@ -166,31 +166,16 @@ def test_every_help_shows_the_defaults() -> None:
 
 
 async def _first_fix(port: int, timeout: float = 120.0) -> dict:
-    import websockets
-
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            ws = await websockets.connect(
-                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]
-            )
-            break
-        except OSError:
-            if time.monotonic() > deadline:
-                raise
-            await asyncio.sleep(0.2)
+    """Subscribe to ``/uav/marvin/fix`` once advertised; its channel when the first data came."""
+    ws = await foxglove_client.connect(port, timeout)
     async with ws:
-        channels: dict[int, dict] = {}
-        while not any(c["topic"] == "/uav/marvin/fix" for c in channels.values()):
-            msg = json.loads(await asyncio.wait_for(ws.recv(), timeout))
-            if msg["op"] == "advertise":
-                channels.update({c["id"]: c for c in msg["channels"]})
-        fix = next(c for c in channels.values() if c["topic"] == "/uav/marvin/fix")
-        await ws.send(
-            json.dumps({"op": "subscribe", "subscriptions": [{"id": 9, "channelId": fix["id"]}]})
-        )
+        client = foxglove_client.Subscriber(ws)
+        while not any(c["topic"] == "/uav/marvin/fix" for c in client.channels.values()):
+            await client.recv(timeout)
+        fix = next(c for c in client.channels.values() if c["topic"] == "/uav/marvin/fix")
+        await client.subscribe([fix["id"]])
         while True:
-            data = await asyncio.wait_for(ws.recv(), timeout)
+            data = await client.recv(timeout)
             if isinstance(data, bytes) and data[0] == 0x01:
                 return fix
 

@@ -20,6 +20,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from comets_core.messages import Alarm, Event, Grid, Pose
 from deploy.foxglove_view import ENVELOPE_SCHEMA_NAME
 from deploy.recording import McapRecorder, RecordingError, read_metadata, read_recording
+from tests.deploy import foxglove_client
 from uav_sim.scenario import Area
 
 AREA = Area(29, True, 564627.0, 4443961.0, -100.0, 100.0, -100.0, 100.0)
@@ -222,34 +223,34 @@ def test_corrupt_record_is_named(tmp_path: Path) -> None:
 
 async def _live_client(port: int, recorder: McapRecorder) -> dict[str, Any]:
     """Connect as Foxglove does, subscribe to every channel, collect the first messages."""
-    import websockets
-
-    uri = f"ws://127.0.0.1:{port}"
-    async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1"]) as ws:
-        channels: dict[int, dict[str, Any]] = {}
+    ws = await foxglove_client.connect(port, 10)
+    async with ws:
+        client = foxglove_client.Subscriber(ws)
         server_info = None
         # the server advertises the channels that exist; the records come after we subscribe
         for r in mission_records():
             recorder.record(r)
-        while len(channels) < 14:
-            msg = json.loads(await asyncio.wait_for(ws.recv(), 10))
+        while len(client.channels) < 14:
+            msg = json.loads(await client.recv(10))
             if msg["op"] == "serverInfo":
                 server_info = msg
-            elif msg["op"] == "advertise":
-                channels.update({c["id"]: c for c in msg["channels"]})
-        subs = [{"id": i, "channelId": cid} for i, cid in enumerate(channels)]
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        await client.subscribe(list(client.channels))
         await asyncio.sleep(0.3)
-        for r in mission_records():  # now with subscribers
-            recorder.record(r)
-        by_sub = {s["id"]: channels[s["channelId"]] for s in subs}
         got: dict[str, tuple[dict[str, Any], bytes]] = {}
-        while len(got) < len(channels):
-            data = await asyncio.wait_for(ws.recv(), 10)
-            if isinstance(data, bytes) and data[0] == 0x01:  # MessageData
-                sub_id, _t = struct.unpack_from("<IQ", data, 1)
-                channel = by_sub[sub_id]
-                got.setdefault(channel["topic"], (channel, data[13:]))
+        for _ in range(20):  # a subscription the server refused is taken again: log anew
+            if len(got) == len(client.channels):
+                break
+            for r in mission_records():  # now with subscribers
+                recorder.record(r)
+            try:
+                while len(got) < len(client.channels):
+                    data = await client.recv(0.5)
+                    if isinstance(data, bytes) and data[0] == 0x01:  # MessageData
+                        sub_id, _t = struct.unpack_from("<IQ", data, 1)
+                        channel = client.by_subscription[sub_id]
+                        got.setdefault(channel["topic"], (channel, data[13:]))
+            except asyncio.TimeoutError:
+                continue
         return {"server_info": server_info, "got": got}
 
 
