@@ -3,9 +3,8 @@
 The Foxglove SDK's server (foxglove-sdk 0.30.3) sends a channel's ``advertise`` before it records
 the channel as advertised to that client. A client that subscribes the moment the advertisement
 arrives can therefore get ``{"op": "status", "message": "Unknown channel ID: N"}`` back and no
-data. The Foxglove app subscribes again when it sees its panels stay empty; this client does the
-same once the server has had a moment (measured here: about 1 in 10 runs of the mission's live
-test hit the race and got no data for 120 s without the retry).
+data. This client subscribes again once the server has had a moment (measured here: 7 of 73 runs
+of the mission's live test hit the race, and got no data for 120 s without the retry).
 """
 
 from __future__ import annotations
