@@ -142,6 +142,7 @@ class ControlCentre:
         self.view_altitude = config.view_altitude
         self.observe_radius = config.observe_radius
         self.observe_altitude = config.observe_altitude
+        self.observe_orbit_points = config.observe_orbit_points
         self.overview_altitude = config.overview_altitude
         self.rediscover_radius = config.rediscover_radius
         self.sweep_first = config.sweep_first
@@ -604,10 +605,13 @@ class ControlCentre:
         if observers:
             p0 = self._pos(observers[0])
             theta0 = 0.0 if p0 is None else math.atan2(p0[1] - fire[1], p0[0] - fire[0])
+            n = self.observe_orbit_points
             for k, name in enumerate(observers):
-                th = theta0 + k * math.radians(120.0)
-                xy = fire[:2] + self.observe_radius * np.array([math.cos(th), math.sin(th)])
-                wp = np.array([[xy[0], xy[1], self._z(xy[0], xy[1], self.observe_altitude)]])
+                # both observers go round the same way from 120° apart, so they stay apart
+                th = theta0 + k * math.radians(120.0) + np.arange(n) * (2.0 * math.pi / n)
+                xy = fire[:2] + self.observe_radius * np.column_stack([np.cos(th), np.sin(th)])
+                z = np.asarray(self.ground_height(xy[:, 0], xy[:, 1])) + self.observe_altitude
+                wp = np.column_stack([xy, z])
                 out.append(
                     self._task(t, name, "observe", waypoints=wp, target=fire, alarm=self.observing)
                 )

@@ -43,6 +43,12 @@ class ControlCentreConfig:
     view_altitude: PositiveReal = Field(35.0, description="m AGL of the confirmer's viewpoint")
     observe_radius: PositiveReal = Field(50.0, description="m: radius of the observation circle")
     observe_altitude: PositiveReal = Field(35.0, description="m AGL of the observation circle")
+    observe_orbit_points: Count = Field(
+        12,
+        description="waypoints of each observer's orbit round the fire (1: it hovers at one "
+        "point of the circle); an orbit sees the fire from every side, so the along-ray errors "
+        "of a depression or heading bias average out",
+    )
     overview_altitude: PositiveReal = Field(100.0, description="m AGL of the airship's overview")
     rediscover_radius: NonNegativeReal = Field(
         20.0,

@@ -252,11 +252,17 @@ class Vehicle:
         wps = self.task.waypoints
         if self.task.kind == "idle" or len(wps) == 0:
             return self.hold_point
-        if self.task.kind == "overview":
+        if self._loops():
             return wps[self.wp_index % len(wps)]
         if self.wp_index >= len(wps):
             return wps[-1]
         return wps[self.wp_index]
+
+    def _loops(self) -> bool:
+        """An overview ring, or an observation orbit, is flown round and round."""
+        return self.task.kind == "overview" or (
+            self.task.kind == "observe" and len(self.task.waypoints) > 1
+        )
 
     def _advance_waypoint(self) -> None:
         wps = self.task.waypoints
@@ -266,7 +272,7 @@ class Vehicle:
         # The airship's drift makes a tight radius unreachable: accept within twice as far.
         radius = self.ACCEPT_RADIUS * (3.0 if self.model.airship else 1.0)
         if np.linalg.norm(goal - self.state.position) < radius:
-            if self.task.kind == "overview":
+            if self._loops():
                 self.wp_index += 1
             elif self.wp_index < len(wps) - 1 or self.task.kind == "search":
                 self.wp_index = min(self.wp_index + 1, len(wps))

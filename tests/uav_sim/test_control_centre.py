@@ -31,12 +31,12 @@ def _pose(uav, pos):
     )
 
 
-def _cc():
+def _cc(**config):
     cc = ControlCentre(
         AREA,
         ground,
         {"marvin": "marvin", "heliv": "heliv", "karma": "karma"},
-        ControlCentreConfig(search_spacing=40.0),
+        ControlCentreConfig(search_spacing=40.0, **config),
     )
     cc.on_pose(_pose("marvin", [-90, -140, 110]))
     cc.on_pose(_pose("heliv", [-95, -140, 110]))
@@ -100,6 +100,23 @@ def test_confirmed_fire_starts_observation_120_degrees_apart():
     ang = math.degrees(math.acos(a @ b / np.linalg.norm(a) / np.linalg.norm(b)))
     assert ang == pytest.approx(120.0, abs=1e-6)
     assert np.allclose(m.target, fire) and len(k.waypoints) >= 4
+    # each observer orbits the fire on the observation circle, both the same way round
+    for task in (m, h):
+        assert len(task.waypoints) == ControlCentreConfig().observe_orbit_points
+        radii = np.linalg.norm(task.waypoints[:, :2] - fire[:2], axis=1)
+        assert np.allclose(radii, ControlCentreConfig().observe_radius)
+        rel = task.waypoints[:, :2] - fire[:2]
+        nxt = np.roll(rel, -1, axis=0)
+        assert np.all(rel[:, 0] * nxt[:, 1] - rel[:, 1] * nxt[:, 0] > 0)  # counter-clockwise
+
+
+def test_one_orbit_point_is_a_hover():
+    cc = _cc(observe_orbit_points=1)
+    cc.start(0.0)
+    fire = np.array([10.0, -20.0, 100.0])
+    cc.on_event(_event("detected", 3, fire))
+    tasks = _by_uav(cc.on_event(_event("confirmed", 3, fire)))
+    assert len(tasks["marvin"].waypoints) == len(tasks["heliv"].waypoints) == 1
 
 
 def test_vehicle_leaving_is_replanned_around():
@@ -172,8 +189,10 @@ def test_any_event_sequence_gives_valid_tasks_for_present_vehicles(steps):
         for task in tasks:
             assert task.uav in cc.present
             assert Task.from_dict(task.to_dict()).kind == task.kind
-            if task.kind in ("hold", "goto_view", "observe"):
+            if task.kind in ("hold", "goto_view"):
                 assert task.target is not None and len(task.waypoints) == 1
+            if task.kind == "observe":  # an orbit round the target
+                assert task.target is not None and len(task.waypoints) >= 1
 
 
 def test_sweep_first_queues_alarms_until_the_lawnmower_ends():

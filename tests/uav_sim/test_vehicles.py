@@ -100,6 +100,23 @@ def test_gimbal_points_at_target():
     assert abs(v.state.pan - pan) < 0.05 and abs(v.state.tilt - tilt) < 0.05
 
 
+def test_an_observation_orbit_is_flown_round_and_round():
+    v = _vehicle("heliv")
+    target = np.array([0.0, 0.0, 0.0])
+    th = np.arange(8) * (2 * np.pi / 8)
+    ring = np.column_stack([30 * np.cos(th), 30 * np.sin(th), np.full(8, 30.0)])
+    v.set_task(Task(t=0, uav="heliv", kind="observe", waypoints=ring, target=target))
+    turned, last = 0.0, None
+    for _ in range(1600):  # 160 s: more than one lap of the 188 m circle at 6 m/s
+        v.step(0.1)
+        ang = math.atan2(v.state.position[1], v.state.position[0])
+        if last is not None:
+            turned += (ang - last + math.pi) % (2 * math.pi) - math.pi
+        last = ang
+    assert v.wp_index > len(ring)  # past the last waypoint, on to the first again
+    assert turned > 2 * math.pi  # a full lap round the target
+
+
 def test_bad_inputs():
     v = _vehicle("marvin")
     with pytest.raises(ValueError, match="dt"):
