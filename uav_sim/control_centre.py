@@ -161,6 +161,7 @@ class ControlCentre:
         self.searcher: str | None = None
         self.confirming: int | None = None  # alarm id being viewed
         self.observing: int | None = None
+        self.watched: set[int] = set()  # the confirmed fires the observers orbit
         self.tasks: dict[str, Task] = {}
         self.log: list[tuple[float, str]] = []
         self.patrol_budget = config.patrol_budget
@@ -426,7 +427,9 @@ class ControlCentre:
         alarm = self.alarms[aid]
         if event.type == "relocated":
             alarm.position = pos
-            if aid in (self.confirming, self.observing):
+            if aid in (self.confirming, self.observing) or (
+                self.stage == "observation" and aid in self.watched
+            ):
                 return self._plan(t)
             return []
         if event.type in ("discarded", "merged"):
@@ -595,26 +598,53 @@ class ControlCentre:
             out.append(self._task(t, name, "idle", waypoints=wp))
         return out
 
+    def _observed_fires(self, observers: list[str]) -> list[int]:
+        """The confirmed fire each observer orbits: the first observed one, then the others.
+
+        With one confirmed fire both observers orbit it 120° apart (paper §5.3). With more, the
+        second observer orbits the nearest other confirmed fire: an orbit alone already sees a
+        fire from every side, and a fire confirmed from one viewpoint keeps that viewpoint's
+        along-ray error until some camera goes round it.
+        """
+        first = self.alarms[self.observing]
+        others = sorted(
+            (a for a in self._confirmed() if a.id != first.id),
+            key=lambda a: float(np.linalg.norm(a.position[:2] - first.position[:2])),
+        )
+        second = others[0].id if others else first.id
+        return [first.id, second][: len(observers)]
+
+    def _orbit(self, fire: np.ndarray, theta0: float) -> np.ndarray:
+        """``observe_orbit_points`` waypoints on the observation circle, counter-clockwise."""
+        n = self.observe_orbit_points
+        th = theta0 + np.arange(n) * (2.0 * math.pi / n)
+        xy = fire[:2] + self.observe_radius * np.column_stack([np.cos(th), np.sin(th)])
+        z = np.asarray(self.ground_height(xy[:, 0], xy[:, 1])) + self.observe_altitude
+        return np.column_stack([xy, z])
+
     def _plan_observation(self, t: float) -> list[Task]:
-        fire = self.alarms[self.observing].position
         out = []
         cams = [n for n in sorted(self.present) if self.types[n] in ("marvin", "heliv")]
-        # Prefer infrared first, then the others, at most two observers 120° apart.
+        # Prefer infrared first, then the others, at most two observers.
         cams.sort(key=lambda n: 0 if "ir" in CAPABILITIES[self.types[n]] else 1)
         observers = cams[:2]
-        if observers:
-            p0 = self._pos(observers[0])
-            theta0 = 0.0 if p0 is None else math.atan2(p0[1] - fire[1], p0[0] - fire[0])
-            n = self.observe_orbit_points
-            for k, name in enumerate(observers):
-                # both observers go round the same way from 120° apart, so they stay apart
-                th = theta0 + k * math.radians(120.0) + np.arange(n) * (2.0 * math.pi / n)
-                xy = fire[:2] + self.observe_radius * np.column_stack([np.cos(th), np.sin(th)])
-                z = np.asarray(self.ground_height(xy[:, 0], xy[:, 1])) + self.observe_altitude
-                wp = np.column_stack([xy, z])
-                out.append(
-                    self._task(t, name, "observe", waypoints=wp, target=fire, alarm=self.observing)
+        fires = self._observed_fires(observers)
+        self.watched = set(fires)
+        for k, (name, aid) in enumerate(zip(observers, fires, strict=True)):
+            fire = self.alarms[aid].position
+            p = self._pos(name)
+            theta = 0.0 if p is None else math.atan2(p[1] - fire[1], p[0] - fire[0])
+            if k == 1 and aid == fires[0]:
+                # both on one fire: the same way round from 120° apart, so they stay apart
+                p0 = self._pos(observers[0])
+                theta0 = 0.0 if p0 is None else math.atan2(p0[1] - fire[1], p0[0] - fire[0])
+                theta = theta0 + math.radians(120.0)
+            out.append(
+                self._task(
+                    t, name, "observe", waypoints=self._orbit(fire, theta), target=fire, alarm=aid
                 )
+            )
+        fire = self.alarms[self.observing].position
         for name in sorted(self.present - set(observers)):
             if "overview" in CAPABILITIES[self.types[name]]:
                 r = 2.0 * self.observe_radius

@@ -82,6 +82,30 @@ def test_a_fire_confirmed_on_patrol_is_observed_after_the_patrol() -> None:
     assert cc.stage == "observation" and cc.observing == 1 and cc.passes == 2
 
 
+def test_two_fires_confirmed_on_patrol_are_each_orbited_by_one_observer() -> None:
+    cc = _centre(patrol_budget=60.0, revisit_period=30.0)
+    cc.start(0.0)
+    for aid, pos, t in ((1, (50, 50), 5.0), (2, (20, 80), 12.0)):
+        cc.on_event(_event("detected", aid, pos, t))
+        cc.on_event(_event("confirmed", aid, pos, t + 2.0))
+    t = 15.0
+    while cc.stage == "search" and t < 600:
+        t = _fly(cc, t)
+        if cc.stage == "search" and cc._next_pass_at is not None:
+            t = max(t, cc._next_pass_at)
+            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+    assert cc.stage == "observation"
+    orbits = {u: task for u, task in cc.tasks.items() if task.kind == "observe"}
+    assert {task.alarm for task in orbits.values()} == {1, 2}
+    for task in orbits.values():  # each on the observation circle of its own fire
+        radii = np.linalg.norm(task.waypoints[:, :2] - task.target[:2], axis=1)
+        np.testing.assert_allclose(radii, cc.observe_radius)
+    # a relocated second fire moves its observer's orbit
+    cc.on_event(_event("relocated", 2, (25, 80), t + 1.0))
+    moved = next(task for task in cc.tasks.values() if task.alarm == 2)
+    np.testing.assert_allclose(moved.target[:2], (25, 80))
+
+
 def test_priority_areas_are_swept_first_in_every_pass() -> None:
     cc = _centre(priority_areas=((60.0, 100.0, 60.0, 100.0),))
     cc.start(0.0)
