@@ -336,7 +336,10 @@ class DacleCore:
         view = self._pending_views.pop(k, None)
         x = np.array([f.position for f in m.measures]).reshape(-1, 3)
         C = np.array([f.cov for f in m.measures]).reshape(-1, 3, 3)
-        events, associated = self.tracker.process_frame(m.t, m.uav, m.cam, m.pd, m.pf, x, C, view)
+        area = np.array([f.area_px for f in m.measures], dtype=np.float64)
+        events, associated = self.tracker.process_frame(
+            m.t, m.uav, m.cam, m.pd, m.pf, x, C, view, area_px=area
+        )
         self.count("frames")
         if view is None:
             self._frames_done[k] = associated

@@ -10,9 +10,13 @@ Here the ``P_D`` of a look at an alarm is
 
     P_D^{geo} = P_D \\; s(n_{px}) \\; g(\\gamma) \\; f_{in}
 
-* ``n_px``, the fire's expected size in pixels: the smallest fire the watch must find (base disc
-  of radius ``r`` m, flames ``k·r`` tall) at slant distance ``d`` seen ``γ`` above the horizon,
-  ``n_px = (f/d)² (π r² sin γ + r·k r·cos γ)`` with ``f`` the focal length in pixels;
+* ``n_px``, the fire's expected size in pixels: a base disc of radius ``r`` m with flames
+  ``k·r`` tall at slant distance ``d`` seen ``γ`` above the horizon,
+  ``n_px = (f/d)² (π r² sin γ + r·k r·cos γ)`` with ``f`` the focal length in pixels. ``r`` is
+  the smallest fire the watch must find, or, when the alarm's own measures say it is larger,
+  ``extent_share`` of the radius they measured (:func:`equivalent_radius`, inverting the same
+  formula on each measure's blob): a camera that saw a 4 m hot patch makes another look at it
+  that finds nothing strong evidence, which a 0.3 m fire far away would not be;
 * ``s(n) = 1 / (1 + (n50/n)^(1/w))``, the detector's P_D against pixels on target (logistic in
   ``ln n``), ``n50`` the size found half the time; its limits (``min_area``, ``core_min``) are in
   these terms, and :func:`aiip.pixels_on_target.pd_by_pixels` measures the curve
@@ -36,7 +40,7 @@ import numpy as np
 from pydantic import Field
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
-from comets_core.config import STRICT, PositiveReal
+from comets_core.config import STRICT, NonNegativeReal, PositiveReal
 from comets_core.messages import View
 from dacle.visibility import in_image
 
@@ -65,19 +69,55 @@ class Detectability:
     min_elevation: PositiveReal = Field(
         math.radians(10.0), description="rad: looks lower than this graze the ground"
     )
+    extent_share: NonNegativeReal = Field(
+        0.5,
+        description="share of the radius an alarm's measures found that a miss expects to see "
+        "(another sensor, or part of the object hidden, may show less); 0: fire_radius only",
+    )
+
+
+def _area_factor(elevation: np.ndarray, model: Detectability) -> np.ndarray:
+    """``π sin γ + k cos γ``: the seen area of a unit-radius fire (disc plus flames)."""
+    sin_g = np.clip(np.sin(elevation), 0.0, 1.0)
+    cos_g = np.sqrt(1.0 - sin_g**2)
+    return math.pi * sin_g + model.flame_ratio * cos_g
+
+
+def equivalent_radius(
+    focal_px: float,
+    distance: np.ndarray,
+    elevation: np.ndarray,
+    area_px: np.ndarray,
+    model: Detectability,
+) -> np.ndarray:
+    """Radius (m) of the model fire that covers ``area_px`` pixels: :func:`pixels_on_target`
+    inverted.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = Detectability()
+    >>> n = pixels_on_target(400.0, np.array([60.0]), np.array([0.6]), m, radius=np.array([2.0]))
+    >>> np.round(equivalent_radius(400.0, np.array([60.0]), np.array([0.6]), n, m), 6)
+    array([2.])
+    """
+    d = np.maximum(np.asarray(distance, dtype=np.float64), 1e-3)
+    a = np.maximum(np.asarray(area_px, dtype=np.float64), 0.0)
+    return (d / focal_px) * np.sqrt(a / np.maximum(_area_factor(elevation, model), 1e-9))
 
 
 def pixels_on_target(
-    focal_px: float, distance: np.ndarray, elevation: np.ndarray, model: Detectability
+    focal_px: float,
+    distance: np.ndarray,
+    elevation: np.ndarray,
+    model: Detectability,
+    radius: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Expected pixels of the model's fire at ``distance`` m seen ``elevation`` rad from above."""
-    r = model.fire_radius
-    h = model.flame_ratio * r
+    """Expected pixels of a fire of ``radius`` m (default the model's smallest fire) at
+    ``distance`` m seen ``elevation`` rad from above."""
+    r = model.fire_radius if radius is None else np.asarray(radius, dtype=np.float64)
     d = np.maximum(np.asarray(distance, dtype=np.float64), 1e-3)
-    sin_g = np.clip(np.sin(elevation), 0.0, 1.0)
-    cos_g = np.sqrt(1.0 - sin_g**2)
-    area = math.pi * r * r * sin_g + r * h * cos_g
-    return (focal_px / d) ** 2 * area
+    return (focal_px / d) ** 2 * r * r * _area_factor(elevation, model)
 
 
 def pd_of_pixels(n: np.ndarray, model: Detectability) -> np.ndarray:
@@ -102,16 +142,36 @@ def share_in_view(view: View, positions: np.ndarray, covs: np.ndarray) -> np.nda
     return inside.reshape(len(x), -1).mean(axis=1)
 
 
-def geometric_pd(
-    view: View, positions: np.ndarray, covs: np.ndarray, pd: float, pf: float, model: Detectability
-) -> np.ndarray:
-    """``P_D^{geo}`` of ``view`` for each alarm ``(L,)`` (module docstring), in ``[pf, pd]``."""
+def look_geometry(view: View, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slant distance (m) and elevation (rad, camera above the point) of ``view`` at each point."""
     x = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     v = np.asarray(view.position, dtype=np.float64) - x
     d = np.linalg.norm(v, axis=1)
-    elevation = np.arcsin(np.clip(v[:, 2] / np.maximum(d, 1e-9), -1.0, 1.0))
+    return d, np.arcsin(np.clip(v[:, 2] / np.maximum(d, 1e-9), -1.0, 1.0))
+
+
+def geometric_pd(
+    view: View,
+    positions: np.ndarray,
+    covs: np.ndarray,
+    pd: float,
+    pf: float,
+    model: Detectability,
+    measured_radius: np.ndarray | None = None,
+) -> np.ndarray:
+    """``P_D^{geo}`` of ``view`` for each alarm ``(L,)`` (module docstring), in ``[pf, pd]``.
+
+    ``measured_radius`` (m, NaN where unknown) is the radius each alarm's measures found; a
+    look expects ``max(fire_radius, extent_share · measured_radius)``.
+    """
+    x = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    d, elevation = look_geometry(view, x)
+    radius = np.full(len(x), model.fire_radius)
+    if measured_radius is not None:
+        seen = np.nan_to_num(np.asarray(measured_radius, dtype=np.float64), nan=0.0)
+        radius = np.maximum(radius, model.extent_share * seen)
     focal = float(view.camera.K[0, 0])
-    s = pd_of_pixels(pixels_on_target(focal, d, elevation, model), model)
+    s = pd_of_pixels(pixels_on_target(focal, d, elevation, model, radius), model)
     g = np.clip(np.sin(elevation) / math.sin(model.min_elevation), 0.0, 1.0)
     f = share_in_view(view, x, covs)
     return np.maximum(pf, pd * s * g * f)

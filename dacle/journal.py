@@ -10,7 +10,7 @@ journal was never acknowledged.
 
 Layout of the state directory::
 
-    snapshot.msgpack     the snapshot document of dacle.snapshot (format_version 2)
+    snapshot.msgpack     the snapshot document of dacle.snapshot (format_version 3)
     journal.<n>.log      frames: 4-byte length, 4-byte CRC32, msgpack of an entry
                          (dacle.snapshot.encode of ("in", Inbound, now), ("drain",),
                          ("flush",) or ("pub", n))
@@ -112,7 +112,10 @@ class Journal:
             if not isinstance(state, dict) or not {"core", "segment", "published"} <= set(state):
                 raise snap.SnapshotError(f"{legacy}: not a version-1 DACLE snapshot")
             core, published, first = state["core"], state["published"], state["segment"]
-            log.info("%s: version-1 snapshot read; the next snapshot is version 2", legacy)
+            core = snap.complete_legacy_core(core)
+            log.info(
+                "%s: version-1 snapshot read; the next is version %d", legacy, snap.FORMAT_VERSION
+            )
         entries: list[Any] = []
         segs = [s for s in self._segments() if s >= first]
         for s in segs:

@@ -2,7 +2,7 @@
 
 A snapshot is one msgpack document::
 
-    {"format": "comets-dacle-snapshot", "format_version": 2,
+    {"format": "comets-dacle-snapshot", "format_version": 3,
      "segment": n, "published": events published,
      "config": DacleConfig fields, "dem": DEM fields or None,
      "core": DacleCore state, "grid": FireGrid state, "tracker": AlarmTracker state,
@@ -20,9 +20,10 @@ the process.
 
 Format versions: 1 was a pickle of the whole :class:`~dacle.core.DacleCore` (until this format);
 :func:`load_legacy_pickle` still reads one, with an unpickler that resolves only DACLE's own
-state classes and numpy's array rebuilding, so a state folder survives the upgrade. A future
-version 3 adds a function to :data:`MIGRATIONS` that turns a version-2 document into a version-3
-one.
+state classes and numpy's array rebuilding, so a state folder survives the upgrade (and
+:func:`complete_legacy_core` adds the state added since). 2 lacked the tracker's measured
+extents; :data:`MIGRATIONS` turns a version-n document into a version n+1 one, so a version-2
+document still restores.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from dacle.grid import GridAlarm
 from dacle.tracker import GridComponent, Look, Track
 
 FORMAT = "comets-dacle-snapshot"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: The version-1 format: a pickle of {"core": DacleCore, "segment": n, "published": n}.
 LEGACY_PICKLE_VERSION = 1
 
@@ -66,7 +67,7 @@ CORE_STATE = (
     "_grid_dirty",
 )
 GRID_STATE = ("p", "_ids", "_next_id", "n_updates", "_relabel", "_cache")
-TRACKER_STATE = ("tracks", "_grid_tracks", "_next_id", "changed", "hidden", "counts")
+TRACKER_STATE = ("tracks", "_grid_tracks", "_next_id", "changed", "hidden", "counts", "_extent")
 SEEN_STATE = ("window", "_slots", "n")
 #: Attributes rebuilt from the configuration and the DEM (or holding the parts above).
 CORE_DERIVED = ("config", "grid", "tracker", "seen")
@@ -103,8 +104,24 @@ ARRAY_DTYPES = frozenset(
     for t in ("bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64")
     + ("float16", "float32", "float64", ">i2", ">i4", ">i8", ">u2", ">u4", ">u8", ">f4", ">f8")
 )
+
+
 #: Version n → a function turning a version-n document into a version n+1 one.
-MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {}
+def _v2_to_v3(doc: dict[str, Any]) -> dict[str, Any]:
+    """Version 3 adds the tracker's measured extents (none known for a version-2 state)."""
+    tracker = dict(decode_map(doc["tracker"]))
+    tracker["_extent"] = encode({})
+    return {**doc, "tracker": tracker, "format_version": 3}
+
+
+MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {2: _v2_to_v3}
+
+
+def complete_legacy_core(core: DacleCore) -> DacleCore:
+    """A version-1 (pickled) core with the state added since (none of it known then)."""
+    if not hasattr(core.tracker, "_extent"):
+        core.tracker._extent = {}
+    return core
 
 
 class SnapshotError(ValueError):
@@ -201,7 +218,7 @@ def _take(obj: Any, names: tuple[str, ...]) -> dict[str, Any]:
 
 
 def snapshot_document(core: DacleCore, *, segment: int, published: int) -> dict[str, Any]:
-    """The version-2 snapshot of ``core`` (module docstring)."""
+    """The current-version snapshot of ``core`` (module docstring)."""
     # the arrival counter: read its next value and carry on from it (no number is skipped)
     order = next(core._order)
     core._order = itertools.count(order)
@@ -239,7 +256,9 @@ def restore_core(doc: dict[str, Any]) -> tuple[DacleCore, int, int]:
         doc = MIGRATIONS[version](doc)
         version = doc.get("format_version")
     if version != FORMAT_VERSION:
-        raise SnapshotError(f"snapshot format version {version!r}; this DACLE reads 1 and 2")
+        raise SnapshotError(
+            f"snapshot format version {version!r}; this DACLE reads 1 to {FORMAT_VERSION}"
+        )
     try:
         config = DacleConfig.from_mapping(decode(doc["config"]), "snapshot", "config")
         dem_fields = decode(doc["dem"])

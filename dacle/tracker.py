@@ -50,7 +50,7 @@ from comets_core.dem import DEM
 from comets_core.messages import Alarm, Event, View
 from dacle import probability as prob
 from dacle.associator import associate_nearest
-from dacle.detectability import Detectability, geometric_pd
+from dacle.detectability import Detectability, equivalent_radius, geometric_pd, look_geometry
 from dacle.fusion import inv3
 from dacle.grid import GridAlarm
 from dacle.hypothesiser import PAPER_GATE, gate, mahalanobis2
@@ -350,6 +350,8 @@ class AlarmTracker:
         self.changed: set[int] = set()  # tracks changed since the caller last cleared it
         self.hidden: set[int] = set()  # duplicates merged in the frame that created them
         self.counts = {"suppressed": 0, "merged": 0, "births": 0}
+        # track id -> (measures, Σ ln r): the radius its measures' blobs imply (geometric mean)
+        self._extent: dict[int, tuple[int, float]] = {}
 
     # ------------------------------------------------------------------ helpers
 
@@ -409,6 +411,30 @@ class AlarmTracker:
         look.y = look.y + Ym @ x
         look.m += 1
 
+    def _blob_radii(
+        self, view: View | None, x_m: np.ndarray, area_px: np.ndarray | None
+    ) -> np.ndarray | None:
+        """The fire radius (m) each measure's blob implies, seen from ``view``."""
+        if view is None or area_px is None or len(x_m) == 0:
+            return None
+        area = np.asarray(area_px, dtype=np.float64).reshape(-1)
+        if len(area) != len(x_m):
+            raise ValueError(f"{len(area)} blob areas for {len(x_m)} measures")
+        d, elevation = look_geometry(view, x_m)
+        focal = float(view.camera.K[0, 0])
+        return equivalent_radius(focal, d, elevation, area, self.config.detectability)
+
+    def _add_extent(self, tid: int, radii: np.ndarray | None, j: int) -> None:
+        if radii is None or not (radii[j] > 0 and math.isfinite(radii[j])):
+            return
+        n, s = self._extent.get(tid, (0, 0.0))
+        self._extent[tid] = (n + 1, s + math.log(float(radii[j])))
+
+    def measured_radius(self, tid: int) -> float:
+        """The radius (m) the track's measures found (geometric mean), NaN before any."""
+        n, s = self._extent.get(tid, (0, 0.0))
+        return math.exp(s / n) if n else math.nan
+
     # ------------------------------------------------------------------ camera frames
 
     def process_frame(
@@ -421,6 +447,7 @@ class AlarmTracker:
         x_m: np.ndarray,
         C_m: np.ndarray,
         view: View | None = None,
+        area_px: np.ndarray | None = None,
     ) -> tuple[list[Event], set[int]]:
         """Fuse the measures of one processed frame (eqs. 8-12, births, merges).
 
@@ -436,6 +463,10 @@ class AlarmTracker:
             ``(N, 3)`` and ``(N, 3, 3)`` geolocated measures (N may be 0).
         view
             What the frame could see; None skips negative information (eq. 12).
+        area_px
+            ``(N,)`` blob areas of the measures: with ``view``, the radius each blob implies
+            becomes the alarm's measured extent, which eq. 12's ``P_D^{geo}`` expects a later
+            look to see (:mod:`dacle.detectability`).
 
         Returns
         -------
@@ -454,6 +485,7 @@ class AlarmTracker:
         new_ids: list[int] = []
         pos_llr = float(prob.detected_llr(pd, pf))
         cam_pos = None if view is None else np.asarray(view.position, dtype=np.float64)
+        radii = self._blob_radii(view, x_m, area_px)
         if active:
             xa = np.array([tr.position for tr in active])
             Ca = np.array([tr.cov for tr in active])
@@ -468,6 +500,7 @@ class AlarmTracker:
             track.sources.add(source)
             d = None if cam_pos is None else _unit(cam_pos - track.position)
             self._fuse_into(self._vote(track, source, d, t, pos_llr), x_m[j], C_m[j])
+            self._add_extent(track.id, radii, j)
             track.t = max(track.t, t)
             touched.add(track.id)
             associated.add(track.id)
@@ -477,6 +510,7 @@ class AlarmTracker:
             track.sources.add(source)
             d = None if cam_pos is None else _unit(cam_pos - x_m[j])
             self._fuse_into(self._vote(track, source, d, t, pos_llr), x_m[j], C_m[j])
+            self._add_extent(track.id, radii, j)
             touched.add(track.id)
             new_ids.append(track.id)
             associated.add(track.id)
@@ -524,7 +558,8 @@ class AlarmTracker:
         pd, pf = self._clamp(view.pd), self._clamp(view.pf)
         if cfg.geometric_pd:
             covs = np.array([tr.cov for tr in candidates])
-            pd_look = geometric_pd(view, pts, covs, pd, pf, cfg.detectability)
+            measured = np.array([self.measured_radius(tr.id) for tr in candidates])
+            pd_look = geometric_pd(view, pts, covs, pd, pf, cfg.detectability, measured)
             seen = pd_look > pf
             if self.dem is not None and np.any(seen):
                 idx = np.flatnonzero(seen)
@@ -706,6 +741,10 @@ class AlarmTracker:
 
     def _absorb(self, keep: Track, gone: Track) -> None:
         keep.n_measures += gone.n_measures
+        if gone.id in self._extent:
+            n, s = self._extent.get(keep.id, (0, 0.0))
+            n2, s2 = self._extent[gone.id]
+            self._extent[keep.id] = (n + n2, s + s2)
         keep.sources |= gone.sources
         if gone.grid is not None and (keep.grid is None or not keep.grid.live):
             keep.grid = gone.grid

@@ -150,3 +150,37 @@ def test_characterize_reports_pd_against_pixels(capsys: pytest.CaptureFixture[st
     assert all(b["pd"] < 0.5 for b in seen if b["pixels_to"] <= 6)  # below min_area: missed
     assert all(b["pd"] > 0.9 for b in seen if b["pixels_from"] >= 64)  # large: found
     assert 2.0 < px["n50"] < 60.0
+
+
+def _ghost_patrol(config: TrackerConfig) -> set[str]:
+    """Heliv's IR sees a 4 m sun-heated patch (the sunlit rocks) from three sides 60 m away;
+    its visual camera, at the same moments, sees nothing there. The statuses of the alarms."""
+    from dacle.detectability import equivalent_radius, look_geometry
+
+    tr = AlarmTracker(config)
+    model = config.detectability
+    for k, azimuth in enumerate((0.0, 60.0, 120.0)):
+        a = math.radians(azimuth)
+        pos = FIRE + 60.0 * np.array([math.cos(a) * 0.8, math.sin(a) * 0.8, 0.6])
+        for f in range(5):
+            t = 10.0 * k + f
+            seq = 5 * k + f
+            ir = look_at_view(t, "heliv", "ir", pos, FIRE, frame_seq=seq)
+            d, el = look_geometry(ir, FIRE[None])
+            focal = ir.camera.K[0, 0]
+            # the blob area a 4 m patch covers from here, through the same formula
+            area = pixels_on_target(focal, d, el, model, radius=np.array([4.0]))
+            assert equivalent_radius(focal, d, el, area, model)[0] == pytest.approx(4.0)
+            tr.process_frame(t, "heliv", "ir", IR_PD, IR_PF, FIRE[None], SMALL_COV[None], ir, area)
+            vis = look_at_view(t, "heliv", "visual", pos, FIRE, frame_seq=seq, pd=0.95, pf=0.01)
+            tr.process_frame(t, "heliv", "visual", 0.95, 0.01, np.zeros((0, 3)), [], vis)
+    return {track.status for track in tr.tracks.values()}
+
+
+def test_a_hot_patch_the_visual_camera_never_sees_is_not_confirmed() -> None:
+    """An alarm's measured extent is what a miss expects: the visual camera would have seen a
+    4 m fire from 60 m, so its misses discard the alarm. Expecting only the smallest fire
+    (0.3 m, a few pixels), the same misses say nothing, and IR alone confirms the ghost."""
+    assert "confirmed" not in _ghost_patrol(TrackerConfig())
+    no_extent = Detectability(extent_share=0.0)
+    assert "confirmed" in _ghost_patrol(TrackerConfig(detectability=no_extent))
