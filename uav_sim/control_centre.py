@@ -143,6 +143,7 @@ class ControlCentre:
         self.observe_radius = config.observe_radius
         self.observe_altitude = config.observe_altitude
         self.observe_orbit_points = config.observe_orbit_points
+        self.observe_separation = config.observe_separation
         self.overview_altitude = config.overview_altitude
         self.rediscover_radius = config.rediscover_radius
         self.sweep_first = config.sweep_first
@@ -614,12 +615,13 @@ class ControlCentre:
         second = others[0].id if others else first.id
         return [first.id, second][: len(observers)]
 
-    def _orbit(self, fire: np.ndarray, theta0: float) -> np.ndarray:
-        """``observe_orbit_points`` waypoints on the observation circle, counter-clockwise."""
+    def _orbit(self, fire: np.ndarray, theta0: float, agl: float) -> np.ndarray:
+        """``observe_orbit_points`` waypoints on the observation circle at ``agl`` m above the
+        terrain, counter-clockwise from ``theta0``."""
         n = self.observe_orbit_points
         th = theta0 + np.arange(n) * (2.0 * math.pi / n)
         xy = fire[:2] + self.observe_radius * np.column_stack([np.cos(th), np.sin(th)])
-        z = np.asarray(self.ground_height(xy[:, 0], xy[:, 1])) + self.observe_altitude
+        z = np.asarray(self.ground_height(xy[:, 0], xy[:, 1])) + agl
         return np.column_stack([xy, z])
 
     def _plan_observation(self, t: float) -> list[Task]:
@@ -635,15 +637,15 @@ class ControlCentre:
             p = self._pos(name)
             theta = 0.0 if p is None else math.atan2(p[1] - fire[1], p[0] - fire[0])
             if k == 1 and aid == fires[0]:
-                # both on one fire: the same way round from 120° apart, so they stay apart
+                # both on one fire: the same way round from 120° apart (the faster one may
+                # catch the other up: the second flies observe_separation higher)
                 p0 = self._pos(observers[0])
                 theta0 = 0.0 if p0 is None else math.atan2(p0[1] - fire[1], p0[0] - fire[0])
                 theta = theta0 + math.radians(120.0)
-            out.append(
-                self._task(
-                    t, name, "observe", waypoints=self._orbit(fire, theta), target=fire, alarm=aid
-                )
-            )
+            # two fires may lie closer than two orbit radii: the second is always higher
+            agl = self.observe_altitude + k * self.observe_separation
+            wp = self._orbit(fire, theta, agl)
+            out.append(self._task(t, name, "observe", waypoints=wp, target=fire, alarm=aid))
         fire = self.alarms[self.observing].position
         for name in sorted(self.present - set(observers)):
             if "overview" in CAPABILITIES[self.types[name]]:

@@ -49,6 +49,11 @@ class ControlCentreConfig:
         "point of the circle); an orbit sees the fire from every side, so the along-ray errors "
         "of a depression or heading bias average out",
     )
+    observe_separation: PositiveReal = Field(
+        15.0,
+        description="m the second observer's orbit lies above the first's: the two fly at "
+        "their own speeds, so the faster one overtakes the other on the circle",
+    )
     overview_altitude: PositiveReal = Field(100.0, description="m AGL of the airship's overview")
     rediscover_radius: NonNegativeReal = Field(
         20.0,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -44,6 +46,7 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
     events: list[Event] = []
     stages = []
     observe_t = None
+    separation, bearings = math.inf, []
     while w.t < 1500 and (observe_t is None or w.t < observe_t + 90):
         out = w.step(1.0)
         records = [(keys.uav_firesensor(r.uav), r.to_dict(), r.uav) for r in out.readings]
@@ -66,13 +69,19 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
         stages.append(cc.stage)
         if cc.stage == "observation" and observe_t is None:
             observe_t = w.t
+        if observe_t is not None:
+            m, h = (w.vehicles[n].state.position for n in ("marvin", "heliv"))
+            separation = min(separation, float(np.linalg.norm(m - h)))
+            fire_xy = w.fire_positions()[0][:2]
+            bearings.append(math.atan2(*(h[:2] - fire_xy)[::-1]))
     assert "confirmation" in stages and observe_t is not None
     fire = w.fire_positions()[0]
     confirmed = [al for al in core.tracker.alarms() if al.status == "confirmed"]
     assert confirmed
     assert all(np.linalg.norm(al.position[:2] - fire[:2]) < 5.0 for al in confirmed)
     assert any(e.type == "discarded" for e in events)  # a UV false alarm discarded by IR
-    # Observation: the helicopters hover ~120° apart around the fire.
-    m, h = (w.vehicles[n].state.position[:2] - fire[:2] for n in ("marvin", "heliv"))
-    ang = np.degrees(np.arccos(m @ h / np.linalg.norm(m) / np.linalg.norm(h)))
-    assert 100.0 < ang < 140.0
+    # Observation: both helicopters orbit the fire, never closer than the vertical separation
+    # of their orbits (they start 120° apart; the faster one may catch the other up).
+    assert separation >= 0.8 * ControlCentreConfig().observe_separation
+    turned = np.sum(np.diff(np.unwrap(bearings)))
+    assert turned > math.radians(90.0)  # Heliv went round the fire, counter-clockwise
