@@ -187,6 +187,8 @@ def test_monotonic_under_out_of_order(mesh, raw):
     for seq in (1, 4, 2, 3, 6, 5):
         raw.put(key, raw_record({"s": seq}, seq=seq))
     assert wait_for(lambda: b.read("o") and b.read("o").seq == 6)
+    # 5 comes after 6: the newest is applied before the last late one is counted
+    assert wait_for(lambda: b.stats()["out_of_order"] == 3)
     s = b.stats()
     assert s["out_of_order"] == 3 and s["gaps"] == 3  # 1→4 misses 2, 4→6 misses 5
     assert b.read("o").value == {"s": 6}
