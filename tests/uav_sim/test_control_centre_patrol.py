@@ -34,6 +34,16 @@ def _fly(cc: ControlCentre, t: float) -> float:
     return t
 
 
+def _patrol_until_over(cc: ControlCentre, t: float) -> float:
+    """Fly every patrol pass, waiting out the revisit period between them; the time after."""
+    while cc.stage == "search" and t < 600:
+        t = _fly(cc, t)
+        if cc.stage == "search" and cc._next_pass_at is not None:
+            t = max(t, cc._next_pass_at)
+            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+    return t
+
+
 def _event(kind: str, alarm: int, pos, t: float) -> Event:
     return Event(t, kind, alarm, np.array([*pos, 0.0]), 0.5)
 
@@ -72,12 +82,7 @@ def test_a_fire_confirmed_on_patrol_is_observed_after_the_patrol() -> None:
     assert cc.stage == "confirmation"
     cc.on_event(_event("confirmed", 1, (50, 50), 10.0))
     assert cc.stage == "search"  # the patrol goes on: another fire may start
-    t = 11.0
-    while cc.stage == "search" and t < 600:
-        t = _fly(cc, t)
-        if cc.stage == "search" and cc._next_pass_at is not None:
-            t = max(t, cc._next_pass_at)
-            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+    _patrol_until_over(cc, 11.0)
     # passes start at 0 and 30 s; one at 60 s would be past the budget
     assert cc.stage == "observation" and cc.observing == 1 and cc.passes == 2
 
@@ -88,12 +93,7 @@ def test_two_fires_confirmed_on_patrol_are_each_orbited_by_one_observer() -> Non
     for aid, pos, t in ((1, (50, 50), 5.0), (2, (20, 80), 12.0)):
         cc.on_event(_event("detected", aid, pos, t))
         cc.on_event(_event("confirmed", aid, pos, t + 2.0))
-    t = 15.0
-    while cc.stage == "search" and t < 600:
-        t = _fly(cc, t)
-        if cc.stage == "search" and cc._next_pass_at is not None:
-            t = max(t, cc._next_pass_at)
-            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+    t = _patrol_until_over(cc, 15.0)
     assert cc.stage == "observation"
     orbits = {u: task for u, task in cc.tasks.items() if task.kind == "observe"}
     assert {task.alarm for task in orbits.values()} == {1, 2}
