@@ -54,6 +54,9 @@ class Characterization:
     distractor_flags: int | None = None
     #: "mask" (pixel ground truth) or "boxes" (YOLO boxes: object level only)
     truth: str = "mask"
+    #: images showing fire, and those of them where at least one fire object was detected
+    fire_images: int = 0
+    fire_images_detected: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -97,11 +100,13 @@ def characterize(
 ) -> Characterization:
     """P_D, P_F and pixel precision/recall/F1 of ``detect`` on image/mask pairs (§3.1.3)."""
     check_pairs(images, masks)
-    objects = detected = false_images = tp = fp = fn = false_blobs = 0
+    objects = detected = false_images = tp = fp = fn = false_blobs = fire_images = seen = 0
     for img, mask in zip(images, masks, strict=True):
         o, d, f, a, b, c, fb = frame_outcome(mask, detect(img))
         objects += o
         detected += d
+        fire_images += o > 0
+        seen += d > 0
         false_images += f
         false_blobs += fb
         tp, fp, fn = tp + a, fp + b, fn + c
@@ -120,6 +125,8 @@ def characterize(
         pixel_recall=recall,
         pixel_f1=f1,
         false_blobs=false_blobs,
+        fire_images=fire_images,
+        fire_images_detected=seen,
     )
 
 
@@ -178,10 +185,11 @@ def characterize_boxes(
         raise ValueError(
             f"images/boxes: expected equal non-zero counts, got {len(images)}/{len(boxes)}"
         )
-    objects = found = false_images = false_blobs = flagged = 0
+    objects = found = false_images = false_blobs = flagged = fire_images = seen = 0
     for img, bx in zip(images, boxes, strict=True):
         o, f, fb, fl = box_outcome(bx, detect(img), fire_classes, distractor_classes)
         objects, found, flagged = objects + o, found + f, flagged + fl
+        fire_images, seen = fire_images + (o > 0), seen + (f > 0)
         false_blobs += fb
         false_images += fb > 0
     nan = float("nan")
@@ -199,6 +207,8 @@ def characterize_boxes(
         false_blobs=false_blobs,
         distractor_flags=flagged,
         truth="boxes",
+        fire_images=fire_images,
+        fire_images_detected=seen,
     )
 
 
@@ -242,7 +252,8 @@ def format_table_i(results: Sequence[Characterization]) -> str:
     for r in results:
         line = (
             f"  {r.sensor}: {r.images} images, {r.detected_objects}/{r.fire_objects} fire objects "
-            f"detected, {r.false_images} images with a false detection ({r.false_blobs} false "
+            f"detected (fire seen in {r.fire_images_detected}/{r.fire_images} images with fire), "
+            f"{r.false_images} images with a false detection ({r.false_blobs} false "
             "blobs"
         )
         if r.distractor_flags is not None:

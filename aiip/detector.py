@@ -24,21 +24,23 @@ from aiip.visual_lut import VisualLUT
 
 __all__ = ["DEFAULT_MODELS", "FireDetector", "default_model_path", "load_model"]
 
-#: Shipped models, made by the ``comets train`` commands given in docs/segmentation.md.
-DEFAULT_MODELS = {"visual": "visual_lut.npz", "ir": "ir_anfis.npz"}
+#: Shipped models, made by the ``comets train`` commands given in docs/segmentation.md: the
+#: mission's visual and (fixed-gain, "intensity") infrared cameras, and "ir-agc" for thermal
+#: cameras with automatic gain (8-bit frames read relative to each frame).
+DEFAULT_MODELS = {"visual": "visual_lut.npz", "ir": "ir_anfis.npz", "ir-agc": "ir_agc.npz"}
 
 Model = VisualLUT | IRThresholdModel
 
 
-def default_model_path(sensor: str) -> Path:
-    """Path of the model shipped with the package for ``sensor`` ("visual" or "ir")."""
-    if sensor not in DEFAULT_MODELS:
-        raise ValueError(f"sensor: expected 'visual' or 'ir', got {sensor!r}")
-    return Path(str(resources.files("aiip") / "models" / DEFAULT_MODELS[sensor]))
+def default_model_path(name: str) -> Path:
+    """Path of the shipped model ``name`` (a key of :data:`DEFAULT_MODELS`)."""
+    if name not in DEFAULT_MODELS:
+        raise ValueError(f"model: expected one of {sorted(DEFAULT_MODELS)}, got {name!r}")
+    return Path(str(resources.files("aiip") / "models" / DEFAULT_MODELS[name]))
 
 
 def load_model(path_or_sensor: str | os.PathLike) -> Model:
-    """Load a model file, or the shipped default when given "visual" or "ir"."""
+    """Load a model file, or a shipped one by name ("visual", "ir", "ir-agc")."""
     if isinstance(path_or_sensor, str) and path_or_sensor in DEFAULT_MODELS:
         path = default_model_path(path_or_sensor)
     else:

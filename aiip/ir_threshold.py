@@ -36,11 +36,13 @@ from aiip.anfis import ANFIS
 from aiip.binary import Correction, binary_correction, confirm_regions
 from aiip.characterization_table import CharacterizationTable
 from aiip.confirmation import choose_core_level
+from aiip.ir_relative import RelativeRule, frame_z, train_relative_rule
 from aiip.radiometric import RadiometricRule
 
 __all__ = [
     "FEATURE_NAMES",
     "IRThresholdModel",
+    "RESPONSES",
     "best_threshold",
     "histogram_features",
     "iou",
@@ -50,6 +52,8 @@ __all__ = [
 
 KIND = "ir_anfis"
 FEATURE_NAMES = ("mode", "tail", "saturated")
+#: How a camera's 8-bit grey levels relate to the scene (see :class:`IRThresholdModel`).
+RESPONSES = ("intensity", "agc")
 
 
 def _histogram(img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
@@ -116,12 +120,19 @@ def otsu_threshold(img: np.ndarray) -> int:
 
 @dataclass
 class IRThresholdModel:
-    """ANFIS threshold selector for infrared frames (paper §3.1.2) and its detection settings.
+    """Infrared fire segmentation of one camera (paper §3.1.2) and its detection settings.
+
+    How 8-bit frames are read depends on the camera, as the paper trained per camera
+    (``response``): "intensity" for a fixed-gain camera whose grey levels estimate radiation
+    intensity (the paper's non-thermal micro-camera, the simulated mission's): the ANFIS
+    threshold and confirmation at the sensor's saturation; "agc" for a thermal camera with
+    automatic gain: levels relative to each frame (:class:`aiip.ir_relative.RelativeRule`).
+    Radiometric (uint16 / float) frames always take the physical :attr:`radiometric` rule.
 
     Attributes
     ----------
-    anfis : ANFIS
-        Maps :func:`histogram_features` to a threshold in grey levels.
+    anfis : ANFIS or None
+        Maps :func:`histogram_features` to a threshold in grey levels ("intensity" models).
     t_min : float
         Lowest threshold the model may output (the lowest expert threshold seen in training,
         a guard against extrapolation on unusual histograms).
@@ -130,30 +141,47 @@ class IRThresholdModel:
         ``core_level`` (fire saturates the non-thermal sensor; warm roofs mostly do not).
     radiometric : RadiometricRule
         Physical thresholds used instead for radiometric (uint16 / float) frames.
+    response : str
+        "intensity" or "agc" (above).
+    relative : RelativeRule
+        The levels of "agc" models, in each frame's robust units.
     correction, min_area, characterization, meta : as in :class:`aiip.visual_lut.VisualLUT`.
     """
 
-    anfis: ANFIS
+    anfis: ANFIS | None
     t_min: float = 0.0
     core_level: float = 255.0
     core_min: int = 0
     radiometric: RadiometricRule = field(default_factory=RadiometricRule)
+    response: str = "intensity"
+    relative: RelativeRule = field(default_factory=RelativeRule)
     correction: Correction = field(default_factory=Correction)
     min_area: int = 4
     characterization: CharacterizationTable | None = None
     meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.response not in RESPONSES:
+            raise ValueError(f"response: expected one of {RESPONSES}, got {self.response!r}")
+        if self.response == "intensity" and self.anfis is None:
+            raise ValueError("an 'intensity' IR model needs its ANFIS threshold selector")
 
     @property
     def sensor(self) -> str:
         return "ir"
 
     def threshold(self, img: np.ndarray, valid: np.ndarray | None = None) -> float:
-        """Threshold predicted for one frame (fire is ``img > t``), from its ``valid`` pixels."""
+        """Threshold predicted for one frame (fire is ``img > t``), from its ``valid`` pixels
+        ("intensity" models)."""
+        if self.anfis is None:
+            raise ValueError("an 'agc' IR model has no grey-level threshold: see segment_core")
         t = float(self.anfis.predict(histogram_features(img, valid)[None])[0])
         return float(np.clip(t, self.t_min, 255.0))
 
     def segment(self, img: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Raw fire mask (bool HxW) of an infrared uint8 frame (§3.1.2)."""
+        if self.response == "agc":
+            return self.relative.segment_core(img, valid)[0]
         t = self.threshold(img, valid)
         _, out = cv2.threshold(img, int(np.floor(t)), 1, cv2.THRESH_BINARY)
         return out.view(bool)
@@ -164,11 +192,14 @@ class IRThresholdModel:
         """Raw fire mask and the confirmation (core) mask of one frame (threshold from the
         ``valid`` pixels' histogram; the masks themselves are not restricted here).
 
-        8-bit frames take the ANFIS threshold; uint16 / float frames are radiometric and take
-        the physical rule of :attr:`radiometric`.
+        8-bit frames take the ANFIS threshold ("intensity") or the frame-relative levels
+        ("agc"); uint16 / float frames are radiometric and take the physical rule of
+        :attr:`radiometric`.
         """
         if isinstance(img, np.ndarray) and img.ndim == 2 and img.dtype != np.uint8:
             return self.radiometric.segment_core(img)
+        if self.response == "agc":
+            return self.relative.segment_core(img, valid)
         raw = self.segment(img, valid)
         if self.core_min <= 0:
             return raw, None
@@ -176,15 +207,19 @@ class IRThresholdModel:
         return raw, core.view(bool)
 
     def evidence(self, img: np.ndarray) -> np.ndarray:
-        """Per-pixel evidence compared with ``core_level`` (the grey level)."""
-        return check_gray(img)
+        """Per-pixel evidence its confirmation level is compared with: the grey level
+        ("intensity"), or the level in the frame's robust units ("agc")."""
+        return frame_z(img) if self.response == "agc" else check_gray(img)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the model as ``.npz``."""
         arrays = _model_io.common_arrays(
             KIND, self.correction, self.min_area, self.characterization, self.meta
         )
-        arrays.update(self.anfis.to_arrays())
+        if self.anfis is not None:
+            arrays.update(self.anfis.to_arrays())
+        arrays["response"] = np.array(self.response)
+        arrays.update(self.relative.to_arrays())
         arrays["t_min"] = np.array(self.t_min)
         arrays["core_level"] = np.array(self.core_level)
         arrays["core_min"] = np.array(self.core_min)
@@ -195,8 +230,11 @@ class IRThresholdModel:
     def load(cls, path: str | os.PathLike) -> IRThresholdModel:
         """Read a model written by :meth:`save` (clear error for a wrong or corrupt file)."""
         a = _model_io.open_model(path, KIND)
+        response = str(a["response"]) if "response" in a else "intensity"
         return cls(
-            anfis=ANFIS.from_arrays(a),
+            anfis=ANFIS.from_arrays(a) if "anfis_centers" in a else None,
+            response=response,
+            relative=RelativeRule.from_arrays(a),
             t_min=float(a["t_min"]),
             core_level=float(a["core_level"]),
             core_min=int(a["core_min"]),
@@ -220,8 +258,13 @@ def train_ir_threshold(
     core_min: int = 3,
     pf_target: float = 0.03,
     meta: dict | None = None,
+    response: str = "intensity",
 ) -> IRThresholdModel:
-    """Train the ANFIS threshold selector of paper §3.1.2 from infrared image/mask pairs.
+    """Train the infrared segmentation of paper §3.1.2 from image/mask pairs of one camera.
+
+    ``response`` "agc" (a thermal camera with automatic gain) chooses the frame-relative levels
+    of :func:`aiip.ir_relative.train_relative_rule` on all the pairs; "intensity" (fixed gain)
+    trains the ANFIS threshold selector, as follows.
 
     Expert thresholds come from :func:`best_threshold`; the ANFIS is trained by hybrid learning
     on a training split with early stopping on the validation split (images held out), whose
@@ -233,6 +276,27 @@ def train_ir_threshold(
         raise ValueError(f"images: need at least 4 pairs, got {n}")
     if len(masks) != n:
         raise ValueError(f"images/masks: counts differ, {n} vs {len(masks)}")
+    if response not in RESPONSES:
+        raise ValueError(f"response: expected one of {RESPONSES}, got {response!r}")
+    if response == "agc":
+        rule, info = train_relative_rule(
+            images,
+            masks,
+            correction=correction or Correction(),
+            min_area=min_area,
+            core_min=core_min,
+            pf_target=pf_target,
+        )
+        info = {**(meta or {}), **info, "images": n, "pf_target": pf_target, "seed": seed}
+        return IRThresholdModel(
+            anfis=None,
+            response="agc",
+            relative=rule,
+            core_min=core_min,
+            correction=correction or Correction(),
+            min_area=min_area,
+            meta=info,
+        )
     X = np.array(
         [histogram_features(check_gray(img, f"images[{k}]")) for k, img in enumerate(images)]
     )

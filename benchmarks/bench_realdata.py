@@ -8,7 +8,11 @@ Rows (same format as every group; the baseline runs in the same process on the s
 * homography corner error on the graffiti pair (ground truth ``H1to2p``) and on two stronger
   viewpoints of it (graf2 warped further by a known perspective), ours (``aiip.registration``:
   cluster path, SIFT fallback, LMedS + Fair) against ``cv2.findHomography`` on SIFT with Lowe's
-  ratio test and ``USAC_MAGSAC``.
+  ratio test and ``USAC_MAGSAC``;
+* infrared on the real thermal video of ``thermal_video`` (no fire in it, so every detection is
+  false): frames with a detection, the shipped AGC thermal model (``ir-agc``, levels relative to
+  each frame) against Otsu's threshold and the hottest 0.5 % of the pixels (same correction),
+  with the burned-in logo left out of all three.
 
 The data is not part of the project (users do not have it): without ``../shared/data`` next to
 the repository (or ``COMETS_SHARED_DATA`` pointing to it) the rows are skipped with a message on
@@ -144,6 +148,52 @@ def homography_rows(quick: bool) -> list[Row]:
     return rows
 
 
+#: The burned-in "ICI" logo of the thermal video, at 320x256: left out of every detector.
+THERMAL_LOGO = (slice(0, 35), slice(0, 60))
+
+
+def thermal_frames(limit: int | None = None) -> list[np.ndarray]:
+    """The real thermal video's frames, grey, downscaled to 320x256 (the mission's size)."""
+    cap = cv2.VideoCapture(str(DATA / "thermal_video" / "example2.mp4"))
+    frames: list[np.ndarray] = []
+    while limit is None or len(frames) < limit:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        frames.append(cv2.resize(grey, (320, 256), interpolation=cv2.INTER_AREA))
+    cap.release()
+    return frames
+
+
+def thermal_rows(quick: bool) -> list[Row]:
+    from aiip.baselines import baseline_detectors
+    from aiip.detector import FireDetector
+
+    frames = thermal_frames(60 if quick else None)
+    if not frames:
+        return []
+    ignore = np.zeros(frames[0].shape, bool)
+    ignore[THERMAL_LOGO] = True
+    det = FireDetector.load("ir-agc", ignore=ignore)
+    ours = sum(bool(det.mask(f).any()) for f in frames)
+    # the baselines take no mask: the logo is painted over with the frame's median instead
+    painted = [np.where(ignore, np.uint8(np.median(f[~ignore])), f) for f in frames]
+    rows = []
+    for name, rule in baseline_detectors("ir", det.model.correction, det.model.min_area).items():
+        theirs = sum(bool(rule(f).any()) for f in painted)
+        rows.append(
+            Row.compare(
+                f"IR frames with a (false) detection, real thermal video, {len(frames)} frames",
+                ours,
+                "frames",
+                f"{name} (same correction)",
+                theirs,
+            )
+        )
+    return rows
+
+
 def run(quick: bool) -> list[Row]:
     if not DATA.is_dir():
         print(
@@ -151,4 +201,4 @@ def run(quick: bool) -> list[Row]:
             file=sys.stderr,
         )
         return []
-    return homography_rows(quick) + segmentation_rows(quick)
+    return homography_rows(quick) + segmentation_rows(quick) + thermal_rows(quick)

@@ -30,6 +30,7 @@ __all__ = [
     "DISTRACTOR_RED",
     "JPEG_QUALITY_FLOOR",
     "SceneLayers",
+    "hot_surface_radiance",
     "jpeg_roundtrip",
     "render_ir",
     "render_visual",
@@ -264,6 +265,12 @@ def render_visual(
     return img
 
 
+def hot_surface_radiance(texture: np.ndarray, shade: np.ndarray, sun: float) -> np.ndarray:
+    """Infrared radiance (digital levels of the fixed-gain camera) of sun-heated rocks/roofs:
+    150 plus up to 100 x ``sun``, by texture and illumination (strong sun: above 255)."""
+    return 150.0 + 100.0 * sun * (0.6 + 0.4 * texture) * shade / 1.2
+
+
 def render_ir(
     layers: SceneLayers,
     rng: np.random.Generator,
@@ -310,8 +317,7 @@ def render_ir(
     dis = np.nonzero(layers.distractor & DISTRACTOR_HOT)
     if dis[0].size:
         level = rng.uniform(0.5, 1.15) if sun is None else float(sun)
-        t = layers.texture[dis]
-        hot = 150.0 + 100.0 * level * (0.6 + 0.4 * t) * layers.shade[dis] / 1.2
+        hot = hot_surface_radiance(layers.texture[dis], layers.shade[dis], level)
         img[dis] = np.clip(hot * gain + offset, 0, 255)
 
     fy, fx = np.nonzero(layers.fire)

@@ -33,9 +33,9 @@ from uav_sim.appearance import (
     render_ir,
     render_visual,
 )
+from uav_sim.thermal import render_agc_ir
 
 __all__ = [
-    "agc_jitter",
     "MISSION_HFOV_RAD",
     "MISSION_IMAGE_SIZE",
     "MISSION_RANGE_M",
@@ -176,22 +176,6 @@ def random_scene(
     )
 
 
-def agc_jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """An 8-bit infrared frame as a camera's automatic gain control (AGC) might have scaled it.
-
-    The frame's range (its 1st percentile to its maximum) is mapped linearly to a random
-    ``[lo, hi]`` with ``lo`` in 0..160 and ``hi`` from ``lo + 60`` up to 330, clipped to 0..255:
-    dark and bright, compressed and stretched frames, a quarter of them saturating their top
-    (a real AGC's gain depends on what is in view, so the fire is nowhere near a fixed level).
-    """
-    g = np.asarray(img, np.float32)
-    src_lo, src_hi = float(np.percentile(g, 1.0)), float(g.max())
-    lo = rng.uniform(0.0, 160.0)
-    hi = rng.uniform(lo + 60.0, 330.0)
-    gain = (hi - lo) / max(src_hi - src_lo, 1.0)
-    return np.clip(np.round(lo + gain * (g - src_lo)), 0, 255).astype(np.uint8)
-
-
 def render_set(
     scenes: Sequence[SceneLayers],
     sensor: str,
@@ -212,13 +196,11 @@ def render_set(
     if sensor not in ("visual", "ir"):
         raise ValueError(f"sensor: expected 'visual' or 'ir', got {sensor!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    render = render_visual if sensor == "visual" else render_ir
+    render = render_visual if sensor == "visual" else render_agc_ir if agc else render_ir
     qualities = None if jpeg_quality is None else np.atleast_1d(np.asarray(jpeg_quality, int))
     images, masks = [], []
     for scene in scenes:
         img = render(scene, rng)
-        if agc and sensor == "ir":
-            img = agc_jitter(img, rng)
         if qualities is not None:
             img = jpeg_roundtrip(img, int(rng.choice(qualities)))
         images.append(img)
@@ -237,7 +219,7 @@ def make_set(
     **scene_kwargs: object,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """``n`` seeded mission frames for ``sensor`` with masks (see :func:`random_scene`);
-    ``agc``: infrared frames rescaled by :func:`agc_jitter`."""
+    ``agc``: infrared frames of the AGC thermal camera (:mod:`uav_sim.thermal`)."""
     if n < 1:
         raise ValueError(f"n: expected at least 1 image, got {n}")
     rng = np.random.default_rng(seed)

@@ -51,7 +51,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--images", type=Path, metavar="DIR", help="folder images/ + masks/ or labels/ (YOLO)"
     )
-    p.add_argument("--model", type=Path, metavar="FILE", help="model file (default: shipped)")
+    p.add_argument(
+        "--model",
+        metavar="FILE",
+        help="model file, or a shipped model by name: visual, ir, ir-agc (default: the "
+        "sensor's shipped model)",
+    )
     p.add_argument(
         "--jpeg-quality",
         type=int,
@@ -74,7 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--agc",
         action="store_true",
-        help="simulated IR frames with random AGC gain/offset over the full 8-bit range",
+        help="simulated IR frames of a thermal camera with automatic gain (uav_sim.thermal): "
+        "gain and offset over the whole 8-bit range",
     )
     p.add_argument(
         "--fire-classes", type=_classes, default=[0], metavar="IDS", help="YOLO fire class ids"
@@ -198,6 +204,7 @@ def _no_nan(obj: object) -> object:
 
 def run(args: argparse.Namespace) -> int:
     from aiip.characterize import format_table_i
+    from aiip.detector import DEFAULT_MODELS
 
     sensors = args.sensor or ["visual", "ir"]
     qualities = args.jpeg_quality or list(DEFAULT_QUALITIES)
@@ -205,7 +212,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--images and --model need exactly one --sensor")
     if any(not 1 <= q <= 100 for q in qualities):
         raise UsageError(f"--jpeg-quality: expected 1..100, got {qualities}")
-    if args.store and not args.model:
+    if args.store and (not args.model or args.model in DEFAULT_MODELS):
         raise UsageError("--store needs --model FILE (the shipped models are rebuilt by train)")
     results, out = [], []
     try:
@@ -220,14 +227,16 @@ def run(args: argparse.Namespace) -> int:
     for o in out:
         print(f"\n{o['sensor']}: {o['set']}", file=text)
         print(
-            "  detector                         P_D     P_F  false blobs  pixel P  R      F1",
+            "  detector                         P_D     P_F  false blobs  fire seen  pixel P  R"
+            "      F1",
             file=text,
         )
         rows = [("model", o), *o["baselines"].items()]
         for name, r in rows:
+            seen = f"{r['fire_images_detected']}/{r['fire_images']}"
             print(
                 f"  {name:<30} {100 * r['pd']:5.1f}% {100 * r['pf']:5.1f}%  {r['false_blobs']:>9d}"
-                f"  {_fmt(r['pixel_precision'])}  {_fmt(r['pixel_recall'])}  "
+                f"  {seen:>9}  {_fmt(r['pixel_precision'])}  {_fmt(r['pixel_recall'])}  "
                 f"{_fmt(r['pixel_f1'])}",
                 file=text,
             )

@@ -13,6 +13,12 @@ The shipped defaults are made by (see docs/segmentation.md, aiip/models/PROVENAN
     comets train --sensor visual --images ../shared/data/fire_rgb_masks --sim 1200 \
         --out aiip/models/visual_lut.npz
     comets train --sensor ir --out aiip/models/ir_anfis.npz
+    comets train --sensor ir --response agc --out aiip/models/ir_agc.npz
+
+``--response`` (IR) says how the camera's 8-bit grey levels relate to the scene: "intensity"
+for a fixed-gain camera (the paper's non-thermal micro-camera, the simulated mission's; the
+default) or "agc" for a thermal camera with automatic gain (levels relative to each frame,
+``aiip.ir_relative``; simulated frames then come from the AGC camera of ``uav_sim.thermal``).
 """
 
 from __future__ import annotations
@@ -65,6 +71,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="Q",
         help="channel qualities to train on (default: floor..95 in steps of 5)",
+    )
+    p.add_argument(
+        "--response",
+        choices=("intensity", "agc"),
+        default="intensity",
+        help="IR: fixed-gain intensity camera (default) or thermal camera with automatic gain",
     )
     p.add_argument(
         "--no-characterize",
@@ -150,6 +162,7 @@ def train_model(
     meta: dict,
     groups: list[str] | None = None,
     real_share: float = REAL_SHARE,
+    response: str = "intensity",
 ):
     """Train the model of ``sensor`` on pairs (already compressed as wanted). Visual models
     with real photos among them (``groups`` has "real") use :data:`REAL_RECIPE`."""
@@ -176,7 +189,7 @@ def train_model(
         )
     from aiip.ir_threshold import train_ir_threshold
 
-    return train_ir_threshold(images, masks, seed=seed, meta=meta)
+    return train_ir_threshold(images, masks, seed=seed, meta=meta, response=response)
 
 
 def characterization_table(model, images: list, masks: list):
@@ -236,9 +249,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--sim: need at least 10 frames, got {n_sim}")
     if n_sim < 0:
         raise UsageError(f"--sim: expected >= 0, got {n_sim}")
+    if args.response != "intensity" and args.sensor != "ir":
+        raise UsageError("--response: only for --sensor ir")
+    agc = args.response == "agc"
     t_images: list[np.ndarray] = []
     t_masks: list[np.ndarray] = []
     meta: dict = {"jpeg_qualities": qs}
+    if args.sensor == "ir":
+        meta["response"] = args.response
     items: list[LabelledImage] = []
     n_real = 0
     if args.images:
@@ -251,10 +269,11 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.real_share <= 1:
         raise UsageError(f"--real-share: expected 0 < F <= 1, got {args.real_share}")
     if n_sim:
-        s_images, s_masks = make_set(n_sim, args.sensor, seed=args.seed, jpeg_quality=qs)
+        s_images, s_masks = make_set(n_sim, args.sensor, seed=args.seed, jpeg_quality=qs, agc=agc)
         t_images += s_images
         t_masks += s_masks
-        meta["simulated"] = {"frames": n_sim, "seed": args.seed, "generator": "uav_sim.imagesets"}
+        generator = "uav_sim.imagesets" + (" (AGC camera, uav_sim.thermal)" if agc else "")
+        meta["simulated"] = {"frames": n_sim, "seed": args.seed, "generator": generator}
     meta["trained_on"] = "+".join(
         k for k, on in (("folder", bool(items)), ("simulated", bool(n_sim))) if on
     )
@@ -268,6 +287,7 @@ def run(args: argparse.Namespace) -> int:
             meta=meta,
             groups=["real"] * n_real + ["sim"] * (len(t_images) - n_real),
             real_share=args.real_share,
+            response=args.response,
         )
         if not args.no_characterize:
             if items and not n_sim:
@@ -277,10 +297,11 @@ def run(args: argparse.Namespace) -> int:
             else:  # fresh simulated frames: what the simulated mission's frames look like
                 c_seed = args.seed + SIM_CHAR_SEED_OFFSET
                 c_images, c_masks = make_set(
-                    SIM_CHAR_IMAGES, args.sensor, seed=c_seed, jpeg_quality=None
+                    SIM_CHAR_IMAGES, args.sensor, seed=c_seed, jpeg_quality=None, agc=agc
                 )
                 model.meta["characterized_on"] = (
                     f"simulated, {SIM_CHAR_IMAGES} frames, seed {c_seed}"
+                    + (", AGC camera" if agc else "")
                 )
             model = replace(
                 model, characterization=characterization_table(model, c_images, c_masks)
