@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
-import threading
 from pathlib import Path
+
+from deploy.stop_signals import stop_on_signals
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,7 +31,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="lousa", help="scenario giving the DEM (name or TOML)")
     p.add_argument("--dem", type=Path, default=None, help="DEM file (.npz/.asc) instead")
     p.add_argument("--sensor", choices=("visual", "ir"), default=None, help="detector model")
-    p.add_argument("--model", type=Path, default=None, help="trained model file")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE",
+        help="trained model file, or a shipped model: visual, ir, ir-agc (a thermal camera with "
+        "automatic gain)",
+    )
     live = p.add_argument_group("on the blackboard")
     live.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
     live.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
@@ -147,8 +153,7 @@ def _live(args: argparse.Namespace, dem) -> int:
         kind = args.sensor or "visual"
     sensor = args.sensor or ("ir" if kind == "ir" else "visual")
     detector = FireDetector.load(args.model or sensor)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop = stop_on_signals()
     name = f"aiip-{args.uav}-{cam}"
     with Blackboard.open(
         args.mission,
@@ -160,10 +165,7 @@ def _live(args: argparse.Namespace, dem) -> int:
         node = AiipNode(bb, args.uav, cam, FrameProcessor(detector, dem)).start()
         print(f"{name}: watching uav/{args.uav}/cam/{cam}/frame (Ctrl-C to stop)")
         try:
-            while not stop.wait(0.5):
-                pass
-        except KeyboardInterrupt:
-            pass
+            stop.wait()
         finally:
             node.stop()
         print(f"{name}: {node.frames_processed} frames processed, {node.frames_failed} rejected")

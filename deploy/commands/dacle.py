@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
-import threading
+
+from deploy.stop_signals import stop_on_signals
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -179,9 +179,7 @@ def run(args: argparse.Namespace) -> int:
             dem = load_dem(args.dem)
         except (OSError, ValueError) as exc:
             raise UsageError(f"--dem {args.dem}: {exc}") from None
-    done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: done.set())
+    done = stop_on_signals()
     with Blackboard.open(
         args.mission,
         args.node,

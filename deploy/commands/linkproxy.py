@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import threading
 import time
 from typing import Any
 
 from deploy.errors import UsageError
+from deploy.stop_signals import stop_on_signals
 
 _SUFFIX = {"k": 1e3, "m": 1e6, "g": 1e9}
 
@@ -151,10 +151,8 @@ def run(args: argparse.Namespace) -> int:
         proxy.start()
     except OSError as exc:
         raise UsageError(f"--listen {args.listen}: {exc}") from None
+    stop = stop_on_signals()  # before it says it runs: a signal from then on stops it in order
     print(f"linkproxy: {proxy.endpoint} -> tcp/{upstream[0]}:{upstream[1]}", file=sys.stderr)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
 
     def read_commands() -> None:
         for line in sys.stdin:

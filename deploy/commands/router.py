@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import threading
+
+from deploy.stop_signals import stop_on_signals
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,9 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from deploy.node_process import _die_with_parent
 
     _die_with_parent()  # a launcher's router ends with its launcher
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     session = zenoh.open(conf)
     try:
         print(f"router {session.info.zid()} listening on {', '.join(endpoints)}", flush=True)

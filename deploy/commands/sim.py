@@ -18,11 +18,10 @@ Each vehicle publishes through its own node (named after the vehicle), the clock
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 import time
 
 from deploy.errors import UsageError
+from deploy.stop_signals import stop_on_signals
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -222,8 +221,7 @@ def _run_nodes(args: argparse.Namespace) -> int:
         for v in world.vehicles.values():
             centre.on_pose(v.pose(0.0))
         control = ControlCentreNode(open_node("control"), centre)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop = stop_on_signals()
     sim.start()
     if control is not None:
         control.start()
@@ -232,8 +230,6 @@ def _run_nodes(args: argparse.Namespace) -> int:
             if args.duration is not None and world.t >= args.duration:
                 break
             time.sleep(0.1)
-    except KeyboardInterrupt:
-        pass
     finally:
         if control is not None:
             control.stop()

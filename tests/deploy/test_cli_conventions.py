@@ -259,3 +259,43 @@ def test_json_means_stdout_holds_only_json(tmp_path: Path) -> None:
 def test_help_exits_zero(argv: list[str]) -> None:
     res = comets(*argv)
     assert res.returncode == 0 and "usage:" in res.stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_standalone_commands_stop_cleanly_on_sigint_and_sigterm(tmp_path: Path, sig) -> None:
+    """router, dacle, aiip and linkproxy: either signal ends them in order, exit 0 (also when
+    started as a background job, SIGINT ignored by the shell)."""
+    router_at = f"tcp/127.0.0.1:{free_port('127.0.0.1')}"
+    commands = {
+        "router": ["router", "--listen", router_at],
+        "dacle": ["dacle", "--mission", "sigtest", "--connect", router_at, "--mode", "client"],
+        "aiip": ["aiip", "--connect", router_at, "--mission", "sigtest", "--model", "ir-agc"],
+        "linkproxy": ["linkproxy", "--to", router_at],
+    }
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs = {}
+    try:
+        for name, argv in commands.items():
+            procs[name] = subprocess.Popen(
+                [sys.executable, "-m", "deploy", *argv],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                stdin=subprocess.PIPE,
+                text=True,
+                cwd=ROOT,
+                env=env,
+                preexec_fn=_as_a_background_job,
+            )
+            # each says it runs before it is signalled (the router must be up for dacle)
+            stream = procs[name].stderr if name == "linkproxy" else procs[name].stdout
+            assert stream.readline().strip(), name
+        for name in reversed(list(procs)):
+            procs[name].send_signal(sig)
+            out, err = procs[name].communicate(timeout=30)
+            assert procs[name].returncode == 0, (name, err)
+            assert "Traceback" not in err, (name, err)
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
