@@ -44,7 +44,7 @@ from comets_core.dem import DEM
 from comets_core.messages import FireSensorReading, Measures, View
 from dacle.core import DacleConfig, DacleCore, Inbound, SeenIds
 from dacle.grid import GridAlarm
-from dacle.tracker import GridComponent, Look, Track
+from dacle.track import GridComponent, Look, Track
 
 FORMAT = "comets-dacle-snapshot"
 FORMAT_VERSION = 3
@@ -334,7 +334,15 @@ class _StateUnpickler(pickle.Unpickler):
         ("numpy.core.numeric", "_frombuffer"),
     }
 
+    #: Classes that moved since version 1 was written: (module then, name) -> module now.
+    MOVED = {
+        ("dacle.tracker", "Track"): "dacle.track",
+        ("dacle.tracker", "Look"): "dacle.track",
+        ("dacle.tracker", "GridComponent"): "dacle.track",
+    }
+
     def find_class(self, module: str, name: str) -> Any:
+        module = self.MOVED.get((module, name), module)
         if (module, name) in self.ALLOWED:
             return super().find_class(module, name)
         if module.startswith(self.ALLOWED_MODULES) and name[:1].isupper():

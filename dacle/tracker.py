@@ -31,7 +31,6 @@ What the equations hide, and the choices made here (docs/dacle.md has the reason
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Annotated, Literal
 
 import numpy as np
@@ -54,6 +53,7 @@ from dacle.detectability import Detectability, equivalent_radius, geometric_pd, 
 from dacle.fusion import inv3
 from dacle.grid import GridAlarm
 from dacle.hypothesiser import PAPER_GATE, gate, mahalanobis2
+from dacle.track import GridComponent, Look, Track
 from dacle.visibility import alarms_in_view, terrain_clear
 
 
@@ -140,189 +140,6 @@ class TrackerConfig:
             raise ValueError("min_witnesses must be >= 1")
         if not 0.0 <= self.shared_error < 1.0:
             raise ValueError(f"shared_error={self.shared_error} outside [0, 1)")
-
-
-@dataclass
-class Look:
-    """One independent view of an alarm by one camera: the frames it groups and their votes."""
-
-    direction: np.ndarray | None  # unit vector alarm → camera at the first frame
-    t0: float
-    n: int = 0  # frames (votes)
-    llr_sum: float = 0.0
-    m: int = 0  # measures fused
-    Y: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # Σ C_m⁻¹
-    y: np.ndarray = field(default_factory=lambda: np.zeros(3))  # Σ C_m⁻¹ x_m
-
-    @property
-    def llr(self) -> float:
-        """The look's vote: the mean log-likelihood ratio of its frames (eqs. 11-12)."""
-        return self.llr_sum / self.n if self.n else 0.0
-
-    def information(self) -> tuple[np.ndarray, np.ndarray]:
-        """The look's position information: its measures' mean, worth one measure (eqs. 9-10).
-
-        The information-weighted mean position of the look's measures, with the *mean* of their
-        information: frames of one viewpoint share their geolocation error, so a look adds one
-        measure's worth, however many frames it holds.
-        """
-        if self.m == 0:
-            return np.zeros((3, 3)), np.zeros(3)
-        return self.Y / self.m, self.y / self.m
-
-    def absorb(self, other: Look) -> None:
-        self.n += other.n
-        self.llr_sum += other.llr_sum
-        self.m += other.m
-        self.Y = self.Y + other.Y
-        self.y = self.y + other.y
-
-
-def _distinct_viewpoints(positive: list[tuple[str, Look]], min_angle: float) -> int:
-    """Count ``(uav, look)`` pairs whose directions are ``min_angle`` rad apart per UAV.
-
-    Greedy in the looks' order: a look is a new viewpoint when its direction is at least
-    ``min_angle`` from every viewpoint of its UAV counted so far; a look without a direction
-    (a view-less frame) counts once per UAV.
-    """
-    seen: dict[str, list[np.ndarray | None]] = {}
-    cos_min = math.cos(min_angle)
-    for uav, look in positive:
-        kept = seen.setdefault(uav, [])
-        d = look.direction
-        if d is None:
-            if not any(k is None for k in kept):
-                kept.append(None)
-            continue
-        if all(k is None or float(d @ k) < cos_min for k in kept) or min_angle <= 0:
-            kept.append(d)
-    return sum(len(v) for v in seen.values())
-
-
-@dataclass
-class GridComponent:
-    """The latest fire-sensor estimate ``[x, C, p]`` of a track (replaced, not fused)."""
-
-    grid_id: int
-    position: np.ndarray
-    cov: np.ndarray
-    p: float
-    live: bool = True  # False once its region has left the grid's alarms
-    source: str = "firesensor"  # "<uav>/firesensor"
-
-
-@dataclass
-class Track:
-    """One alarm ``[x_a, C_a, p]`` (paper §4.2) and the evidence behind it."""
-
-    id: int
-    t: float
-    grid: GridComponent | None = None
-    looks: dict[str, list[Look]] = field(default_factory=dict)
-    status: str = "tentative"
-    n_measures: int = 0
-    sources: set[str] = field(default_factory=set)
-    merged_into: int | None = None
-    reported: np.ndarray | None = None  # position of the last detected/relocated event
-    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    cov: np.ndarray = field(default_factory=lambda: np.eye(3))
-    p: float = 0.5
-    shared_error: float = 0.0  # TrackerConfig.shared_error
-    witness_unit: str = "viewpoint"  # TrackerConfig.witness_unit
-    witness_angle: float = 0.0  # TrackerConfig.look_min_angle: viewpoints this close are one
-
-    def _camera_information(self) -> tuple[np.ndarray, np.ndarray]:
-        """Information of the looks, per UAV with a shared error (eqs. 9-10 generalized).
-
-        The looks of one UAV share its navigation error, which no per-frame covariance
-        reveals. With a fraction ``ρ`` of a measure's covariance common to all of that UAV's
-        ``n`` looks (equicorrelated errors), their combination has covariance
-        ``ρ·C̄ + (1 - ρ)·(Σ Y_L)⁻¹`` (``C̄`` the covariance of one average look): one look gives
-        exactly eq. 9-10, many looks no better than ``ρ·C̄``. UAVs are independent.
-        """
-        groups: dict[str, list[np.ndarray]] = {}
-        for source, looks in self.looks.items():
-            g = groups.setdefault(source.split("/", 1)[0], [np.zeros((3, 3)), np.zeros(3), 0])
-            for look in looks:
-                if look.m:
-                    Yl, yl = look.information()
-                    g[0] = g[0] + Yl
-                    g[1] = g[1] + yl
-                    g[2] += 1
-        Y, y = np.zeros((3, 3)), np.zeros(3)
-        rho = self.shared_error
-        for Ys, ys, n in groups.values():
-            if n == 0:
-                continue
-            if rho == 0.0 or n == 1:
-                Y += Ys
-                y += ys
-                continue
-            C_ind = inv3(Ys)
-            x_u = C_ind @ ys
-            Yu = inv3(rho * inv3(Ys / n) + (1.0 - rho) * C_ind)
-            Y += Yu
-            y += Yu @ x_u
-        return Y, y
-
-    def refresh(self) -> None:
-        """Recompute ``x_a, C_a`` (eqs. 9-10 over grid + looks) and ``p`` (eqs. 11-12)."""
-        Y, y = self._camera_information()
-        lo = 0.0
-        if self.grid is not None:
-            Yg = inv3(self.grid.cov)
-            Y += Yg
-            y += Yg @ self.grid.position
-            lo += prob.logodds(self.grid.p)
-        self.cov = inv3(Y)
-        self.position = self.cov @ y
-        lo += sum(look.llr for looks in self.looks.values() for look in looks)
-        self.p = float(prob.from_logodds(lo))
-
-    def witnesses(self) -> int:
-        """Independent positive witnesses for confirmation.
-
-        ``witness_unit = "viewpoint"`` (default): per vehicle, its positive looks (any of its
-        cameras) whose viewing directions lie ``witness_angle`` or more apart, plus a positive
-        grid component. Two cameras of one vehicle at one moment share its navigation and timing
-        errors, so a pose error during a fast turn puts both on the same ghost: one witness. The
-        same vehicle from another side has another error, so a lone confirmer can still confirm
-        (the paper's single-UAV perception). ``"vehicle"``: the vehicles with a positive look or
-        grid component. ``"look"``: every positive look and the grid. (Eq. 11 itself still
-        fuses every camera as the paper's independent measures.)
-        """
-        grid_positive = self.grid is not None and self.grid.p > 0.5
-        positive = [
-            (source.split("/", 1)[0], look)
-            for source, looks in self.looks.items()
-            for look in looks
-            if look.llr > 0
-        ]
-        if self.witness_unit == "look":
-            return len(positive) + int(grid_positive)
-        if self.witness_unit == "vehicle":
-            who = {uav for uav, _ in positive}
-            if grid_positive:
-                who.add(self.grid.source.split("/", 1)[0])
-            return len(who)
-        return _distinct_viewpoints(positive, self.witness_angle) + int(grid_positive)
-
-    @property
-    def active(self) -> bool:
-        return self.status not in ("discarded", "merged")
-
-    def to_alarm(self) -> Alarm:
-        return Alarm(
-            id=self.id,
-            t=self.t,
-            position=self.position.copy(),
-            cov=self.cov.copy(),
-            p=min(max(self.p, 0.0), 1.0),
-            status=self.status,
-            sources=tuple(sorted(self.sources)),
-            n_measures=self.n_measures,
-            merged_into=self.merged_into,
-        )
 
 
 def _unit(v: np.ndarray) -> np.ndarray | None:

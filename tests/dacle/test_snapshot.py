@@ -183,3 +183,17 @@ def test_values_round_trip_with_their_types() -> None:
     assert s == {1, 2} and t == (1.5, None) and back["b"].dtype == bool
     with pytest.raises(snap.SnapshotError, match="not part of"):
         snap.encode(seen)
+
+
+def test_a_version_1_pickle_of_classes_that_moved_still_restores() -> None:
+    """Look, Track and GridComponent lived in dacle.tracker when version 1 was written: the
+    legacy reader resolves those names to their module now."""
+    import io
+
+    from dacle import track
+
+    reader = snap._StateUnpickler(io.BytesIO(b""))
+    for name in ("Look", "Track", "GridComponent"):
+        assert reader.find_class("dacle.tracker", name) is getattr(track, name)
+    with pytest.raises(snap.SnapshotError, match="refused"):
+        reader.find_class("dacle.tracker", "inv3")
