@@ -2,7 +2,7 @@
 
 A snapshot is one msgpack document::
 
-    {"format": "comets-dacle-snapshot", "format_version": 3,
+    {"format": "comets-dacle-snapshot", "format_version": 4,
      "segment": n, "published": events published,
      "config": DacleConfig fields, "dem": DEM fields or None,
      "core": DacleCore state, "grid": FireGrid state, "tracker": AlarmTracker state,
@@ -47,7 +47,7 @@ from dacle.grid import GridAlarm
 from dacle.track import GridComponent, Look, Track
 
 FORMAT = "comets-dacle-snapshot"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 #: The version-1 format: a pickle of {"core": DacleCore, "segment": n, "published": n}.
 LEGACY_PICKLE_VERSION = 1
 
@@ -67,7 +67,16 @@ CORE_STATE = (
     "_grid_dirty",
 )
 GRID_STATE = ("p", "_ids", "_next_id", "n_updates", "_relabel", "_cache")
-TRACKER_STATE = ("tracks", "_grid_tracks", "_next_id", "changed", "hidden", "counts", "_extent")
+TRACKER_STATE = (
+    "tracks",
+    "_grid_tracks",
+    "_next_id",
+    "changed",
+    "hidden",
+    "counts",
+    "_extent",
+    "_cameras",
+)
 SEEN_STATE = ("window", "_slots", "n")
 #: Attributes rebuilt from the configuration and the DEM (or holding the parts above).
 CORE_DERIVED = ("config", "grid", "tracker", "seen")
@@ -114,13 +123,22 @@ def _v2_to_v3(doc: dict[str, Any]) -> dict[str, Any]:
     return {**doc, "tracker": tracker, "format_version": 3}
 
 
-MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {2: _v2_to_v3}
+def _v3_to_v4(doc: dict[str, Any]) -> dict[str, Any]:
+    """Version 4 adds the vehicles' cameras (learned again from the next frames)."""
+    tracker = dict(decode_map(doc["tracker"]))
+    tracker["_cameras"] = encode({})
+    return {**doc, "tracker": tracker, "format_version": 4}
+
+
+MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {2: _v2_to_v3, 3: _v3_to_v4}
 
 
 def complete_legacy_core(core: DacleCore) -> DacleCore:
     """A version-1 (pickled) core with the state added since (none of it known then)."""
     if not hasattr(core.tracker, "_extent"):
         core.tracker._extent = {}
+    if not hasattr(core.tracker, "_cameras"):
+        core.tracker._cameras = {}
     return core
 
 

@@ -11,6 +11,7 @@ the looks and the shared navigation error.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,7 +109,7 @@ class Track:
     cov: np.ndarray = field(default_factory=lambda: np.eye(3))
     p: float = 0.5
     shared_error: float = 0.0  # TrackerConfig.shared_error
-    witness_unit: str = "viewpoint"  # TrackerConfig.witness_unit
+    witness_unit: str = "vehicle"  # TrackerConfig.witness_unit
     witness_angle: float = 0.0  # TrackerConfig.look_min_angle: viewpoints this close are one
 
     def _camera_information(self) -> tuple[np.ndarray, np.ndarray]:
@@ -159,17 +160,30 @@ class Track:
         lo += sum(look.llr for looks in self.looks.values() for look in looks)
         self.p = float(prob.from_logodds(lo))
 
-    def witnesses(self) -> int:
-        """Independent positive witnesses for confirmation.
+    def witnesses(
+        self,
+        cameras: Mapping[str, Collection[str]] | None = None,
+        fleet: Collection[str] | None = None,
+        veto: float = 1.0,
+    ) -> int:
+        """Independent positive witnesses for confirmation (docs/dacle.md, "Witnesses").
 
-        ``witness_unit = "viewpoint"`` (default): per vehicle, its positive looks (any of its
-        cameras) whose viewing directions lie ``witness_angle`` or more apart, plus a positive
-        grid component. Two cameras of one vehicle at one moment share its navigation and timing
-        errors, so a pose error during a fast turn puts both on the same ghost: one witness. The
-        same vehicle from another side has another error, so a lone confirmer can still confirm
-        (the paper's single-UAV perception). ``"vehicle"``: the vehicles with a positive look or
-        grid component. ``"look"``: every positive look and the grid. (Eq. 11 itself still
-        fuses every camera as the paper's independent measures.)
+        ``witness_unit = "vehicle"`` (default): the vehicles with a positive look or a positive
+        grid component: two cameras, or two viewpoints, of one vehicle share its navigation and
+        timing errors, so one vehicle is one witness. When the ``fleet`` (the vehicles heard
+        from) is a single vehicle, its viewpoints ``witness_angle`` or more apart count instead,
+        so a lone camera vehicle can still confirm (the paper's single-UAV perception).
+        ``"viewpoint"``: per vehicle, its viewpoints, plus a positive grid component.
+        ``"look"``: every positive look and the grid. (Eq. 11 itself still fuses every camera
+        as the paper's independent measures.)
+
+        ``cameras`` (vehicle -> its cameras that stream, :meth:`AlarmTracker.cameras`): a
+        positive look of one camera counts only when each other camera of its vehicle looked
+        from there too (a look within ``witness_angle``) without a confident miss (a look whose
+        vote is below ``-veto``). A fire shows in infrared and in visible light; a sun-heated
+        rock only in one, a red truck only in the other: the vehicle's other camera is its own
+        second opinion. A camera that could hardly have seen the alarm (a small fire far
+        away: a weak miss) does not veto.
         """
         grid_positive = self.grid is not None and self.grid.p > 0.5
         positive = [
@@ -178,14 +192,39 @@ class Track:
             for look in looks
             if look.llr > 0
         ]
+        if cameras is not None:
+            positive = [
+                (uav, look) for uav, look in positive if self._agreed(uav, look, cameras, veto)
+            ]
         if self.witness_unit == "look":
             return len(positive) + int(grid_positive)
-        if self.witness_unit == "vehicle":
+        if self.witness_unit == "vehicle" and (fleet is None or len(fleet) > 1):
             who = {uav for uav, _ in positive}
             if grid_positive:
                 who.add(self.grid.source.split("/", 1)[0])
             return len(who)
         return _distinct_viewpoints(positive, self.witness_angle) + int(grid_positive)
+
+    def _agreed(
+        self, uav: str, look: Look, cameras: Mapping[str, Collection[str]], veto: float
+    ) -> bool:
+        """Whether every other camera of ``uav`` looked near ``look``'s direction without a
+        confident miss (:meth:`witnesses`)."""
+        cos_min = math.cos(self.witness_angle)
+        for cam in cameras.get(uav, ()):
+            theirs = self.looks.get(f"{uav}/{cam}", [])
+            if any(o is look for o in theirs):
+                continue
+            near = [
+                o.llr
+                for o in theirs
+                if o.direction is None
+                or look.direction is None
+                or float(o.direction @ look.direction) >= cos_min
+            ]
+            if not near or max(near) < -veto:
+                return False
+        return True
 
     @property
     def active(self) -> bool:

@@ -90,7 +90,7 @@ class TrackerConfig:
         5.0, description="m an alarm moves before a 'relocated' event"
     )
     shared_error: Real = Field(
-        0.1, description="fraction of a measure's covariance common to all looks of a UAV"
+        0.3, description="fraction of a measure's covariance common to all looks of a UAV"
     )
     margin_px: NonNegativeReal = Field(0.0, description="px: visibility margin at the border")
     clearance: NonNegativeReal = Field(
@@ -106,7 +106,18 @@ class TrackerConfig:
         default_factory=Detectability, description="[tracker.detectability]: P_D^geo parameters"
     )
     witness_unit: Literal["viewpoint", "vehicle", "look"] = Field(
-        "viewpoint", description="what counts as one confirmation witness (docs/dacle.md)"
+        "vehicle", description="what counts as one confirmation witness (docs/dacle.md)"
+    )
+    witness_all_cameras: Flag = Field(
+        True,
+        description="a camera's look witnesses only when its vehicle's other cameras looked "
+        "from there without a confident miss",
+    )
+    witness_veto: PositiveReal = Field(
+        1.0, description="a miss of another camera with a vote below -witness_veto vetoes a look"
+    )
+    camera_stale: PositiveReal = Field(
+        60.0, description="s after its last frame that a camera still counts among its vehicle's"
     )
 
     @classmethod
@@ -127,6 +138,7 @@ class TrackerConfig:
             shared_error=0.0,
             geometric_pd=False,
             witness_unit="look",
+            witness_all_cameras=False,
         )
 
     def __post_init__(self) -> None:
@@ -169,8 +181,24 @@ class AlarmTracker:
         self.counts = {"suppressed": 0, "merged": 0, "births": 0}
         # track id -> (measures, Σ ln r): the radius its measures' blobs imply (geometric mean)
         self._extent: dict[int, tuple[int, float]] = {}
+        # vehicle -> camera -> time of its last processed frame (the vehicle's cameras)
+        self._cameras: dict[str, dict[str, float]] = {}
 
     # ------------------------------------------------------------------ helpers
+
+    def fleet(self) -> set[str]:
+        """The vehicles heard from: those whose cameras processed frames, and the fire-sensor
+        grid's (its components' sources)."""
+        grids = {tr.grid.source.split("/", 1)[0] for tr in self.tracks.values() if tr.grid}
+        return set(self._cameras) | grids
+
+    def cameras(self, t: float) -> dict[str, set[str]]:
+        """Each vehicle's cameras that processed a frame in the last ``camera_stale`` s."""
+        stale = t - self.config.camera_stale
+        return {
+            uav: {cam for cam, last in cams.items() if last >= stale}
+            for uav, cams in self._cameras.items()
+        }
 
     def active_tracks(self) -> list[Track]:
         return [t for t in self.tracks.values() if t.active]
@@ -294,6 +322,8 @@ class AlarmTracker:
         cfg = self.config
         pd, pf = self._clamp(pd), self._clamp(pf)
         source = f"{uav}/{cam}"
+        cams = self._cameras.setdefault(uav, {})
+        cams[cam] = max(cams.get(cam, -math.inf), t)
         x_m = np.asarray(x_m, dtype=np.float64).reshape(-1, 3)
         C_m = np.asarray(C_m, dtype=np.float64).reshape(-1, 3, 3)
         active = self.active_tracks()
@@ -597,6 +627,8 @@ class AlarmTracker:
         """Confirm / discard (§4.2.3 thresholds + the witness rule) and relocation events."""
         cfg = self.config
         events: list[Event] = []
+        cameras = self.cameras(t) if cfg.witness_all_cameras else None
+        fleet = self.fleet()
         for tid in sorted(ids):
             tr = self.tracks[tid]
             if not tr.active:
@@ -608,7 +640,7 @@ class AlarmTracker:
             if (
                 tr.status == "tentative"
                 and tr.p > cfg.confirm
-                and tr.witnesses() >= cfg.min_witnesses
+                and tr.witnesses(cameras, fleet, cfg.witness_veto) >= cfg.min_witnesses
                 and self._located(tr)
             ):
                 tr.status = "confirmed"

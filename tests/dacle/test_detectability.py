@@ -152,12 +152,15 @@ def test_characterize_reports_pd_against_pixels(capsys: pytest.CaptureFixture[st
     assert 2.0 < px["n50"] < 60.0
 
 
-def _ghost_patrol(config: TrackerConfig) -> set[str]:
+def _ghost_patrol(config: TrackerConfig, *, others: bool = False) -> set[str]:
     """Heliv's IR sees a 4 m sun-heated patch (the sunlit rocks) from three sides 60 m away;
-    its visual camera, at the same moments, sees nothing there. The statuses of the alarms."""
+    its visual camera, at the same moments, sees nothing there. The statuses of the alarms.
+    ``others``: another vehicle's camera streams too (elsewhere): Heliv is not alone."""
     from dacle.detectability import equivalent_radius, look_geometry
 
     tr = AlarmTracker(config)
+    if others:
+        tr.process_frame(0.0, "marvin", "photo", 0.9, 0.02, np.zeros((0, 3)), [], None)
     model = config.detectability
     for k, azimuth in enumerate((0.0, 60.0, 120.0)):
         a = math.radians(azimuth)
@@ -180,7 +183,9 @@ def _ghost_patrol(config: TrackerConfig) -> set[str]:
 def test_a_hot_patch_the_visual_camera_never_sees_is_not_confirmed() -> None:
     """An alarm's measured extent is what a miss expects: the visual camera would have seen a
     4 m fire from 60 m, so its misses discard the alarm. Expecting only the smallest fire
-    (0.3 m, a few pixels), the same misses say nothing, and IR alone confirms the ghost."""
+    (0.3 m, a few pixels), the same misses say nothing, and a lone Heliv's IR confirms the
+    ghost from its three viewpoints. With another vehicle in the fleet, Heliv is one witness."""
     assert "confirmed" not in _ghost_patrol(TrackerConfig())
-    no_extent = Detectability(extent_share=0.0)
-    assert "confirmed" in _ghost_patrol(TrackerConfig(detectability=no_extent))
+    no_extent = TrackerConfig(detectability=Detectability(extent_share=0.0))
+    assert "confirmed" in _ghost_patrol(no_extent)
+    assert "confirmed" not in _ghost_patrol(no_extent, others=True)

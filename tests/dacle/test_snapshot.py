@@ -57,7 +57,7 @@ def test_restored_core_continues_exactly_like_the_original(story) -> None:
     data = snap.dumps(snap.snapshot_document(core, segment=3, published=core.n_events))
     assert not snap.is_legacy_pickle(data)
     doc = snap.loads(data)
-    assert doc["format"] == snap.FORMAT and doc["format_version"] == snap.FORMAT_VERSION == 3
+    assert doc["format"] == snap.FORMAT and doc["format_version"] == snap.FORMAT_VERSION == 4
     restored, segment, published = snap.restore_core(doc)
     assert (segment, published) == (3, core.n_events)
     assert _run(restored, recs[600:]) == _run(core, recs[600:])
@@ -76,6 +76,20 @@ def test_a_version_2_document_restores_without_measured_extents(story) -> None:
     assert [a.id for a in restored.tracker.alarms()] == [a.id for a in core.tracker.alarms()]
     _run(restored, recs[1260:])  # and it goes on, measuring extents again
     assert restored.tracker._extent
+
+
+def test_a_version_3_document_restores_and_learns_the_cameras_again(story) -> None:
+    s, recs = story
+    core = DacleCore(dem=s.dem)
+    _feed(core, recs[:1260])
+    assert core.tracker._cameras  # the cameras that processed frames, per vehicle
+    doc = snap.loads(snap.dumps(snap.snapshot_document(core, segment=1, published=0)))
+    tracker = dict(doc["tracker"])
+    del tracker["_cameras"]  # what a version-3 DACLE wrote
+    restored, _, _ = snap.restore_core({**doc, "tracker": tracker, "format_version": 3})
+    assert restored.tracker._cameras == {}
+    _run(restored, recs[1260:])
+    assert restored.tracker._cameras.keys() == core.tracker._cameras.keys()
 
 
 def _frame(payload: bytes) -> bytes:

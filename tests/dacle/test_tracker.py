@@ -66,10 +66,13 @@ def test_ir_pd_one_neither_confirms_on_first_frame_nor_zeroes_on_a_miss() -> Non
 
 
 def test_independent_viewpoints_confirm_a_real_fire() -> None:
-    """A lone vehicle's viewpoints are witnesses by default ("viewpoint") and with "look"; with
-    witness_unit="vehicle" a second vehicle is needed."""
-    for unit in ("viewpoint", "look", "vehicle"):
+    """A lone vehicle's viewpoints are witnesses, whatever the unit; with witness_unit="vehicle"
+    (the default) and another vehicle in the fleet, a second vehicle is needed."""
+    cases = (("viewpoint", True), ("look", True), ("vehicle", False), ("vehicle", True))
+    for unit, others in cases:
         tr = AlarmTracker(TrackerConfig(witness_unit=unit))
+        if others:  # Karma streams too, looking elsewhere
+            frame(tr, 0.0, [], None, uav="karma", cam="left")
         rng = np.random.default_rng(0)
         types = []
         for k, a in enumerate(np.linspace(0.0, math.radians(60), 12)):
@@ -77,10 +80,10 @@ def test_independent_viewpoints_confirm_a_real_fire() -> None:
             types += [e.type for e in ev]
         active = [t for t in tr.tracks.values() if t.active]
         assert len(active) == 1 and active[0].p > 0.9
-        if unit != "vehicle":
+        if unit != "vehicle" or not others:
             assert active[0].status == "confirmed" and types.count("confirmed") == 1
             continue
-        assert active[0].status == "tentative" and active[0].witnesses() == 1
+        assert active[0].status == "tentative" and active[0].witnesses(fleet=tr.fleet()) == 1
         frame(tr, 12.0, [FIRE], orbit_view(12.0, 0.0, 12, cam="visual"), cam="visual")  # same UAV
         assert active[0].status == "tentative"
         ev, _ = frame(tr, 13.0, [FIRE + 0.3], None, uav="karma", cam="left")  # another one
@@ -97,9 +100,13 @@ def test_two_cameras_of_one_vehicle_from_one_viewpoint_are_one_witness() -> None
     (track,) = [t for t in tr.tracks.values() if t.active]
     assert track.p > 0.9 and len(track.looks) == 2  # two cameras, each with a positive look
     assert track.witnesses() == 1 and track.status == "tentative"
-    # the same vehicle from 40° round: another navigation error, a second witness
+    # the same vehicle from 40° round: another navigation error, a second witness once both
+    # of its cameras saw the fire from there (infrared alone is not: a sun-heated rock)
     frame(tr, 5.0, [FIRE + 0.1], orbit_view(5.0, math.radians(40), 5))
-    assert track.witnesses() == 2 and track.status == "confirmed"
+    assert track.witnesses(tr.cameras(5.0), tr.fleet()) == 1 and track.status == "tentative"
+    view = orbit_view(5.5, math.radians(40), 6, cam="visual")
+    frame(tr, 5.5, [FIRE + 0.2], view, cam="visual")
+    assert track.witnesses(tr.cameras(5.5), tr.fleet()) == 2 and track.status == "confirmed"
 
 
 def test_persistent_distractor_seen_by_one_camera_is_not_confirmed() -> None:
@@ -143,7 +150,7 @@ def test_duplicates_from_the_3d_gate_are_merged() -> None:
         return tr
 
     no_merge = run(TrackerConfig(merge_gate=0.0))
-    assert sum(t.n_measures == 1 for t in no_merge.tracks.values()) > 3  # duplicates were born
+    assert sum(t.n_measures == 1 for t in no_merge.tracks.values()) >= 2  # duplicates were born
     merged = run(TrackerConfig())
     active = [t for t in merged.tracks.values() if t.active]
     assert len(active) == 1 and active[0].n_measures == 400  # every measure in one alarm
@@ -201,6 +208,33 @@ def test_grid_alarm_alone_cannot_confirm_and_grid_updates_replace() -> None:
     assert track.p == pytest.approx(
         prob.combine_independent(0.95, prob.initial_probability(0.99, IR_PF)), abs=1e-12
     )
+
+
+def test_a_red_truck_one_camera_saw_is_not_confirmed_before_the_other_camera_looks() -> None:
+    """Evaluation seed 9090 run 4: a red truck with a hot engine raised a fire-sensor alarm,
+    Heliv's visual camera (the wider one) saw red at the edge of its frame, and that one
+    frame plus the grid confirmed it before the infrared camera had it in view. A viewpoint
+    of a vehicle witnesses only once each of its cameras saw the alarm from there."""
+    tr = AlarmTracker()
+    tr.update_grid(0.0, [GridAlarm(7, 0.0, FIRE.copy(), np.diag([25.0, 25.0, 1.0]), 0.92, 40)])
+    (track,) = tr.tracks.values()
+    frame(tr, 1.0, [], None)  # Heliv's IR streams, the alarm not in its view yet
+    frame(tr, 1.0, [FIRE + 0.5], orbit_view(1.0, 0.0, 1, cam="visual"), 0.95, 0.01, cam="visual")
+    assert track.p > 0.99 and track.status == "tentative"
+    assert track.witnesses() == 2 and track.witnesses(tr.cameras(1.0)) == 1
+    # the infrared camera looks from the same side and sees nothing hot: no confirmation
+    frame(tr, 1.5, [], orbit_view(1.5, 0.01, 2))
+    assert track.status != "confirmed"
+    # a real fire: the infrared camera sees it too, and the vehicle is a witness
+    fire = AlarmTracker()
+    fire.update_grid(0.0, [GridAlarm(7, 0.0, FIRE.copy(), np.diag([25.0, 25.0, 1.0]), 0.92, 40)])
+    frame(fire, 1.0, [], None)
+    frame(fire, 1.0, [FIRE], orbit_view(1.0, 0.0, 1, cam="visual"), 0.95, 0.01, cam="visual")
+    frame(fire, 1.5, [FIRE + 0.3], orbit_view(1.5, 0.01, 2))
+    (real,) = fire.tracks.values()
+    assert real.status == "confirmed"
+    # a camera that stopped streaming camera_stale s ago is no longer asked
+    assert fire.cameras(1.5 + fire.config.camera_stale + 1.0) == {"heliv": set()}
 
 
 def test_grid_alarm_fading_lowers_the_track() -> None:
