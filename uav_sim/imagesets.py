@@ -189,8 +189,9 @@ def render_set(
     ``jpeg_quality`` is one quality, a sequence to draw from per frame (training on the qualities
     the link adapts between), or ``None`` for uncompressed frames. Returns the images (RGB uint8
     or grey uint8) and the ground-truth masks (bool, ``fire > 0``), checked pair by pair
-    (:func:`comets_core.pairs.check_pairs`). ``agc`` (infrared only) rescales each frame by
-    :func:`agc_jitter` before the JPEG.
+    (:func:`comets_core.pairs.check_pairs`). ``agc`` (infrared only) renders the frames of a
+    thermal camera with automatic gain (:func:`uav_sim.thermal.render_agc_ir`) instead of the
+    mission's fixed-gain one.
     """
 
     if sensor not in ("visual", "ir"):
