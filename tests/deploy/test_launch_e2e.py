@@ -182,12 +182,17 @@ def test_nodes_end_with_a_killed_launcher(tmp_path):
     proc.kill()  # no chance to clean up: the nodes' parent-death signal must do it
     proc.wait()
     deadline = time.monotonic() + 30
-    while mission_processes(mission) and time.monotonic() < deadline:
+
+    def left_behind() -> list[int]:  # the nodes, and the router (its config is in the run's out)
+        return sorted(set(mission_processes(mission)) | set(processes_under(tmp_path)))
+
+    while left_behind() and time.monotonic() < deadline:
         time.sleep(0.2)
-    left = mission_processes(mission)
+    left = left_behind()
+    what = {pid: argv for pid, argv in _command_lines() if pid in left}
     for pid in left:  # do not leave them behind for the rest of the suite
         os.kill(pid, signal.SIGKILL)
-    assert left == []
+    assert left == [], what
 
 
 def test_a_node_that_dies_ends_the_mission(tmp_path):
