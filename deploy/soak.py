@@ -7,7 +7,14 @@ launch (the router, every node, the launcher itself), the resident memory (``VmR
 ``/proc``), and from the blackboard each node's counters (``slots``: per-key state held,
 ``watch_overflow``: records its watch queues dropped, received counts, rejections). Samples go
 to ``OUT/soak.jsonl``; ``OUT/soak.json`` gives per process the RSS after the warm-up, at the end,
-the peak, and the growth in percent. Durations count from the moment every node answers.
+the peak, and the growth in percent. Times count from the moment every node answers.
+
+The warm-up is the mission's start-up, not a share of the run. A mission changes its workload
+when it moves from the patrol to the observation: Heliv's and Karma's cameras start streaming,
+the AIIPs and DACLE get new keys and new work (at 4× on Lousã, 15-17 minutes in). Memory that
+grows then is the new stage's working set, not a leak. So by default (:func:`warmup_end`) the
+warm-up lasts until no node's ``slots`` (the keys it holds state for) has changed for ``settle``
+seconds, and ends at that last change; then the soak measures ``minutes`` more.
 """
 
 from __future__ import annotations
@@ -100,6 +107,31 @@ def growth(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, dict[str
     return out
 
 
+def warmup_end(samples: list[dict[str, Any]], settle: float) -> float | None:
+    """The time of the last change of any node's ``slots`` (the number of keys it holds state
+    for), once ``settle`` s have passed since without one; None while they still change. A node
+    that did not answer one sample is not a change.
+
+    >>> slots = lambda t: {"dacle": {"slots": 11 if t < 30 else 21}}
+    >>> s = [{"t": t, "boards": slots(t)} for t in range(0, 200, 10)]
+    >>> warmup_end(s, settle=120.0)
+    30
+    >>> warmup_end(s[:10], settle=120.0) is None
+    True
+    """
+    if not samples:
+        return None
+    known: dict[str, Any] = {}
+    last_change = samples[0]["t"]
+    for i, sample in enumerate(samples):
+        for node, board in sample["boards"].items():
+            slots = board.get("slots")
+            if i > 0 and known.get(node, "new") != slots:
+                last_change = sample["t"]
+            known[node] = slots
+    return last_change if samples[-1]["t"] - last_change >= settle else None
+
+
 def soak_mission_file(mission_file: Path, out: Path) -> Path:
     """A copy of ``mission_file`` whose mission never ends by itself (every other table, e.g.
     ``[links.<uav>]`` and ``[[faults]]``, kept as it is)."""
@@ -126,11 +158,18 @@ def run_soak(
     every: float = 10.0,
     speed: float = 4.0,
     warmup: float | None = None,
+    settle: float = 120.0,
+    max_warmup: float = 2400.0,
     startup_timeout: float = 300.0,
     say: Callable[[str], None] | None = print,
 ) -> dict[str, Any]:
-    """Run the soak (module docstring); ``minutes`` and ``warmup`` count from the moment
-    every node answers on the blackboard; returns what ``soak.json`` holds."""
+    """Run the soak (module docstring) and return what ``soak.json`` holds.
+
+    Times count from the moment every node answers on the blackboard. The warm-up is
+    ``warmup`` s if given, else it ends as :func:`warmup_end` says (``settle``), or at
+    ``max_warmup`` s if the slots never settle (``warmup_settled`` false). The soak then
+    measures ``minutes`` more.
+    """
     from blackboard import Blackboard
     from blackboard.config import free_port
 
@@ -142,7 +181,8 @@ def run_soak(
     cmd += ["--listen", endpoint, "--mission", mission, "--no-report", "--quiet"]
     cmd += ["--speed", repr(float(speed))]
     duration = 60.0 * minutes
-    warmup_s = duration * 0.2 if warmup is None else warmup
+    warmup_s: float | None = warmup  # known once the warm-up is over
+    settled = warmup is not None
     samples: list[dict[str, Any]] = []
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     t0 = time.monotonic()
@@ -151,10 +191,12 @@ def run_soak(
     try:
         with open(out / "soak.jsonl", "w") as log:
             while proc.poll() is None:
-                if started is None and time.monotonic() - t0 > startup_timeout:
+                now = time.monotonic()
+                if started is None and now - t0 > startup_timeout:
                     break
-                if started is not None and time.monotonic() - started >= duration:
-                    break
+                if warmup_s is not None and started is not None:
+                    if now - started >= warmup_s + duration:
+                        break
                 time.sleep(every)
                 if bb is None:
                     try:
@@ -178,6 +220,13 @@ def run_soak(
                 samples.append(sample)
                 log.write(json.dumps(sample) + "\n")
                 log.flush()
+                if warmup_s is None:
+                    warmup_s = warmup_end(samples, settle)
+                    settled = warmup_s is not None
+                    if warmup_s is None and sample["t"] >= max_warmup:
+                        warmup_s = sample["t"]
+                    if warmup_s is not None and say:
+                        say(f"soak: warm-up over at t={warmup_s:.0f} s; measuring {minutes:g} min")
                 if say:
                     total = sum(v or 0 for v in sample["rss_kib"].values()) / 1024
                     say(f"soak t={sample['t']:.0f} s: {len(procs)} processes, {total:.0f} MiB")
@@ -191,16 +240,19 @@ def run_soak(
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+    measured = samples[-1]["t"] - warmup_s if samples and warmup_s is not None else 0.0
     result = {
         "minutes": minutes,
         "every_s": every,
         "speed": speed,
         "warmup_s": warmup_s,
+        "warmup_settled": settled,
+        "measured_s": round(measured, 1),
         "samples": len(samples),
         "launch_exit": proc.returncode,
         "startup_s": None if started is None else round(started - t0, 1),
-        "ended_early": started is None or time.monotonic() - started < duration - every,
-        "processes": growth(samples, warmup_s),
+        "ended_early": measured < duration - every,
+        "processes": growth(samples, warmup_s) if warmup_s is not None else {},
         "boards_last": samples[-1]["boards"] if samples else {},
     }
     (out / "soak.json").write_text(json.dumps(result, indent=2) + "\n")

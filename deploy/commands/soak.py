@@ -17,15 +17,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run one long launched mission, sampling every node's RSS and queue counters",
         description="Launches MISSION.toml so that it never ends by itself, samples every "
         "process's resident memory and every node's blackboard counters every --every s for "
-        "--minutes, then stops the launch and writes OUT/soak.jsonl and OUT/soak.json (growth "
-        "of RSS after the warm-up, per process).",
+        "--minutes after its warm-up, then stops the launch and writes OUT/soak.jsonl and "
+        "OUT/soak.json (growth of RSS after the warm-up, per process). The warm-up lasts, "
+        "unless --warmup gives it, until no node's count of keys held (slots) has changed for "
+        "--settle s: the mission's stages have all started.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("mission_file", type=Path, metavar="MISSION.toml")
-    p.add_argument("--minutes", type=float, default=30.0, help="how long")
+    p.add_argument("--minutes", type=float, default=30.0, help="how long, after the warm-up")
     p.add_argument("--every", type=float, default=10.0, help="s between samples")
     p.add_argument("--speed", type=float, default=4.0, help="mission time per wall second")
-    p.add_argument("--warmup", type=float, default=None, help="s ignored (default 20 %%)")
+    p.add_argument(
+        "--warmup", type=float, default=None, help="s of warm-up (default: until slots settle)"
+    )
+    p.add_argument("--settle", type=float, default=120.0, help="s without a slot change")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--json", action="store_true", help="print soak.json on stdout")
     p.set_defaults(func=run)
@@ -35,8 +40,10 @@ def run(args: argparse.Namespace) -> int:
     from deploy.errors import RunFailure, UsageError
     from deploy.soak import run_soak
 
-    if not args.minutes > 0 or not args.every > 0 or not args.speed > 0:
-        raise UsageError("--minutes, --every and --speed must be positive")
+    if not args.minutes > 0 or not args.every > 0 or not args.speed > 0 or not args.settle > 0:
+        raise UsageError("--minutes, --every, --speed and --settle must be positive")
+    if args.warmup is not None and not args.warmup >= 0:
+        raise UsageError("--warmup must be zero or more seconds")
     if not args.mission_file.is_file():
         raise UsageError(f"no mission file {args.mission_file}")
     from deploy.mission_file import MissionFileError, load_mission_file
@@ -53,11 +60,15 @@ def run(args: argparse.Namespace) -> int:
         every=args.every,
         speed=args.speed,
         warmup=args.warmup,
+        settle=args.settle,
         say=say,
     )
     if args.json:
         print(json.dumps(result, indent=2))
     else:
+        how = "" if result["warmup_settled"] else " (slots never settled: the longest warm-up)"
+        if result["warmup_s"] is not None:
+            print(f"warm-up: {result['warmup_s']:.0f} s{how}", file=sys.stderr)
         for name, g in result["processes"].items():
             print(
                 f"{name:>20}: {g['rss_after_warmup_mib']:7.1f} MiB after warm-up, "

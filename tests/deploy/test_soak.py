@@ -17,13 +17,14 @@ from tests.deploy.test_launch_e2e import NODES, small_mission
 def test_two_minute_soak(tmp_path):
     out = tmp_path / "soak"
     cmd = [sys.executable, "-m", "deploy", "soak", str(small_mission(tmp_path)), "--json"]
-    cmd += ["--minutes", "2", "--every", "5", "--speed", "4", "--warmup", "40", "--out", str(out)]
+    cmd += ["--minutes", "1.4", "--every", "5", "--speed", "4", "--warmup", "36", "--out", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     result = json.loads(res.stdout)
     assert result == json.loads((out / "soak.json").read_text())
     assert not result["ended_early"]
     assert result["samples"] >= 15
+    assert result["warmup_s"] == 36 and result["measured_s"] >= 84 - 5
     procs = result["processes"]
     assert set(procs) == NODES | {"router", "launcher"}, sorted(procs)
     for name, g in procs.items():
@@ -56,3 +57,24 @@ def test_the_soak_copy_never_ends_and_keeps_every_table(tmp_path):
     assert doc["mission"]["observe_time"] == doc["mission"]["max_time"] == 1.0e7
     assert doc["links"] == before["links"] and doc["faults"] == before["faults"]
     load_mission_file(out)  # still a valid mission file
+
+
+def test_the_warmup_ends_at_the_last_change_of_the_keys_held() -> None:
+    from deploy.soak import warmup_end
+
+    def sample(t, **slots):
+        return {"t": t, "boards": {n: {"slots": v} for n, v in slots.items()}}
+
+    patrol = [sample(t, dacle=11, ir=4) for t in range(0, 100, 10)]
+    observe = [sample(t, dacle=21, ir=7) for t in range(100, 300, 10)]
+    assert warmup_end(patrol, settle=120) is None  # not yet 120 s without a change
+    assert warmup_end(patrol + observe[:12], settle=120) is None  # t = 210
+    assert warmup_end(patrol + observe[:13], settle=120) == 100  # t = 220
+    # a node that missed one sample is not a change; a new count is
+    gap = [
+        *patrol,
+        sample(100, dacle=11),
+        *(sample(t, dacle=11, ir=4) for t in range(110, 250, 10)),
+    ]
+    assert warmup_end(gap, settle=120) == 0
+    assert warmup_end([*gap, sample(250, dacle=12, ir=4)], settle=120) is None
