@@ -215,7 +215,15 @@ class Launcher:
             realtime=self.opts.realtime,
             config=config,
             local_router=local,
+            on_board=self._on_board_cameras(spec),
         )
+
+    def _on_board_cameras(self, spec: NodeSpec) -> list[str]:
+        """A vehicle's cameras whose AIIP the mission file puts on board."""
+        if not spec.is_vehicle:
+            return []
+        uav = spec.name[len("sim-") :]
+        return sorted(c for (u, c), yes in self.mission_file.on_board.items() if yes and u == uav)
 
     # -- the whole mission -----------------------------------------------------------------
     def run(self) -> dict[str, Any]:

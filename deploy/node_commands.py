@@ -4,6 +4,7 @@ kind of host uses (``deploy/zenoh/``)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from deploy.plan import GROUND, ROUTER, NodeSpec
@@ -43,10 +44,12 @@ def node_command(
     config: str | Path | None = None,
     realtime: bool = False,
     local_router: str | None = None,
+    on_board: Sequence[str] = (),
 ) -> list[str]:
     """``comets node ...`` for one node (what the launcher runs; ``realtime``: free-running,
     every node gets ``--realtime``; ``local_router``: a vehicle opens its on-board router
-    there, connected to ``connect``)."""
+    there, connected to ``connect``; ``on_board``: a vehicle's cameras whose AIIP runs on
+    board)."""
     cmd = ["comets", "node", spec.name, "--scenario", str(scenario), "--seed", str(seed)]
     cmd += ["--mission", mission, "--connect", connect]
     cmd += ["--config", str(config if config is not None else config_for(spec))]
@@ -64,6 +67,9 @@ def node_command(
         cmd += ["--step", repr(float(step))]
         if spec.clock:
             cmd.append("--clock")
+        if realtime:  # free-running only: the lockstep sends frames without a channel
+            for cam in on_board:
+                cmd += ["--on-board", cam]
     return cmd
 
 

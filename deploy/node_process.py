@@ -105,6 +105,7 @@ class NodeOptions:
     clock: bool = False
     realtime: bool = False  # free-running (deploy.nodes): nobody waits for the lockstep
     local_router: str | None = None  # vehicles: the on-board router's endpoint (docs/deploy.md)
+    on_board: tuple[str, ...] = ()  # vehicles: cameras whose AIIP runs on board (no channel)
 
 
 class NodeProcess:
@@ -203,6 +204,7 @@ class NodeProcess:
                 step=o.step,
                 write_clock=o.clock,
                 lockstep=not o.realtime,
+                on_board={(self.uav, cam) for cam in o.on_board},
             )
         elif kind == nodes.DACLE:
             state = None if o.out is None else Path(o.out) / "dacle_state"

@@ -171,14 +171,20 @@ def build_control(
     return ControlCentreNode(bb, centre, barrier=barrier)
 
 
-def image_channels(world: World, uavs: set[str] | list[str]) -> dict[tuple[str, str], ImageChannel]:
-    """An adaptive image channel (paper §2.2) for each fire camera of ``uavs``: from the
-    camera's own JPEG quality and period down to the floor of its detector's characterization
-    (:meth:`aiip.detector.FireDetector.quality_floor`)."""
+def image_channels(
+    world: World,
+    uavs: set[str] | list[str],
+    on_board: set[tuple[str, str]] | frozenset[tuple[str, str]] = frozenset(),
+) -> dict[tuple[str, str], ImageChannel]:
+    """An adaptive image channel (paper §2.2) for each fire camera of ``uavs`` whose AIIP is
+    on the ground: from the camera's own JPEG quality and period down to the floor of its
+    detector's characterization (:meth:`aiip.detector.FireDetector.quality_floor`). The
+    ``on_board`` cameras get none: their frames stay on the vehicle, and a channel would only
+    measure the AIIP's processing time as if it were the link's delay."""
     out: dict[tuple[str, str], ImageChannel] = {}
     floors: dict[str, int] = {}
     for uav, cam in _cameras(world):
-        if uav not in uavs:
+        if uav not in uavs or (uav, cam) in on_board:
             continue
         setup = world.vehicles[uav].model.camera(cam)
         sensor = "ir" if setup.info.kind == "ir" else "visual"
@@ -201,11 +207,13 @@ def build_simulation(
     step: float,
     write_clock: bool = True,
     lockstep: bool = True,
+    on_board: set[tuple[str, str]] | frozenset[tuple[str, str]] = frozenset(),
 ) -> SimulationNode:
     """The simulator node ``name`` publishing the vehicles in ``boards`` (each on its own
     blackboard node, the writer of that vehicle's slots). Free-running (``lockstep=False``)
     it keeps ``speed`` × real time (1 when None), only reports its steps, and sends each fire
-    camera's frames through an adaptive image channel (:func:`image_channels`)."""
+    camera's frames whose AIIP is not ``on_board`` through an adaptive image channel
+    (:func:`image_channels`)."""
     if not lockstep:
         return SimulationNode(
             world,
@@ -215,7 +223,7 @@ def build_simulation(
             step=step,
             barrier=ProgressReporter(sim_bb, name),
             write_clock=write_clock,
-            channels=image_channels(world, set(boards)),
+            channels=image_channels(world, set(boards), on_board),
         )
     # only the tasks of its own vehicles: a per-vehicle simulator never sees the others'
     tasks = {keys.uav_task(uav) for uav in boards}

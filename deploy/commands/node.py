@@ -42,6 +42,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--realtime", action="store_true", help="free-running: no lockstep (docs/deploy.md)"
     )
     p.add_argument("--clock", action="store_true", help="vehicles: this one writes the clock")
+    p.add_argument(
+        "--on-board",
+        action="append",
+        default=[],
+        metavar="CAM",
+        help="vehicles, free-running: CAM's AIIP runs on board, so its frames cross no radio "
+        "link and get no adaptive image channel (repeat for each such camera)",
+    )
     p.set_defaults(func=run)
 
 
@@ -69,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         clock=args.clock,
         realtime=args.realtime,
         local_router=args.local_router,
+        on_board=tuple(args.on_board),
     )
     try:
         return run_node(opts)

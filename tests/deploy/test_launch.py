@@ -129,6 +129,22 @@ def test_a_vehicle_host_reaches_the_mission_through_its_on_board_router():
     ground = dict(launcher.role_commands("ground", "tcp/10.77.0.1:7447", "m5"))
     heliv_ir = ground["aiip-heliv-ir"]
     assert heliv_ir[heliv_ir.index("--connect") + 1] == "tcp/10.77.0.1:7447"
+    # Marvin's photo AIIP is on board: its frames get no image channel (Heliv's do)
+    assert sim[sim.index("--on-board") + 1] == "photo"
+    heliv = dict(launcher.role_commands("heliv", "tcp/10.77.0.1:7447", "m5"))["sim-heliv"]
+    assert "--on-board" not in heliv
+    assert "--on-board" not in dict(lockstep)["sim-marvin"]
+
+
+def test_on_board_cameras_get_no_image_channel():
+    from deploy import nodes
+    from uav_sim.world import World
+
+    world = World("lousa", cameras=False)
+    every = nodes.image_channels(world, {"marvin", "heliv"})
+    assert set(every) == {("marvin", "photo"), ("heliv", "ir"), ("heliv", "visual")}
+    ground = nodes.image_channels(world, {"marvin", "heliv"}, {("marvin", "photo")})
+    assert set(ground) == {("heliv", "ir"), ("heliv", "visual")}
 
 
 def test_zenoh_configs_are_accepted_by_the_blackboard():
