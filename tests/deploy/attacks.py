@@ -115,7 +115,7 @@ def principal_names(specs: Any) -> list[str]:
     return secure.principal_names(specs)
 
 
-def flood(endpoint: str, key: str, *, seconds: float = 10.0, cap: int = 5_000_000) -> dict:
+def flood(endpoint: str, key: str, *, seconds: float = 10.0, cap: int = 30_000_000) -> dict:
     """Put garbage on ``key`` as fast as one raw client can, for at most ``seconds`` and
     ``cap`` puts (loopback only); returns the count and the rate reached."""
     assert endpoint.split("/", 1)[1].startswith("127."), "floods stay on loopback"

@@ -27,6 +27,20 @@ from tests.deploy.test_launch_e2e import (
 SLEEPER = [sys.executable, "-c", "import time; time.sleep(60)"]
 
 
+def test_launched_processes_get_few_malloc_arenas_unless_told_otherwise(tmp_path, monkeypatch):
+    from deploy.supervise import MALLOC_ARENAS, spawn
+
+    show = [sys.executable, "-c", "import os; print(os.environ['MALLOC_ARENA_MAX'])"]
+    monkeypatch.delenv("MALLOC_ARENA_MAX", raising=False)
+    child = spawn("a", show, log_path=tmp_path / "a.log")
+    child.proc.wait(timeout=60)
+    assert (tmp_path / "a.log").read_text().splitlines()[-1] == MALLOC_ARENAS
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "8")  # the user's own setting wins
+    child = spawn("b", show, log_path=tmp_path / "b.log")
+    child.proc.wait(timeout=60)
+    assert (tmp_path / "b.log").read_text().splitlines()[-1] == "8"
+
+
 def test_policies_per_node_kind():
     assert policy_for("dacle").restart and policy_for("aiip-heliv-ir").restart
     assert policy_for("router").restart and policy_for("control").restart
