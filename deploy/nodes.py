@@ -166,7 +166,9 @@ def build_control(
         bb,
         CONTROL,
         [DACLE, *topo.sims],
-        consumes=lambda k: k == keys.DACLE_EVENTS or k.endswith("/pose"),
+        consumes=lambda k: (
+            k == keys.DACLE_EVENTS or k.endswith("/pose") or k.startswith(keys.dacle_alarm(""))
+        ),
     )
     return ControlCentreNode(bb, centre, barrier=barrier)
 

@@ -10,11 +10,13 @@ to ``OUT/soak.jsonl``; ``OUT/soak.json`` gives per process the RSS after the war
 the peak, and the growth in percent. Times count from the moment every node answers.
 
 The warm-up is the mission's start-up, not a share of the run. A mission changes its workload
-when it moves from the patrol to the observation: Heliv's and Karma's cameras start streaming,
-the AIIPs and DACLE get new keys and new work (at 4× on Lousã, 15-17 minutes in). Memory that
-grows then is the new stage's working set, not a leak. So by default (:func:`warmup_end`) the
-warm-up lasts until no node's ``slots`` (the keys it holds state for) has changed for ``settle``
-seconds, and ends at that last change; then the soak measures ``minutes`` more.
+at each stage: during the search only Marvin's fire sensor works for DACLE; for confirmation
+and observation Heliv's and Karma's cameras stream, and the AIIPs and DACLE get new keys and new
+work (at 4× on Lousã, 14-17 minutes in). Memory that grows then is the new stage's working set,
+not a leak, and the search alone is steady for long enough to look settled. So by default
+(:func:`warmup_end`) the warm-up lasts until the mission observes (its last stage, which a soak
+never leaves) and no node's ``slots`` (the keys it holds state for) has changed for ``settle``
+seconds since; it ends at that last change, and the soak measures ``minutes`` more.
 """
 
 from __future__ import annotations
@@ -107,10 +109,26 @@ def growth(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, dict[str
     return out
 
 
-def warmup_end(samples: list[dict[str, Any]], settle: float) -> float | None:
-    """The time of the last change of any node's ``slots`` (the number of keys it holds state
-    for), once ``settle`` s have passed since without one; None while they still change. A node
-    that did not answer one sample is not a change.
+def mission_stage(bb: Blackboard, timeout: float = 2.0) -> str:
+    """The mission's stage from the vehicles' tasks (as the launcher's monitor tells it):
+    ``observation`` once any vehicle observes, else ``confirmation``, ``search`` or ``idle``."""
+    kinds = set()
+    for rec in bb.query("uav/*/task", timeout=timeout):
+        if isinstance(rec.value, dict):
+            kinds.add(rec.value.get("kind"))
+    for stage, kind in (("observation", "observe"), ("confirmation", "goto_view")):
+        if kind in kinds:
+            return stage
+    return "search" if kinds - {"idle", None} else "idle"
+
+
+def warmup_end(
+    samples: list[dict[str, Any]], settle: float, stage: str = "observation"
+) -> float | None:
+    """When the warm-up ended: the time of the last change of any node's ``slots`` (the
+    number of keys it holds state for) since the mission reached ``stage`` (each sample's
+    ``"stage"``; samples without one count as in it), once ``settle`` s have passed since
+    without one; None until then. A node that did not answer one sample is not a change.
 
     >>> slots = lambda t: {"dacle": {"slots": 11 if t < 30 else 21}}
     >>> s = [{"t": t, "boards": slots(t)} for t in range(0, 200, 10)]
@@ -119,14 +137,15 @@ def warmup_end(samples: list[dict[str, Any]], settle: float) -> float | None:
     >>> warmup_end(s[:10], settle=120.0) is None
     True
     """
-    if not samples:
+    first = next((i for i, s in enumerate(samples) if s.get("stage", stage) == stage), None)
+    if first is None:
         return None
     known: dict[str, Any] = {}
-    last_change = samples[0]["t"]
+    last_change = samples[first]["t"]
     for i, sample in enumerate(samples):
         for node, board in sample["boards"].items():
             slots = board.get("slots")
-            if i > 0 and known.get(node, "new") != slots:
+            if i > first and known.get(node, "new") != slots:
                 last_change = sample["t"]
             known[node] = slots
     return last_change if samples[-1]["t"] - last_change >= settle else None
@@ -214,6 +233,7 @@ def run_soak(
                     started = time.monotonic()
                 sample = {
                     "t": round(time.monotonic() - started, 1),
+                    "stage": mission_stage(bb) if bb is not None else None,
                     "rss_kib": {n: rss_kib(p) for n, p in procs.items()},
                     "boards": boards,
                 }

@@ -80,6 +80,7 @@ class AlarmInfo:
     id: int
     position: np.ndarray
     status: str  # tentative | confirmed | discarded | merged | ignored | unresolved
+    p: float = math.nan  # DACLE's last probability (its alarm record or event)
 
 
 class ControlCentre:
@@ -108,8 +109,12 @@ class ControlCentre:
     mission's time. ``revisit_after`` and ``revisit_turn_deg``: a confirmer that has looked at a
     still-tentative alarm from its viewpoint for this long moves this far around it and looks
     again: DACLE counts one camera's frames from one viewpoint as one witness, so a second
-    viewpoint is what can settle an alarm one look left undecided. After ``max_looks`` viewpoints
-    the alarm is left ``unresolved`` (it stays tentative in DACLE) and the mission goes on.
+    viewpoint is what can settle an alarm one look left undecided. A viewpoint whose dwell moved
+    the alarm's ``p`` (DACLE's alarm records, :meth:`on_alarm`) by ``look_progress`` or more is
+    progress: the evidence is coming in, only slowly (a small fire, frames degraded for a slow
+    link), so the confirmer goes on. After ``max_looks`` viewpoints without progress, or
+    ``max_viewpoints`` in all, the alarm is left ``unresolved`` (it stays tentative in DACLE) and
+    the mission goes on.
     ``patrol_budget``, ``revisit_period``, ``priority_areas``: continuous surveillance. After a
     sweep, while the mission time is below ``patrol_budget``, the searcher sweeps the area again,
     a pass starting ``revisit_period`` after the previous one started (or as soon as it ends, if
@@ -152,7 +157,11 @@ class ControlCentre:
         self.revisit_turn = math.radians(config.revisit_turn_deg)
         self._view_arrival: tuple[str, int, float] | None = None  # (confirmer, alarm, t)
         self.max_looks = config.max_looks
-        self._looks: dict[int, int] = {}  # viewpoints used per alarm
+        self.look_progress = config.look_progress
+        self.max_viewpoints = config.max_viewpoints
+        self._looks: dict[int, int] = {}  # dwelt viewpoints per alarm that settled nothing
+        self._viewpoints: dict[int, int] = {}  # dwelt viewpoints per alarm in all
+        self._look_p: dict[int, float] = {}  # the alarm's p when its last viewpoint began
         self.discarded_at: dict[int, float] = {}
         self.stage = "idle"
         self.alarms: dict[int, AlarmInfo] = {}
@@ -271,18 +280,24 @@ class ControlCentre:
         if np.linalg.norm(task.waypoints[-1] - pose.position) > 3.0:
             return []  # still on its way
         here = (pose.uav, self.confirming)
+        aid = self.confirming
         if self._view_arrival is None or self._view_arrival[:2] != here:
             self._view_arrival = (*here, pose.t)
+            self._look_p.setdefault(aid, self.alarms[aid].p)
             return []
         if pose.t - self._view_arrival[2] < self.revisit_after:
             return []
-        aid = self.confirming
-        self._looks[aid] = self._looks.get(aid, 1) + 1
-        if self._looks[aid] > self.max_looks:
+        p_now, p_before = self.alarms[aid].p, self._look_p.get(aid, math.nan)
+        progress = abs(p_now - p_before) >= self.look_progress > 0.0  # False on NaN
+        self._look_p[aid] = p_now
+        self._viewpoints[aid] = n = self._viewpoints.get(aid, 0) + 1
+        if not progress:
+            self._looks[aid] = self._looks.get(aid, 0) + 1
+        if self._looks.get(aid, 0) >= self.max_looks or n >= self.max_viewpoints:
             self.alarms[aid].status = "unresolved"
             self.confirming = None
             self._view_arrival = None
-            self.log.append((pose.t, f"alarm {aid} unresolved after {self.max_looks} looks"))
+            self.log.append((pose.t, f"alarm {aid} unresolved after {n} viewpoints"))
             return self._resume(pose.t)
         target = self.alarms[aid].position
         off = task.waypoints[-1][:2] - target[:2]
@@ -403,10 +418,18 @@ class ControlCentre:
         self._pass_t0 = t
         return self._plan(t)
 
+    def on_alarm(self, alarm_id: int, p: float) -> None:
+        """DACLE's alarm record ``dacle/alarms/<id>``: its probability now (how a viewpoint's
+        progress is judged, ``look_progress``). Plans nothing by itself."""
+        if alarm_id in self.alarms:
+            self.alarms[alarm_id].p = float(p)
+
     def on_event(self, event: Event) -> list[Task]:
         """React to one DACLE event (detected, confirmed, discarded, merged, relocated)."""
         t, aid = event.t, event.alarm
         pos = np.asarray(event.position, np.float64)
+        if aid in self.alarms:
+            self.alarms[aid].p = float(event.p)
         if event.type == "detected":
             if aid in self.alarms and self.alarms[aid].status != "tentative":
                 return []
@@ -414,7 +437,7 @@ class ControlCentre:
                 self.alarms[aid] = AlarmInfo(aid, pos, "ignored")
                 self.log.append((t, f"alarm {aid} ignored: near a recently discarded one"))
                 return []
-            self.alarms[aid] = AlarmInfo(aid, pos, "tentative")
+            self.alarms[aid] = AlarmInfo(aid, pos, "tentative", float(event.p))
             if self.stage == "search" and self.sweep_first and not self.sweep_done:
                 self.log.append((t, f"alarm {aid} queued until the sweep ends"))
                 return []
@@ -424,7 +447,7 @@ class ControlCentre:
                 return self._plan(t)
             return []
         if aid not in self.alarms:
-            self.alarms[aid] = AlarmInfo(aid, pos, "tentative")
+            self.alarms[aid] = AlarmInfo(aid, pos, "tentative", float(event.p))
         alarm = self.alarms[aid]
         if event.type == "relocated":
             alarm.position = pos

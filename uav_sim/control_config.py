@@ -75,8 +75,16 @@ class ControlCentreConfig:
         45.0, description="deg the confirmer moves round the alarm for its next look"
     )
     max_looks: Count = Field(
-        4, description="viewpoints per alarm before it is left unresolved (tentative)"
+        4,
+        description="viewpoints per alarm that settle nothing (p moved less than "
+        "look_progress) before it is left unresolved (tentative)",
     )
+    look_progress: NonNegativeReal = Field(
+        0.05,
+        description="change of the alarm's p over one viewpoint's dwell that counts as "
+        "progress: such a viewpoint does not count towards max_looks (0: every one counts)",
+    )
+    max_viewpoints: Count = Field(12, description="viewpoints per alarm at most, progress or not")
     patrol_budget: NonNegativeReal = Field(
         0.0, description="s of mission time during which new patrol sweeps start (0: one sweep)"
     )

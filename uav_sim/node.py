@@ -33,6 +33,7 @@ from blackboard import Board, Channel, Record, WatchHandle
 from comets_core import keys
 from comets_core.lockstep import ProgressReporter, StepBarrier
 from comets_core.messages import (
+    Alarm,
     ChannelCommand,
     ChannelStatus,
     Event,
@@ -383,7 +384,8 @@ class SimulationNode:
 
 
 class ControlCentreNode:
-    """The control centre on the blackboard: DACLE events and liveliness in, tasks out.
+    """The control centre on the blackboard: DACLE events, DACLE's alarm records (their
+    probabilities: :meth:`ControlCentre.on_alarm`) and liveliness in, tasks out.
 
     ``vehicle_types`` maps vehicle node names to their types; other nodes' liveliness is
     ignored. ``start_after`` wall seconds (waiting for first poses) before the search starts.
@@ -405,6 +407,7 @@ class ControlCentreNode:
         self._watches: list[Any] = []
         self._pending: list[tuple[float, int, Event]] = []  # lockstep: events of the step
         self._poses: list[Pose] = []  # lockstep: poses of the step
+        self._alarms: list[Alarm] = []  # lockstep: alarm records of the step
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.sent: list[Task] = []
@@ -424,8 +427,10 @@ class ControlCentreNode:
 
     def start(self) -> ControlCentreNode:
         self._watches.append(self.bb.replicate(keys.CLOCK))
-        register_checks(self.bb, ("uav/*/pose", keys.DACLE_EVENTS))  # invalid ones never arrive
+        alarms = keys.dacle_alarm("*")
+        register_checks(self.bb, ("uav/*/pose", keys.DACLE_EVENTS, alarms))  # invalid: never in
         self._watches.append(self.bb.watch("uav/*/pose", self._on_pose))
+        self._watches.append(self.bb.watch(alarms, self._on_alarm))
         deadline = time.monotonic() + (self.start_after if self.barrier is None else 0.0)
         while time.monotonic() < deadline and len(self.centre.positions) < len(self.centre.present):
             time.sleep(0.02)
@@ -463,8 +468,12 @@ class ControlCentreNode:
             if not self.barrier.wait(k, timeout=0.2):
                 continue
             with self._lock:
-                # the step's poses first, in a fixed order: a sweep that ends plans with every
-                # vehicle's position of this step, whichever vehicle's record came in first
+                # the step's alarm probabilities, then its poses, in a fixed order: a sweep that
+                # ends plans with every vehicle's position of this step, whichever vehicle's
+                # record came in first, and a viewpoint's progress is judged on this step's p
+                alarms, self._alarms = sorted(self._alarms, key=lambda a: (a.t, a.id)), []
+                for alarm in alarms:
+                    self.centre.on_alarm(alarm.id, alarm.p)
                 poses, self._poses = sorted(self._poses, key=lambda p: (p.t, p.uav)), []
                 for pose in poses:
                     self._send(self.centre.on_pose(pose))
@@ -500,6 +509,20 @@ class ControlCentreNode:
                     self._send(self.centre.on_pose(pose))  # tasks when a sweep_first sweep ends
                 else:  # acted on at the end of the step (_ack_loop)
                     self._poses.append(pose)
+        except MessageError:
+            self.errors += 1
+        finally:
+            if self.barrier is not None:
+                self.barrier.processed(rec.key, rec.seq)
+
+    def _on_alarm(self, rec: Record) -> None:
+        try:
+            alarm = Alarm.from_dict(rec.value)
+            with self._lock:
+                if self.barrier is None:
+                    self.centre.on_alarm(alarm.id, alarm.p)
+                else:  # acted on at the end of the step (_ack_loop)
+                    self._alarms.append(alarm)
         except MessageError:
             self.errors += 1
         finally:

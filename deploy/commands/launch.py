@@ -140,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
     except (MissionFileError, ScenarioError, NetnsError, ValueError, RuntimeError) as exc:
         raise UsageError(str(exc)) from exc
     print(format_table(summary))
-    print(f"outputs in {launcher.out}/ (summary.json, report.html, recording.mcap, logs/)")
+    outputs = ("summary.json", "report.html", "alarms.geojson", "recording.mcap", "logs")
+    written = [n + "/" * (n == "logs") for n in outputs if (launcher.out / n).exists()]
+    print(f"outputs in {launcher.out}/ ({', '.join(written)})")  # --no-report: no report.html
     end = str(summary.get("end"))
     if end == NODE_LOST or end.startswith("stalled"):
         raise RunFailure(f"{end} before the end (see {launcher.out}/logs/)")

@@ -19,8 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "process's resident memory and every node's blackboard counters every --every s for "
         "--minutes after its warm-up, then stops the launch and writes OUT/soak.jsonl and "
         "OUT/soak.json (growth of RSS after the warm-up, per process). The warm-up lasts, "
-        "unless --warmup gives it, until no node's count of keys held (slots) has changed for "
-        "--settle s: the mission's stages have all started.",
+        "unless --warmup gives it, until the mission observes (its last stage) and no node's "
+        "count of keys held (slots) has changed for --settle s since.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("mission_file", type=Path, metavar="MISSION.toml")

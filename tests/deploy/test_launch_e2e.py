@@ -87,6 +87,8 @@ def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict
     cmd += ["--out", str(out), "--no-report", "--quiet", "--mission", mission, *extra]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
     assert res.returncode == 0, res.stdout + res.stderr
+    said = next(line for line in res.stdout.splitlines() if line.startswith("outputs in"))
+    assert "summary.json" in said and "report.html" not in said  # --no-report writes none
     return json.loads((out / "summary.json").read_text())
 
 

@@ -70,6 +70,12 @@ def test_the_warmup_ends_at_the_last_change_of_the_keys_held() -> None:
     assert warmup_end(patrol, settle=120) is None  # not yet 120 s without a change
     assert warmup_end(patrol + observe[:12], settle=120) is None  # t = 210
     assert warmup_end(patrol + observe[:13], settle=120) == 100  # t = 220
+    # the search alone is steady for long: the warm-up waits for the observation
+    search = [{**sample(t, dacle=11, ir=4), "stage": "search"} for t in range(0, 600, 10)]
+    watch = [{**sample(t, dacle=21, ir=7), "stage": "observation"} for t in range(600, 800, 10)]
+    assert warmup_end(search, settle=120) is None
+    assert warmup_end(search + watch[:12], settle=120) is None
+    assert warmup_end(search + watch, settle=120) == 600
     # a node that missed one sample is not a change; a new count is
     gap = [
         *patrol,
