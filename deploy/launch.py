@@ -218,6 +218,15 @@ class Launcher:
             on_board=self._on_board_cameras(spec),
         )
 
+    @property
+    def router_rate_limit(self) -> float:
+        """Puts/s per source and consumed key at the router (0: none). Lockstep launches only:
+        free-running, a link's queue reaches the router in bursts (a modem's backlog, the
+        end of an outage), and Zenoh's downsampling, a frequency filter, dropped all but the
+        first record of each burst: 7 of 2185 CONTROL records DACLE consumes were lost that
+        way over radio-modem-64k (deploy/ratelimit.py)."""
+        return 0.0 if self.opts.realtime else float(self.opts.rate_limit or 0.0)
+
     def _on_board_cameras(self, spec: NodeSpec) -> list[str]:
         """A vehicle's cameras whose AIIP the mission file puts on board."""
         if not spec.is_vehicle:
@@ -286,9 +295,9 @@ class Launcher:
                 )
             # the router is its own process (supervised: restarted on the same endpoint if it
             # dies), so neither a router crash nor this process's monitor takes the other down
-            if opts.rate_limit:
+            if self.router_rate_limit:
                 router_config = router_config_with_limits(
-                    router_config, self.out / "router.json5", self.specs, opts.rate_limit
+                    router_config, self.out / "router.json5", self.specs, self.router_rate_limit
                 )
             router_cmd = router_command(router_config, router_eps)
             self.sup.add(ROUTER, router_cmd, log_path=logs / "router.log")

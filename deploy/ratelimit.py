@@ -9,6 +9,13 @@ rules here name one concrete key each (from the mission plan), on ingress, for p
 client flooding ``uav/marvin/firesensor`` at 180k puts/s is cut to ``freq`` puts/s at the
 router, while the real vehicle (its own face, one record per lockstep step) is untouched.
 
+A frequency filter has no burst allowance, so the launcher sets these limits in lockstep
+launches only (:attr:`deploy.launch.Launcher.router_rate_limit`). Free-running, a vehicle's
+records reach the router in bursts whenever its link queued them (a 64 kbit/s modem's backlog,
+the end of an outage), and the filter dropped all but the first of each burst: CONTROL
+records lost for good. There the readers' cheap rejection of invalid input, and with
+``--secure`` the access control, stand against floods.
+
 Floods on keys nobody subscribes to cost only the router: Zenoh forwards a put only to matching
 subscribers. So the monitor records the mission's key families (:data:`RECORDED`), not ``**``:
 otherwise every junk key reaches the monitor, and its congested link held back the nodes'

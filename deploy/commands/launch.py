@@ -70,7 +70,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=200.0,
         help="puts/s the router lets one source send on each key the lockstep consumes "
-        "(Zenoh downsampling; 0: no limit)",
+        "(Zenoh downsampling; 0: no limit; not with --realtime, whose links deliver bursts)",
     )
     p.add_argument(
         "--stall-timeout",

@@ -251,3 +251,12 @@ def test_launch_cli_reports_a_bad_mission_file(tmp_path):
     assert res.returncode == 2 and "atlantis" in res.stderr
     res = run_cli("launch", str(LOUSA), "--role", "moon")
     assert res.returncode == 2 and "--role" in res.stderr
+
+
+def test_the_router_rate_limit_is_for_lockstep_launches_only():
+    """Free-running, a link's backlog arrives in bursts that a frequency filter would cut."""
+    from deploy.launch import Launcher, LaunchOptions
+
+    assert Launcher(LaunchOptions(LOUSA)).router_rate_limit == 200.0
+    assert Launcher(LaunchOptions(LOUSA, rate_limit=50.0)).router_rate_limit == 50.0
+    assert Launcher(LaunchOptions(LOUSA, realtime=True)).router_rate_limit == 0.0
