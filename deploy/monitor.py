@@ -121,7 +121,7 @@ class MissionMonitor:
         if g is not None:
             snap = GridSnapshot(g.t, g.probabilities, tuple(g.origin), g.resolution)
             with self.lock:
-                self.history.grids.append(snap)
+                self.history.add_grid(snap)
 
     def _on_pose(self, rec: Any) -> None:
         p = self._decode(Pose, rec)

@@ -8,6 +8,7 @@ to PNG without selecting a backend: importing this module changes nothing global
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,9 +57,45 @@ class Terrain:
         return (e0, e0 + (cols - 1) * self.resolution, n0, n0 + (rows - 1) * self.resolution)
 
 
+#: Most entries a history list keeps (:func:`thin_history`): grid snapshots (~31 kB each on
+#: Lousã, one per 10 s of sensing), one alarm's samples, one vehicle's positions.
+GRIDS_KEPT = 512
+ALARM_SAMPLES_KEPT = 4096
+POSES_KEPT = 20000
+
+
+def thin_history(
+    items: list[Any], cap: int, keep: Callable[[Any, Any], bool] | None = None
+) -> None:
+    """Halve ``items`` in place once it holds more than ``cap``: every other entry goes, but the
+    first, the last, and each one that ``keep(previous, entry)`` marks (a status change) stay.
+    A history then covers the whole of a long mission (a soak) at a coarser step, in bounded
+    memory: the launcher grew by 21 MiB over 30 minutes of observation before, all of it grids.
+
+    >>> xs = list(range(10))
+    >>> thin_history(xs, cap=8)
+    >>> xs
+    [0, 2, 4, 6, 8, 9]
+    """
+    if len(items) <= cap:
+        return
+    last = len(items) - 1
+    kept = [
+        x
+        for i, x in enumerate(items)
+        if i % 2 == 0 or i == last or (keep is not None and keep(items[i - 1], x))
+    ]
+    items[:] = kept
+
+
+def _status_changed(before: AlarmSample, sample: AlarmSample) -> bool:
+    return before.status != sample.status
+
+
 @dataclass
 class MissionHistory:
-    """What the report draws: the mission's evolution, in world ENU metres."""
+    """What the report draws: the mission's evolution, in world ENU metres (each list bounded:
+    :func:`thin_history`)."""
 
     true_fires: list[np.ndarray] = field(default_factory=list)
     grids: list[GridSnapshot] = field(default_factory=list)
@@ -71,7 +108,13 @@ class MissionHistory:
     area: tuple[float, float, float, float] | None = None  # E min, E max, N min, N max
 
     def add_alarm(self, alarm_id: int, sample: AlarmSample) -> None:
-        self.alarms.setdefault(alarm_id, []).append(sample)
+        samples = self.alarms.setdefault(alarm_id, [])
+        samples.append(sample)
+        thin_history(samples, ALARM_SAMPLES_KEPT, _status_changed)
+
+    def add_grid(self, snapshot: GridSnapshot) -> None:
+        self.grids.append(snapshot)
+        thin_history(self.grids, GRIDS_KEPT)
 
     def settle(self, final_alarms: list[dict[str, Any]]) -> None:
         """End each alarm's history on its final state (``summary["alarms"]``), so that the
@@ -95,7 +138,9 @@ class MissionHistory:
             )
 
     def add_pose(self, uav: str, position: np.ndarray) -> None:
-        self.trajectories.setdefault(uav, []).append(np.asarray(position, dtype=float))
+        positions = self.trajectories.setdefault(uav, [])
+        positions.append(np.asarray(position, dtype=float))
+        thin_history(positions, POSES_KEPT)
 
 
 _STATUS_COLOURS = {

@@ -185,3 +185,23 @@ def test_the_monitor_encodes_stabilized_videos_as_frames_come(tmp_path: Path) ->
     assert monitor._write_videos() == ["stabilized_heliv_ir.mp4"]
     with av.open(str(tmp_path / "stabilized_heliv_ir.mp4")) as box:
         assert sum(1 for _ in box.decode(video=0)) == 7
+
+
+def test_a_long_mission_history_stays_bounded_and_keeps_its_status_changes() -> None:
+    from deploy.report import ALARM_SAMPLES_KEPT, GRIDS_KEPT, AlarmSample, thin_history
+
+    h = MissionHistory()
+    for k in range(5 * GRIDS_KEPT):
+        h.add_grid(GridSnapshot(10.0 * k, np.zeros((2, 2)), (0.0, 0.0), 10.0))
+    assert len(h.grids) <= GRIDS_KEPT and h.grids[0].t == 0.0
+    assert h.grids[-1].t == 10.0 * (5 * GRIDS_KEPT - 1)  # the whole mission, coarser
+    n = 3 * ALARM_SAMPLES_KEPT
+    for k in range(n):
+        status = "confirmed" if k >= 1001 else "tentative"  # an odd index: thinned but kept
+        h.add_alarm(1, AlarmSample(float(k), np.zeros(3), np.eye(3), 0.5, status))
+    samples = h.alarms[1]
+    assert len(samples) <= ALARM_SAMPLES_KEPT
+    assert next(s.t for s in samples if s.status == "confirmed") == 1001.0
+    xs = list(range(5))
+    thin_history(xs, cap=5)
+    assert xs == [0, 1, 2, 3, 4]  # at the cap: untouched

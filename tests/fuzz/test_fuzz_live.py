@@ -19,7 +19,11 @@ from tests.fuzz import samples
 from tests.fuzz.conftest import EXAMPLES
 from tests.fuzz.mutate import confused, damaged, feed
 
-N = max(40, EXAMPLES // 2)
+#: Samples per example, and examples: each example draws one list of N samples, and a long
+#: run asks for more examples rather than longer lists. A list of 1000 damaged records no
+#: longer fits Hypothesis's buffer (459 of 459 tries were "too large to finish generating").
+N = 75
+RUNS = max(1, EXAMPLES // (2 * N))
 
 
 def expected_reason(payload: bytes) -> str | None:
@@ -30,7 +34,7 @@ def expected_reason(payload: bytes) -> str | None:
     return None
 
 
-@settings(max_examples=1)
+@settings(max_examples=RUNS)
 @given(
     st.lists(
         st.one_of(damaged(samples.record()), damaged(samples.batch()), st.binary(max_size=64)),
@@ -61,7 +65,7 @@ def test_rejections_are_counted_and_the_watch_lives(payloads):
         assert sum(rejected.values()) >= sum(want.values())
 
 
-@settings(max_examples=1)
+@settings(max_examples=RUNS)
 @given(st.lists(confused(samples.pose().to_dict()), min_size=N, max_size=N))
 def test_type_confused_messages_are_counted_by_the_validator(values):
     with Mesh("fuzzval") as mesh:
