@@ -502,27 +502,23 @@ class ControlCentreNode:
             self.sent.append(task)
 
     def _on_pose(self, rec: Record) -> None:
-        try:
-            pose = Pose.from_dict(rec.value)
-            with self._lock:
-                if self.barrier is None:
-                    self._send(self.centre.on_pose(pose))  # tasks when a sweep_first sweep ends
-                else:  # acted on at the end of the step (_ack_loop)
-                    self._poses.append(pose)
-        except MessageError:
-            self.errors += 1
-        finally:
-            if self.barrier is not None:
-                self.barrier.processed(rec.key, rec.seq)
+        # free-running: tasks when a sweep_first sweep ends
+        self._take(rec, Pose, lambda p: self._send(self.centre.on_pose(p)), self._poses)
 
     def _on_alarm(self, rec: Record) -> None:
+        self._take(rec, Alarm, lambda a: self.centre.on_alarm(a.id, a.p), self._alarms)
+
+    def _take(self, rec: Record, message: Any, act: Any, step: list[Any]) -> None:
+        """Decode one record as ``message``: act on it now (free-running) or keep it in
+        ``step`` for the end of the lockstep step (:meth:`_ack_loop`); always mark it
+        processed for the barrier, a bad one too."""
         try:
-            alarm = Alarm.from_dict(rec.value)
+            value = message.from_dict(rec.value)
             with self._lock:
                 if self.barrier is None:
-                    self.centre.on_alarm(alarm.id, alarm.p)
-                else:  # acted on at the end of the step (_ack_loop)
-                    self._alarms.append(alarm)
+                    act(value)
+                else:
+                    step.append(value)
         except MessageError:
             self.errors += 1
         finally:
