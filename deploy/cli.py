@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from importlib import metadata
 
-from deploy import commands
+from deploy import commands, malloc_arenas
 from deploy.errors import EXIT_FAILURE, CommandError
 
 
@@ -88,6 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # ignored: restore the interrupt so that the request is heard. A terminal's Ctrl-C still
     # reaches only the foreground job.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    malloc_arenas.limit_arenas()  # before any thread of Zenoh's allocates
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)

@@ -15,17 +15,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from deploy import malloc_arenas
+
 log = logging.getLogger(__name__)
 
 #: Environment variable set for launched nodes: the launcher's pid (they die with it).
 PARENT_ENV = "COMETS_LAUNCHER_PID"
 
-#: glibc's malloc arenas for a launched process, unless the environment sets its own. By
-#: default glibc opens up to 8 per core as threads allocate, and Zenoh's runtime threads run
-#: our callbacks: DACLE's memory then rose in steps of ~23 MiB at random times of a steady
-#: mission (+10 % over 8 minutes of a soak). With 2 arenas it stayed flat (+0.9 %), and every
-#: node was smaller (docs/deploy.md, "Soak").
-MALLOC_ARENAS = "2"
+#: glibc's malloc arenas for a launched process, unless the environment sets its own
+#: (:mod:`deploy.malloc_arenas`)
+MALLOC_ARENAS = str(malloc_arenas.ARENAS)
 
 
 def _python_command(cmd: Sequence[str]) -> list[str]:
@@ -51,7 +50,7 @@ def spawn(
     """Start one node process (its own session: the terminal's Ctrl-C reaches the launcher
     only, which stops the nodes in order)."""
     env = dict(os.environ, **{PARENT_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1"})
-    env.setdefault("MALLOC_ARENA_MAX", MALLOC_ARENAS)
+    env.setdefault(malloc_arenas.ENV, MALLOC_ARENAS)
     argv = [*wrap, *_python_command(cmd)]
     stream: Any = None
     if log_path is not None:
