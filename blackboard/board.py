@@ -9,7 +9,7 @@ Zenoh.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 from blackboard.channel import Channel
@@ -41,6 +41,13 @@ class Board(Protocol):
 
     def write(self, key: str, value: Any, channel: Channel = Channel.CONTROL) -> int:
         """Publish ``value`` to slot ``key``; its sequence number."""
+        ...
+
+    def write_many(
+        self, key: str, values: Sequence[Any], channel: Channel = Channel.CONTROL
+    ) -> list[int]:
+        """Publish ``values`` to slot ``key`` in order, as one burst (one sample where the
+        transport batches); their sequence numbers."""
         ...
 
     def delete(self, key: str) -> int:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import secrets
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import zenoh
@@ -196,6 +196,24 @@ class Blackboard:
         if slot is None or slot.channel is not channel or self._lost or self._closed:
             slot = self._write_slot(key, value, channel)
         return slot.send(value)
+
+    def write_many(
+        self, key: str, values: Sequence[Any], channel: Channel = Channel.CONTROL
+    ) -> list[int]:
+        """Publish ``values`` to slot ``key`` in this order as one burst; their seqs.
+
+        Like :meth:`write` for each value, but they travel together, as one batch (one sample)
+        unless the batching limits split it (:meth:`blackboard.writer.Writer.send_burst`). A
+        router's per-source rate limit counts samples: what a node produces in bursts (a
+        vehicle's poses of one simulated step) passes it whole this way.
+        """
+        values = list(values)
+        if not values:
+            return []
+        slot = self._slots.get(key)
+        if slot is None or slot.channel is not channel or self._lost or self._closed:
+            slot = self._write_slot(key, values[0], channel)
+        return self._writer.send_burst(slot, values)
 
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this node writes; the deletion's seq.

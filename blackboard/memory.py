@@ -23,7 +23,7 @@ import itertools
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from blackboard.channel import CHANNEL_COUNT, Channel
@@ -169,6 +169,12 @@ class MemoryBoard:
             self._sent[channel] += 1
             self.bus._publish(rec)
         return seq
+
+    def write_many(
+        self, key: str, values: Sequence[Any], channel: Channel = Channel.CONTROL
+    ) -> list[int]:
+        """:meth:`write` of each value in order (in memory, a burst is no different)."""
+        return [self.write(key, v, channel) for v in values]
 
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this board writes: every board forgets it."""

@@ -5,8 +5,9 @@ A record leaves as soon as it is written, unless it comes in a burst. A write wi
 ``[1, writer, incarnation, born, channel, [[seq, t, value], ...]]``. The batch is sent when it
 holds ``records`` records or ``bytes`` bytes, when it is ``delay`` old, before this node writes
 any other slot, and on flush or close; a flusher thread also sends it once the burst pauses
-for ``idle``. At most one slot has a batch pending at a time, so a node's records leave in the order
-they were written, across all its slots.
+for ``idle``. A burst written at once (:meth:`Writer.send_burst`, ``Blackboard.write_many``)
+is one batch however slowly its records come. At most one slot has a batch pending at a time,
+so a node's records leave in the order they were written, across all its slots.
 
 This is what zenoh does below us (it batches messages on a link), lifted to the level where the
 cost is: Python's per-sample work. A lone record pays no delay. A burst pays one sample per
@@ -96,6 +97,7 @@ class Slot:
         "last_end",
         "send",
         "bytes",
+        "bursting",
     )
 
     def __init__(self, key: str, full: str, channel: Channel) -> None:
@@ -113,6 +115,7 @@ class Slot:
         self.prefix = b""  # of a batch
         self.last_end = 0.0  # perf_counter() when the last write returned: is this a burst?
         self.send: Callable[[Any], int] | None = None
+        self.bursting = False  # inside Writer.send_burst: every record joins the batch
 
 
 class _Batch:
@@ -244,7 +247,7 @@ class Writer:
                     if batch.owner is not None:
                         flush()  # never let a record overtake an earlier one
                         now = perf()
-                    joining = now - slot.last_end < window
+                    joining = now - slot.last_end < window or slot.bursting
                 if joining:
                     if small:
                         entry: Any = (seq, t, value)
@@ -263,7 +266,9 @@ class Writer:
                         batch.size += size
                         if not small:
                             batch.packed = True
-                        if len(batch.entries) >= max_n or now - batch.t0 >= delay:
+                        if len(batch.entries) >= max_n or (
+                            now - batch.t0 >= delay and not slot.bursting
+                        ):
                             flush()
                             now = perf()
                     else:
@@ -285,6 +290,24 @@ class Writer:
             return seq
 
         return send
+
+    def send_burst(self, slot: Slot, values: list[Any]) -> list[int]:
+        """Send ``values`` to ``slot`` as one batch (one sample), however long the burst takes;
+        their seqs. It is split only where a batch is full (``records``, ``bytes``), where a
+        value is too big for a batch entry, or where another thread writes another slot of this
+        node meanwhile. With batching off (``window`` 0) every record goes alone.
+
+        A router's per-source rate limit counts a sample, not a record: a vehicle's poses of
+        one lockstep step pass it together instead of all but the first being dropped.
+        """
+        if self.batching.window <= 0 or len(values) < 2:
+            return [slot.send(v) for v in values]
+        slot.bursting = True
+        try:
+            return [slot.send(v) for v in values]
+        finally:
+            slot.bursting = False
+            self.flush()
 
     def delete(self, slot: Slot) -> int:
         """Delete ``slot``: a Zenoh delete whose attachment is the deletion's envelope (its
@@ -361,6 +384,9 @@ class Writer:
                     time.sleep(idle)
                     continue
                 quiet_since = now = _perf()
+                if owner.bursting:  # send_burst sends it at the burst's end
+                    time.sleep(idle)
+                    continue
                 due = owner.last_end + idle
                 if delay is not None:  # a pause longer than delay: the delay comes first
                     due = min(due, batch.t0 + delay)
@@ -371,7 +397,7 @@ class Writer:
                 with lock:
                     owner = batch.owner
                     now = _perf()
-                    if owner is not None and (
+                    if (owner is not None and not owner.bursting) and (
                         now - owner.last_end >= idle
                         or (delay is not None and now - batch.t0 >= delay)
                     ):

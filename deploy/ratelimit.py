@@ -9,7 +9,10 @@ rules here name one concrete key each (from the mission plan), on ingress, for p
 client flooding ``uav/marvin/firesensor`` at 180k puts/s is cut to ``freq`` puts/s at the
 router, while the real vehicle (its own face, one record per lockstep step) is untouched.
 
-A frequency filter has no burst allowance, so the launcher sets these limits in lockstep
+A frequency filter has no burst allowance: of records written microseconds apart it passes
+the first. In lockstep the simulator writes a vehicle's poses (and readings) of one step as one
+burst, one sample (``Blackboard.write_many``), so they pass whole; before, 40 % of the poses
+were dropped (525 of 1260 on the small mission). The launcher sets these limits in lockstep
 launches only (:attr:`deploy.launch.Launcher.router_rate_limit`). Free-running, a vehicle's
 records reach the router in bursts whenever its link queued them (a 64 kbit/s modem's backlog,
 the end of an outage), and the filter dropped all but the first of each burst: CONTROL

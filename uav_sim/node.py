@@ -27,6 +27,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from blackboard import Board, Channel, Record, WatchHandle
@@ -303,22 +304,22 @@ class SimulationNode:
             self.barrier.wrote(key, seq)
 
     def _publish(self, sensed: Sensed) -> None:
-        for p in sensed.poses:
-            bb = self.boards.get(p.uav)
+        # a vehicle's poses (and readings) of one step go as one burst, one sample: a router's
+        # per-source rate limit (deploy/ratelimit.py) would otherwise pass only the first of
+        # records written within microseconds, and the control centre, which follows the
+        # search path pose by pose, would miss positions
+        for uav, values in _per_vehicle(sensed.poses, lambda p: p.to_dict(truth=False)):
+            bb = self.boards.get(uav)
             if bb is not None:
-                self._wrote(
-                    keys.uav_pose(p.uav),
-                    bb.write(keys.uav_pose(p.uav), p.to_dict(truth=False), Channel.TELEMETRY),
-                )
-                self.published["pose"] += 1
-        for r in sensed.readings:
-            bb = self.boards.get(r.uav)
+                key = keys.uav_pose(uav)
+                self._wrote(key, bb.write_many(key, values, Channel.TELEMETRY)[-1])
+                self.published["pose"] += len(values)
+        for uav, values in _per_vehicle(sensed.readings, lambda r: r.to_dict()):
+            bb = self.boards.get(uav)
             if bb is not None:
-                self._wrote(
-                    keys.uav_firesensor(r.uav),
-                    bb.write(keys.uav_firesensor(r.uav), r.to_dict(), Channel.CONTROL),
-                )
-                self.published["firesensor"] += 1
+                key = keys.uav_firesensor(uav)
+                self._wrote(key, bb.write_many(key, values, Channel.CONTROL)[-1])
+                self.published["firesensor"] += len(values)
         for f in sensed.frames:
             bb = self.boards.get(f.uav)
             if bb is not None:
@@ -572,3 +573,12 @@ class ControlCentreNode:
             return
         with self._lock:
             self._send(self.centre.on_vehicle(event, node, self._now()))
+
+
+def _per_vehicle(items: list[Any], to_dict: Callable[[Any], dict]) -> list[tuple[str, list]]:
+    """``items`` (each with a ``uav``) as ``(uav, [to_dict(item), ...])`` per vehicle, in the
+    order of each vehicle's first item, each vehicle's own order kept."""
+    out: dict[str, list] = {}
+    for item in items:
+        out.setdefault(item.uav, []).append(to_dict(item))
+    return list(out.items())

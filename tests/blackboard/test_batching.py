@@ -143,6 +143,41 @@ def test_a_pause_longer_than_the_delay_still_sends_by_the_delay(mesh):
     assert a._writer.batches >= 1  # they travelled as a batch, sent by the flusher
 
 
+def test_write_many_is_one_sample_however_slowly_its_batch_would_leave(mesh, raw):
+    # a batch leaves after 1 us here: write() of a burst goes out nearly record by record;
+    # write_many() of the same burst is one sample, its records whole and in order
+    b = mesh.node("b")
+    got = []
+    b.watch("many/*", got.append, maxsize=500)
+    a = mesh.node("a", batching=Batching(delay=1e-6, idle=1e-6))
+    samples, sub = _samples(raw, f"{a.prefix}many/*")
+    time.sleep(0.2)
+    poses = [{"i": i, "pos": [float(i), 0.0, 30.0]} for i in range(40)]
+    for value in poses:
+        a.write("many/one", value)
+    seqs = a.write_many("many/burst", poses)
+    assert seqs == list(range(1, 41))
+    assert wait_for(lambda: len(got) == 80)
+    burst = [r for r in got if r.key == "many/burst"]
+    assert [r.value for r in burst] == poses and [r.seq for r in burst] == seqs
+    assert wait_for(lambda: sum(k.endswith("many/burst") for k, _, _ in samples) == 1)
+    assert sum(k.endswith("many/one") for k, _, _ in samples) > 1
+    assert a.read("many/burst").seq == 40  # the local replica has the last one
+    assert a.write_many("many/burst", []) == []
+    with pytest.raises(ValueError, match="channel"):  # the slot's channel is checked first
+        a.write_many("many/burst", poses[:2], Channel.TELEMETRY)
+    sub.undeclare()
+
+
+def test_write_many_respects_batching_off(mesh, raw):
+    a = mesh.node("a", batching=NO_BATCHING)
+    samples, sub = _samples(raw, f"{a.prefix}off")
+    time.sleep(0.2)
+    assert a.write_many("off", list(range(10))) == list(range(1, 11))
+    assert wait_for(lambda: len(samples) == 10)
+    sub.undeclare()
+
+
 def test_close_sends_the_pending_batch(mesh):
     b = mesh.node("b")
     got = []

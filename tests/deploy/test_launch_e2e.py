@@ -95,9 +95,10 @@ def run_launch(mission_file: Path, out: Path, *extra: str, mission: str) -> dict
 def assert_same_outcome(launched: dict[str, Any], embedded: dict[str, Any]) -> None:
     """Same alarms and statuses, positions within 0.2 m (docs/deploy.md)."""
     assert launched["end"] == embedded["end"] == "observation done"
-    # a lockstep run loses no control record and no frame: one frame dropped on the way
-    # changes the outcome (telemetry is keep-latest: a pose superseded in the same step is not)
-    lost = {c: launched["messages"][c]["consumers"] for c in ("control", "bulk")}
+    # a lockstep run loses no record, behind the router's rate limits too: one frame dropped
+    # on the way changes the outcome, and so can a pose (the control centre follows the search
+    # path pose by pose); a vehicle's poses of a step pass the limit as one burst
+    lost = {c: launched["messages"][c]["consumers"] for c in ("control", "telemetry", "bulk")}
     lost = {c: m for c, m in lost.items() if any(v["lost"] for v in m.values())}
     assert not lost, lost
     ids = [a["id"] for a in embedded["alarms"]]
