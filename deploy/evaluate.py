@@ -151,20 +151,7 @@ def _miss_cause(
 
 def _last_look(history: Any, fire: np.ndarray) -> float | None:
     """The last grid snapshot time at which the fire sensor's belief changed at ``fire``."""
-    if history is None or not history.grids:
-        return None
-    last, prev = None, None
-    for g in history.grids:
-        col = int((fire[0] - g.origin[0]) // g.resolution)
-        row = int((fire[1] - g.origin[1]) // g.resolution)
-        rows, cols = g.probabilities.shape
-        if not (0 <= row < rows and 0 <= col < cols):
-            return None
-        v = float(g.probabilities[row, col])
-        if prev is not None and abs(v - prev) > 1e-6:
-            last = g.t
-        prev = v
-    return last
+    return None if history is None else history.grid_changes.last_change(fire)
 
 
 def aggregate(outcomes: list[RunOutcome]) -> dict[str, Any]:

@@ -29,8 +29,9 @@ from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
 from deploy.delivery import delivery
 from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
+from deploy.history import AlarmSample, GridSnapshot, MissionHistory, Terrain
 from deploy.mission_summary import image_channel_summary, to_mm, to_ms
-from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
+from deploy.report import write_report
 from deploy.video import H264Writer
 from uav_sim.scenario import Scenario
 

@@ -1,15 +1,14 @@
 """Mission figures (paper Figures 9, 14-17) and ``report.html``.
 
-Everything here works on a :class:`MissionHistory`, plain arrays collected by the mission from
-the blackboard records, so the same report can be rebuilt from a replayed recording. Figures are
+Everything here works on a :class:`~deploy.history.MissionHistory`, plain arrays collected by
+the mission from the blackboard records, so the same report can be rebuilt from a replayed
+recording. Figures are
 drawn with matplotlib's object API (:class:`matplotlib.figure.Figure`, no pyplot), which renders
 to PNG without selecting a backend: importing this module changes nothing global.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,127 +19,11 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
+from deploy.history import MissionHistory
+
 #: DACLE's thresholds drawn on the timeline (paper §4.2: confirm above, discard below).
 CONFIRM_P, DISCARD_P = 0.9, 0.2
 _DPI = 110
-
-
-@dataclass
-class GridSnapshot:
-    t: float
-    probabilities: np.ndarray  # (rows, cols), row 0 at the south edge
-    origin: tuple[float, float]  # E, N of the grid's south-west corner (m)
-    resolution: float  # m per cell
-
-
-@dataclass
-class AlarmSample:
-    t: float
-    position: np.ndarray
-    cov: np.ndarray
-    p: float
-    status: str
-
-
-@dataclass
-class Terrain:
-    """The DEM for the map's hillshade (``comets_core.dem.DEM`` convention: row 0 south)."""
-
-    heights: np.ndarray
-    origin: tuple[float, float]  # E, N of node (0, 0) (m)
-    resolution: float  # m between nodes
-
-    @property
-    def extent(self) -> tuple[float, float, float, float]:
-        rows, cols = self.heights.shape
-        e0, n0 = self.origin
-        return (e0, e0 + (cols - 1) * self.resolution, n0, n0 + (rows - 1) * self.resolution)
-
-
-#: Most entries a history list keeps (:func:`thin_history`): grid snapshots (~31 kB each on
-#: Lousã, one per 10 s of sensing), one alarm's samples, one vehicle's positions.
-GRIDS_KEPT = 512
-ALARM_SAMPLES_KEPT = 4096
-POSES_KEPT = 20000
-
-
-def thin_history(
-    items: list[Any], cap: int, keep: Callable[[Any, Any], bool] | None = None
-) -> None:
-    """Halve ``items`` in place once it holds more than ``cap``: every other entry goes, but the
-    first, the last, and each one that ``keep(previous, entry)`` marks (a status change) stay.
-    A history then covers the whole of a long mission (a soak) at a coarser step, in bounded
-    memory: the launcher grew by 21 MiB over 30 minutes of observation before, all of it grids.
-
-    >>> xs = list(range(10))
-    >>> thin_history(xs, cap=8)
-    >>> xs
-    [0, 2, 4, 6, 8, 9]
-    """
-    if len(items) <= cap:
-        return
-    last = len(items) - 1
-    kept = [
-        x
-        for i, x in enumerate(items)
-        if i % 2 == 0 or i == last or (keep is not None and keep(items[i - 1], x))
-    ]
-    items[:] = kept
-
-
-def _status_changed(before: AlarmSample, sample: AlarmSample) -> bool:
-    return before.status != sample.status
-
-
-@dataclass
-class MissionHistory:
-    """What the report draws: the mission's evolution, in world ENU metres (each list bounded:
-    :func:`thin_history`)."""
-
-    true_fires: list[np.ndarray] = field(default_factory=list)
-    grids: list[GridSnapshot] = field(default_factory=list)
-    alarms: dict[int, list[AlarmSample]] = field(default_factory=dict)
-    trajectories: dict[str, list[np.ndarray]] = field(default_factory=dict)
-    frames: list[tuple[str, np.ndarray]] = field(default_factory=list)  # (caption, RGB image)
-    mosaic: np.ndarray | None = None
-    mosaic_gsd: float | None = None  # m per mosaic pixel on the ground (scale bar)
-    terrain: Terrain | None = None
-    area: tuple[float, float, float, float] | None = None  # E min, E max, N min, N max
-
-    def add_alarm(self, alarm_id: int, sample: AlarmSample) -> None:
-        samples = self.alarms.setdefault(alarm_id, [])
-        samples.append(sample)
-        thin_history(samples, ALARM_SAMPLES_KEPT, _status_changed)
-
-    def add_grid(self, snapshot: GridSnapshot) -> None:
-        self.grids.append(snapshot)
-        thin_history(self.grids, GRIDS_KEPT)
-
-    def settle(self, final_alarms: list[dict[str, Any]]) -> None:
-        """End each alarm's history on its final state (``summary["alarms"]``), so that the
-        map and the tables say the same: the last record seen may be older than the end."""
-        for a in final_alarms:
-            samples = self.alarms.get(a["id"])
-            std = np.asarray(a.get("std") or [np.nan] * 3, dtype=float)
-            position = a.get("position")
-            if not samples:
-                if position is None or not np.all(np.isfinite(std)):
-                    continue
-                t, cov = float("nan"), np.diag(std**2)
-            else:
-                last = samples[-1]
-                if last.status == a["status"] and last.p == a["p"]:
-                    continue
-                t, cov = last.t, last.cov
-                position = last.position if position is None else position
-            self.add_alarm(
-                a["id"], AlarmSample(t, np.asarray(position, float), cov, a["p"], a["status"])
-            )
-
-    def add_pose(self, uav: str, position: np.ndarray) -> None:
-        positions = self.trajectories.setdefault(uav, [])
-        positions.append(np.asarray(position, dtype=float))
-        thin_history(positions, POSES_KEPT)
 
 
 _STATUS_COLOURS = {
@@ -245,9 +128,9 @@ def plot_alarm_map(history: MissionHistory, path: Path) -> Path:
             t.heights, levels=8, colors="saddlebrown", linewidths=0.5, alpha=0.6,
         )  # fmt: skip
         ax.clabel(levels, fontsize=7, fmt="%.0f m")
-    for uav, points in sorted(history.trajectories.items()):
-        if points:
-            xy = np.asarray(points)
+    for uav, trajectory in sorted(history.trajectories.items()):
+        if len(trajectory):
+            xy = trajectory.points
             ax.plot(xy[:, 0], xy[:, 1], linewidth=1.2, label=f"{uav} trajectory")
     for alarm_id, samples in sorted(history.alarms.items()):
         last = samples[-1]
@@ -283,7 +166,7 @@ def plot_alarm_map(history: MissionHistory, path: Path) -> Path:
 
 def _zoom(ax: Axes, history: MissionHistory, margin: float = 0.12) -> None:
     """Frame the area, the trajectories and the alarms (not the DEM's outer margin)."""
-    pts = [np.asarray(p)[:, :2] for p in history.trajectories.values() if len(p)]
+    pts = [tr.points[:, :2] for tr in history.trajectories.values() if len(tr)]
     pts += [np.array([s[-1].position[:2] for s in history.alarms.values()])]
     pts += [np.asarray(f)[None, :2] for f in history.true_fires]
     if history.area is not None:

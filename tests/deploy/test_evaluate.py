@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from deploy.evaluate import aggregate, score_run
-from deploy.report import AlarmSample, GridSnapshot, MissionHistory
+from deploy.history import AlarmSample, GridSnapshot, MissionHistory
 from uav_sim.randomize import randomized_scenario
 from uav_sim.scenario import load_scenario
 
@@ -80,7 +80,8 @@ def test_transient_ghost_and_causes_of_misses() -> None:
     g1 = g0.copy()
     g1[0, 0] = 0.2
     g1[25, 25] = 0.3
-    h.grids = [GridSnapshot(10.0 * k, g0 if k < 5 else g1, (0.0, 0.0), 4.0) for k in range(30)]
+    for k in range(30):
+        h.add_grid(GridSnapshot(10.0 * k, g0 if k < 5 else g1, (0.0, 0.0), 4.0))
     info = [
         {"radius": 0.5, "start": 0.0},
         {"radius": 1.0, "start": 0.0},

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deploy.report import AlarmSample, GridSnapshot, MissionHistory, Terrain, write_report
+from deploy.history import AlarmSample, GridSnapshot, MissionHistory, Terrain
+from deploy.report import write_report
 from deploy.video import write_h264
 
 FRAME = {
@@ -188,7 +189,7 @@ def test_the_monitor_encodes_stabilized_videos_as_frames_come(tmp_path: Path) ->
 
 
 def test_a_long_mission_history_stays_bounded_and_keeps_its_status_changes() -> None:
-    from deploy.report import ALARM_SAMPLES_KEPT, GRIDS_KEPT, AlarmSample, thin_history
+    from deploy.history import ALARM_SAMPLES_KEPT, GRIDS_KEPT, AlarmSample, thin_history
 
     h = MissionHistory()
     for k in range(5 * GRIDS_KEPT):
