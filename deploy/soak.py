@@ -7,7 +7,10 @@ launch (the router, every node, the launcher itself), the resident memory (``VmR
 ``/proc``), and from the blackboard each node's counters (``slots``: per-key state held,
 ``watch_overflow``: records its watch queues dropped, received counts, rejections). Samples go
 to ``OUT/soak.jsonl``; ``OUT/soak.json`` gives per process the RSS after the warm-up, at the end,
-the peak, and the growth in percent. Times count from the moment every node answers.
+the peak, and the growth in percent; and how much of it is shared memory (``RssShmem``: the
+pages of other processes' Zenoh shared-memory pools it reads frames from, bounded by their
+size), with the growth of the rest (``private_growth_pct``). Times count from the moment every
+node answers.
 
 The warm-up is the mission's start-up, not a share of the run. A mission changes its workload
 at each stage: during the search only Marvin's fire sensor works for DACLE; for confirmation
@@ -35,14 +38,26 @@ if TYPE_CHECKING:  # the concrete board: its session and ledger
     from blackboard import Blackboard
 
 
-def rss_kib(pid: int) -> int | None:
+def _status_kib(pid: int, field: str) -> int | None:
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+            if line.startswith(field):
                 return int(line.split()[1])
     except OSError:
         return None
     return None
+
+
+def rss_kib(pid: int) -> int | None:
+    """The process's resident memory (``VmRSS``), KiB."""
+    return _status_kib(pid, "VmRSS:")
+
+
+def shmem_kib(pid: int) -> int | None:
+    """The shared memory part of its RSS (``RssShmem``), KiB: on one host Zenoh hands payloads
+    of a few KiB and more (frames) over shared memory, and a receiver maps each sender's pool
+    (16 MiB), whose pages count in its RSS as the pool's allocator first touches them."""
+    return _status_kib(pid, "RssShmem:")
 
 
 def launch_processes(launcher_pid: int) -> dict[str, int]:
@@ -95,17 +110,23 @@ def growth(samples: list[dict[str, Any]], warmup_s: float) -> dict[str, dict[str
     out: dict[str, dict[str, float]] = {}
     names = {n for s in samples for n in s["rss_kib"]}
     for n in sorted(names):
-        series = [(s["t"], s["rss_kib"][n]) for s in samples if s["rss_kib"].get(n)]
-        after = [r for t, r in series if t >= warmup_s]
+        after = [s for s in samples if s["rss_kib"].get(n) and s["t"] >= warmup_s]
         if len(after) < 2:
             continue
-        first, last = after[0], after[-1]
+        rss = [s["rss_kib"][n] for s in after]
+        first, last = rss[0], rss[-1]
         out[n] = {
             "rss_after_warmup_mib": round(first / 1024, 1),
             "rss_end_mib": round(last / 1024, 1),
-            "rss_peak_mib": round(max(after) / 1024, 1),
+            "rss_peak_mib": round(max(rss) / 1024, 1),
             "growth_pct": round(100.0 * (last - first) / first, 2),
         }
+        shm = [(s.get("shmem_kib") or {}).get(n) for s in (after[0], after[-1])]
+        if None not in shm:  # what of the growth is other processes' shared memory pools
+            out[n]["shmem_after_warmup_mib"] = round(shm[0] / 1024, 1)
+            out[n]["shmem_end_mib"] = round(shm[1] / 1024, 1)
+            private = (first - shm[0], last - shm[1])
+            out[n]["private_growth_pct"] = round(100.0 * (private[1] - private[0]) / private[0], 2)
     return out
 
 
@@ -235,6 +256,7 @@ def run_soak(
                     "t": round(time.monotonic() - started, 1),
                     "stage": mission_stage(bb) if bb is not None else None,
                     "rss_kib": {n: rss_kib(p) for n, p in procs.items()},
+                    "shmem_kib": {n: shmem_kib(p) for n, p in procs.items()},
                     "boards": boards,
                 }
                 samples.append(sample)

@@ -84,3 +84,26 @@ def test_the_warmup_ends_at_the_last_change_of_the_keys_held() -> None:
     ]
     assert warmup_end(gap, settle=120) == 0
     assert warmup_end([*gap, sample(250, dacle=12, ir=4)], settle=120) is None
+
+
+def test_growth_tells_shared_memory_from_the_rest() -> None:
+    from deploy.soak import growth
+
+    def sample(t, rss, shm):
+        return {"t": t, "rss_kib": {"launcher": rss}, "shmem_kib": {"launcher": shm}}
+
+    # 100 MiB private + a frame sender's pool being touched: 10 -> 26 MiB of shared pages
+    samples = [
+        sample(0, 110 * 1024, 10 * 1024),
+        sample(5, 200, 1),
+        sample(10, 127 * 1024, 26 * 1024),
+    ]
+    g = growth(samples, warmup_s=5)["launcher"]
+    assert g["growth_pct"] == round(100 * (127 * 1024 - 200) / 200, 2)  # from the first after
+    g = growth([samples[0], samples[2]], warmup_s=0)["launcher"]
+    assert (g["rss_after_warmup_mib"], g["rss_end_mib"], g["growth_pct"]) == (110.0, 127.0, 15.45)
+    assert (g["shmem_after_warmup_mib"], g["shmem_end_mib"]) == (10.0, 26.0)
+    assert g["private_growth_pct"] == 1.0
+    # samples of an older soak.jsonl, without shared memory
+    g = growth([{"t": 0, "rss_kib": {"a": 100}}, {"t": 1, "rss_kib": {"a": 110}}], 0)["a"]
+    assert g["growth_pct"] == 10.0 and "private_growth_pct" not in g
