@@ -29,15 +29,18 @@ from comets_core.lockstep import PROGRESS_PREFIX
 from comets_core.messages import Alarm, Event, Frame, Grid, MessageError, Pose, Task
 from deploy.delivery import delivery
 from deploy.geojson import alarms_feature_collection, enu_to_wgs84, utm_epsg
-from deploy.history import AlarmSample, GridSnapshot, MissionHistory, Terrain
+from deploy.history import AlarmSample, GridSnapshot, MissionHistory, Terrain, thin_history
 from deploy.mission_summary import image_channel_summary, to_mm, to_ms
 from deploy.report import write_report
 from deploy.video import H264Writer
 from uav_sim.scenario import Scenario
 
 log = logging.getLogger(__name__)
-#: Karma's overview images kept for the mosaic (every other one is used)
-OVERVIEW_KEPT = 24
+#: Karma's overview images kept for the mosaic: every other one from the observation on, as
+#: JPEG (decoded only for the mosaic: a decoded image is ~10 times its JPEG)
+OVERVIEW_KEPT = 12
+#: Heliv IR frames kept for Figure 16 (it draws 6), thinned to span the whole mission
+SAMPLE_FRAMES_KEPT = 48
 
 CHANNELS = ("control", "telemetry", "bulk")
 
@@ -74,7 +77,8 @@ class MissionMonitor:
     #: frame at a time, so that a long mission's frames never pile up in memory
     video_dir: Path | None = None
     videos: dict[str, H264Writer] = field(default_factory=dict)
-    overview: list[np.ndarray] = field(default_factory=list)
+    overview: list[bytes] = field(default_factory=list)  # JPEG
+    _overview_seen: int = 0
     overview_where: list[tuple[float, float, float, float] | None] = field(default_factory=list)
     sample_frames: list[dict[str, Any]] = field(default_factory=list)
     observing_since: float | None = None
@@ -165,22 +169,25 @@ class MissionMonitor:
     def _on_overview(self, rec: Any) -> None:
         if self.observing_since is None:
             return
-        img = cv2.imdecode(np.frombuffer(rec.value.get("jpeg", b""), np.uint8), cv2.IMREAD_COLOR)
+        jpeg = rec.value.get("jpeg", b"")
+        img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
         if img is not None:
+            self._overview_seen += 1
+            if self._overview_seen % 2 == 0 or len(self.overview) >= OVERVIEW_KEPT:
+                return  # the mosaic takes every other image, and this many
             try:  # camera position and focal length, for the mosaic's ground scale
                 f = Frame.from_dict(rec.value)
                 where = (*(float(x) for x in f.pose.position), float(f.camera.K[0, 0]))
             except (MessageError, AttributeError, IndexError):
                 where = None
             with self.lock:
-                if len(self.overview) < OVERVIEW_KEPT:  # what the mosaic uses, no more
-                    self.overview.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-                    self.overview_where.append(where)
+                self.overview.append(jpeg)
+                self.overview_where.append(where)
 
     def _on_sample_frame(self, rec: Any) -> None:
         with self.lock:
-            if len(self.sample_frames) < 400:
-                self.sample_frames.append(rec.value)
+            self.sample_frames.append(rec.value)
+            thin_history(self.sample_frames, SAMPLE_FRAMES_KEPT)
 
     # ------------------------------------------------------------------ state
 
@@ -388,7 +395,10 @@ class MissionMonitor:
         """Karma's overview mosaic and its ground scale (m/px at the reference image)."""
         from aiip.mosaic import build_mosaic
 
-        images = self.overview[::2][: OVERVIEW_KEPT // 2]
+        decoded = (
+            cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_COLOR) for j in self.overview
+        )
+        images = [cv2.cvtColor(img, cv2.COLOR_BGR2RGB) for img in decoded if img is not None]
         if len(images) < 2:
             return None, None
         try:
@@ -396,7 +406,7 @@ class MissionMonitor:
         except ValueError as exc:  # overview images that do not overlap: say so, go on
             log.warning("overview mosaic failed: %s", exc)
             return None, None
-        where = self.overview_where[::2][: OVERVIEW_KEPT // 2][len(images) // 2]
+        where = self.overview_where[len(images) // 2]
         gsd = None
         if where is not None and dem is not None:
             e, n, u, fx = where

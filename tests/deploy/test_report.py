@@ -206,3 +206,45 @@ def test_a_long_mission_history_stays_bounded_and_keeps_its_status_changes() -> 
     xs = list(range(5))
     thin_history(xs, cap=5)
     assert xs == [0, 1, 2, 3, 4]  # at the cap: untouched
+
+
+def test_the_monitor_keeps_every_other_overview_as_jpeg_and_mosaics_them() -> None:
+    """Karma's overview images are kept compressed, as many as the mosaic uses (the soak saw
+    24 decoded images, ~1 MB each, fill the launcher during the observation)."""
+    from types import SimpleNamespace
+
+    import cv2
+
+    from deploy.monitor import OVERVIEW_KEPT, MissionMonitor
+    from uav_sim.scenario import load_scenario
+
+    rng = np.random.default_rng(5)
+    scene = cv2.resize(rng.integers(0, 255, (90, 160, 3), dtype=np.uint8), (1280, 720))
+    scene = cv2.GaussianBlur(scene, (0, 0), 3)
+    monitor = MissionMonitor(load_scenario("lousa"), [])
+    monitor._on_overview(SimpleNamespace(value={"jpeg": b""}))  # before the observation
+    monitor.observing_since = 0.0
+    monitor._on_overview(SimpleNamespace(value={"jpeg": b"not a jpeg"}))
+    for k in range(3 * OVERVIEW_KEPT):
+        crop = scene[100:420, 8 * k : 8 * k + 480]
+        jpeg = cv2.imencode(".jpg", crop, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
+        monitor._on_overview(SimpleNamespace(value={"jpeg": jpeg}))
+    assert len(monitor.overview) == OVERVIEW_KEPT
+    assert all(type(j) is bytes for j in monitor.overview)
+    assert monitor.overview_where == [None] * OVERVIEW_KEPT  # no camera in these records
+    mosaic, gsd = monitor._mosaic()
+    # 12 images 16 px apart: wider than one
+    assert mosaic is not None and mosaic.shape[1] > 480 + 8 * OVERVIEW_KEPT and gsd is None
+
+
+def test_the_monitor_keeps_a_few_ir_frames_spread_over_the_mission() -> None:
+    from types import SimpleNamespace
+
+    from deploy.monitor import SAMPLE_FRAMES_KEPT, MissionMonitor
+    from uav_sim.scenario import load_scenario
+
+    monitor = MissionMonitor(load_scenario("lousa"), [])
+    for k in range(1000):
+        monitor._on_sample_frame(SimpleNamespace(value={"t": float(k)}))
+    times = [v["t"] for v in monitor.sample_frames]
+    assert len(times) <= SAMPLE_FRAMES_KEPT and times[0] == 0.0 and times[-1] == 999.0
