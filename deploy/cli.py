@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from importlib import metadata
 
-from deploy import commands, malloc_arenas
+from deploy import commands, glibc_malloc
 from deploy.errors import EXIT_FAILURE, CommandError
 
 
@@ -88,7 +88,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # ignored: restore the interrupt so that the request is heard. A terminal's Ctrl-C still
     # reaches only the foreground job.
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    malloc_arenas.limit_arenas()  # before any thread of Zenoh's allocates
+    glibc_malloc.limit_arenas()  # before any thread of Zenoh's allocates
+    glibc_malloc.trim_every()  # a long mission's freed memory goes back to the system
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)

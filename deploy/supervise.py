@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from deploy import malloc_arenas
+from deploy import glibc_malloc
 
 log = logging.getLogger(__name__)
 
@@ -23,8 +23,8 @@ log = logging.getLogger(__name__)
 PARENT_ENV = "COMETS_LAUNCHER_PID"
 
 #: glibc's malloc arenas for a launched process, unless the environment sets its own
-#: (:mod:`deploy.malloc_arenas`)
-MALLOC_ARENAS = str(malloc_arenas.ARENAS)
+#: (:mod:`deploy.glibc_malloc`)
+MALLOC_ARENAS = str(glibc_malloc.ARENAS)
 
 
 def _python_command(cmd: Sequence[str]) -> list[str]:
@@ -50,7 +50,7 @@ def spawn(
     """Start one node process (its own session: the terminal's Ctrl-C reaches the launcher
     only, which stops the nodes in order)."""
     env = dict(os.environ, **{PARENT_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1"})
-    env.setdefault(malloc_arenas.ENV, MALLOC_ARENAS)
+    env.setdefault(glibc_malloc.ENV, MALLOC_ARENAS)
     argv = [*wrap, *_python_command(cmd)]
     stream: Any = None
     if log_path is not None:

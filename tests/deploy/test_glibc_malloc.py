@@ -1,10 +1,11 @@
-"""Every ``comets`` process allocates from a few malloc arenas (deploy.malloc_arenas)."""
+"""Every ``comets`` process allocates from a few malloc arenas (deploy.glibc_malloc)."""
 
 from __future__ import annotations
 
 import platform
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -45,13 +46,13 @@ def arenas(limit: str, env_arenas: str | None = None) -> int:
 
 
 def test_limit_arenas_caps_the_arenas_threads_open():
-    limit = "from deploy.malloc_arenas import limit_arenas; assert limit_arenas(2)"
+    limit = "from deploy.glibc_malloc import limit_arenas; assert limit_arenas(2)"
     assert arenas("") > 2  # glibc's default: an arena per thread, here
     assert arenas(limit) <= 2
 
 
 def test_the_environment_wins_over_limit_arenas():
-    limit = "from deploy.malloc_arenas import limit_arenas; assert not limit_arenas(2)"
+    limit = "from deploy.glibc_malloc import limit_arenas; assert not limit_arenas(2)"
     assert arenas(limit, env_arenas="6") > 2
 
 
@@ -59,6 +60,42 @@ def test_every_comets_command_limits_its_arenas(monkeypatch, capsys):
     import deploy.cli as cli
 
     calls = []
-    monkeypatch.setattr(cli.malloc_arenas, "limit_arenas", lambda: calls.append(1) or True)
+    monkeypatch.setattr(cli.glibc_malloc, "limit_arenas", lambda: calls.append(1) or True)
     assert cli.main([]) == 2  # no command: the help, after the limit
+    assert calls == [1]
+
+
+# 40 MB in 100 kB blocks (below glibc's mmap threshold: inside the arena), then every block
+# freed but each tenth: the holes stay in the process until trimmed
+HOLES = """
+import sys
+from deploy.glibc_malloc import trim
+def rss():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+blocks = [b"x" * 100_000 for _ in range(400)]
+blocks = blocks[::10]
+before = rss()
+assert trim()
+print(before, rss())
+"""
+
+
+def test_trim_gives_freed_holes_back():
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(Path(__file__).parents[2])}
+    out = subprocess.run(
+        [sys.executable, "-c", HOLES], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert out.returncode == 0, out.stderr
+    before, after = (int(x) for x in out.stdout.split())
+    assert before - after > 20_000, (before, after)  # KiB: most of the 36 MB of holes
+
+
+def test_every_comets_command_trims_its_memory(monkeypatch, capsys):
+    import deploy.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli.glibc_malloc, "trim_every", lambda: calls.append(1))
+    assert cli.main([]) == 2
     assert calls == [1]
