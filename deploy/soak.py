@@ -228,6 +228,7 @@ def run_soak(
     t0 = time.monotonic()
     started: float | None = None  # when every node answered: the soak's clock starts there
     bb = None
+    interrupted = False  # Ctrl-C / SIGINT: stop, and still say what was measured
     try:
         with open(out / "soak.jsonl", "w") as log:
             while proc.poll() is None:
@@ -272,6 +273,8 @@ def run_soak(
                 if say:
                     total = sum(v or 0 for v in sample["rss_kib"].values()) / 1024
                     say(f"soak t={sample['t']:.0f} s: {len(procs)} processes, {total:.0f} MiB")
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         if bb is not None:
             bb.close()
@@ -294,6 +297,7 @@ def run_soak(
         "launch_exit": proc.returncode,
         "startup_s": None if started is None else round(started - t0, 1),
         "ended_early": measured < duration - every,
+        "interrupted": interrupted,
         "processes": growth(samples, warmup_s) if warmup_s is not None else {},
         "boards_last": samples[-1]["boards"] if samples else {},
     }

@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
                 f"{g['growth_pct']:+.1f} %",
                 file=sys.stderr,
             )
+    if result["interrupted"]:
+        print(f"comets soak: interrupted; what was measured is in {args.out}/", file=sys.stderr)
+        return 130
     if result["ended_early"]:
         raise RunFailure(f"the launch ended before the soak did (see {args.out}/run/)")
     return 0

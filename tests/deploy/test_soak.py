@@ -107,3 +107,28 @@ def test_growth_tells_shared_memory_from_the_rest() -> None:
     # samples of an older soak.jsonl, without shared memory
     g = growth([{"t": 0, "rss_kib": {"a": 100}}, {"t": 1, "rss_kib": {"a": 110}}], 0)["a"]
     assert g["growth_pct"] == 10.0 and "private_growth_pct" not in g
+
+
+@pytest.mark.slow
+def test_an_interrupted_soak_still_says_what_it_measured(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "soak"
+    cmd = [sys.executable, "-m", "deploy", "soak", str(small_mission(tmp_path))]
+    cmd += ["--minutes", "30", "--every", "2", "--warmup", "4", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    jsonl = out / "soak.jsonl"
+    while time.monotonic() < deadline and proc.poll() is None:
+        if jsonl.exists() and len(jsonl.read_text().splitlines()) >= 5:
+            break
+        time.sleep(1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 130, err[-3000:]
+    assert "interrupted" in err.splitlines()[-1]
+    result = json.loads((out / "soak.json").read_text())
+    assert result["interrupted"] and result["ended_early"] and result["samples"] >= 5
+    assert result["processes"]["launcher"]["rss_end_mib"] > 50
+    assert json.loads((out / "run" / "summary.json").read_text())["end"] == "interrupted"
