@@ -25,7 +25,6 @@ import math
 import multiprocessing
 import tempfile
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -196,6 +195,10 @@ class EvalSettings:
     keep: bool = False  # keep each run's folder (summary.json, alarms.geojson) under out
 
 
+def _run_indexed(job: tuple[int, np.random.SeedSequence, Any, EvalSettings, Path | None]):
+    return job[0], run_one(*job)
+
+
 def run_one(
     index: int, child: np.random.SeedSequence, base: Any, settings: EvalSettings, out: Path | None
 ) -> RunOutcome:
@@ -268,13 +271,12 @@ def evaluate(
             done(i, run_one(i, child, base, settings, out))
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futures = {
-                pool.submit(run_one, i, child, base, settings, out): i
-                for i, child in enumerate(children)
-            }
-            for fut in as_completed(futures):
-                done(futures[fut], fut.result())
+        work = [(i, child, base, settings, out) for i, child in enumerate(children)]
+        # leaving the pool terminates its workers, on an error or an interrupt too: an
+        # evaluation stopped by Ctrl-C or SIGTERM leaves no mission running behind it
+        with ctx.Pool(processes=jobs) as pool:
+            for i, outcome in pool.imap_unordered(_run_indexed, work):
+                done(i, outcome)
     metrics = _metrics(outcomes, seed, base.name, settings, runs)
     if out is not None:
         _write(out, metrics)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -31,6 +32,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -50,6 +55,9 @@ def run(args: argparse.Namespace) -> int:
         revisit_period=args.revisit,
         keep=args.keep,
     )
+    # SIGTERM stops an evaluation as Ctrl-C does: its workers are terminated, and metrics.json
+    # keeps the runs done (exit code 130)
+    signal.signal(signal.SIGTERM, _interrupt)
     bar = tqdm(total=args.runs, unit="mission", desc="evaluate", file=sys.stderr)
     totals = {"detected": 0, "fires": 0, "false": 0}
 

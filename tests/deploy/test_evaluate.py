@@ -134,3 +134,34 @@ def test_evaluate_json_with_two_jobs(capsys: pytest.CaptureFixture[str], tmp_pat
     }
     assert json.loads((tmp_path / "metrics.json").read_text())["runs"] == 2
     assert all(math.isfinite(r["sim_time_s"]) for r in metrics["per_run"])
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_evaluation_and_its_workers(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "deploy", "evaluate", "--scenario", str(SMALL), "--runs", "6"]
+    cmd += ["--jobs", "2", "--patrol", "200", "--revisit", "130", "--max-time", "400"]
+    cmd += ["--out", str(tmp_path)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def workers() -> list[int]:
+        out = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True)
+        return [int(p) for p in out.stdout.split()]
+
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(workers()) < 2:
+        time.sleep(0.5)
+    started = workers()
+    assert len(started) >= 2, "no workers"
+    time.sleep(3.0)  # inside their missions
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(Path(f"/proc/{p}").exists() for p in started):
+        time.sleep(0.5)
+    assert not [p for p in started if Path(f"/proc/{p}").exists()], "workers left running"
