@@ -234,7 +234,7 @@ def test_launch_serves_the_live_view_and_ctrl_c_writes_a_summary(tmp_path: Path)
     out = tmp_path / "run"
     said, code, err = _live_then_ctrl_c(
         ["launch", str(small_mission(tmp_path)), "--out", str(out), "--live", "--live-port",
-         str(live), "--no-report"],
+         str(live), "--no-report", "--speed", "1"],  # real time: still running at the Ctrl-C
         live,
         fix_timeout=240.0,
     )  # fmt: skip
