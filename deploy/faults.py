@@ -267,7 +267,7 @@ class FaultActions:
 
     def kill(self, name: str) -> None:
         self._hold(self._boards(name), math.inf)
-        item = self.sup.items.pop(name)
+        item = self.sup.take(name)
         self._away[name] = item
         if item.child is not None and item.child.alive():
             item.child.proc.kill()  # SIGKILL: no clean close, no final counters
@@ -277,10 +277,12 @@ class FaultActions:
 
     def restart(self, name: str) -> None:
         item = self._away.pop(name)
+        if self.sup.stopping:  # the mission ended meanwhile: nothing to start again
+            return
         item.restarts += 1
         item.restarted_at = time.monotonic()
         item.start()
-        self.sup.items[name] = item
+        self.sup.put_back(item)
         self.sup.events.append({"process": name, "event": "restarted after a fault"})
         self._hold(self._boards(name), time.monotonic() + REJOIN_GRACE)
 

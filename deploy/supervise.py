@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -154,23 +155,43 @@ class Supervisor:
 
     :meth:`check` is called from the launcher's loop: it reaps dead children, restarts the
     ones whose policy allows it and returns False once a child died that may not (or may no
-    more) be restarted. ``events`` lists what happened, for ``summary.json``."""
+    more) be restarted. ``events`` lists what happened, for ``summary.json``. A fault injector
+    takes a child out (:meth:`take`) and puts it back (:meth:`put_back`) from its own thread:
+    one lock orders that against the loop's look at the children (an injected ``kill -9``
+    once met the loop iterating them: "dictionary changed size during iteration")."""
 
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self.items: dict[str, Supervised] = {}
         self.events: list[dict[str, Any]] = []
         self._clock = clock
         self._t0 = clock()
+        self._lock = threading.RLock()
         self.stopping = False
 
     def add(self, name: str, cmd: Sequence[str], *, log_path: Path | None, wrap=()) -> Child:
         item = Supervised(name, list(cmd), log_path, tuple(wrap))
-        self.items[name] = item
-        return item.start()
+        with self._lock:
+            self.items[name] = item
+            return item.start()
+
+    def take(self, name: str) -> Supervised:
+        """Take ``name`` out of supervision (a fault is about to kill it): never restarted
+        by :meth:`check` until :meth:`put_back`."""
+        with self._lock:
+            return self.items.pop(name)
+
+    def put_back(self, item: Supervised) -> None:
+        """Supervise ``item`` again (restarted by the fault that took it)."""
+        with self._lock:
+            self.items[item.name] = item
+
+    def _items(self) -> list[Supervised]:
+        with self._lock:
+            return list(self.items.values())
 
     @property
     def children(self) -> list[Child]:
-        return [i.child for i in self.items.values() if i.child is not None]
+        return [i.child for i in self._items() if i.child is not None]
 
     def _event(self, name: str, what: str, **extra: Any) -> None:
         ev = {"t_wall": round(self._clock() - self._t0, 3), "process": name, "event": what}
@@ -181,22 +202,28 @@ class Supervisor:
     def check(self) -> bool:
         """Restart what may be restarted; False if a child is gone for good."""
         ok = True
-        for item in self.items.values():
-            c = item.child
-            if c is None or c.alive() or self.stopping:
-                if item.gave_up:
-                    ok = False
-                continue
-            code = c.proc.returncode
-            item.exits.append(code)
-            item.child = None
+        dead: list[tuple[Supervised, int]] = []
+        with self._lock:  # a child taken out meanwhile is not seen dead here
+            for item in self.items.values():
+                c = item.child
+                if c is None or c.alive() or self.stopping:
+                    if item.gave_up:
+                        ok = False
+                    continue
+                item.exits.append(c.proc.returncode)
+                item.child = None
+                dead.append((item, c.proc.returncode))
+        for item, code in dead:
             pol = policy_for(item.name)
             if pol.restart and item.restarts < pol.max_restarts:
                 self._event(item.name, "exited", code=code, log=str(item.log_path))
                 time.sleep(pol.backoff)
-                item.restarts += 1
-                item.restarted_at = self._clock()
-                item.start()
+                with self._lock:
+                    if self.stopping or self.items.get(item.name) is not item:
+                        continue
+                    item.restarts += 1
+                    item.restarted_at = self._clock()
+                    item.start()
                 self._event(item.name, "restarted", restart=item.restarts)
             else:
                 why = pol.why if not pol.restart else f"restarted {item.restarts} times already"
@@ -208,16 +235,16 @@ class Supervisor:
     def restarting(self, grace: float) -> set[str]:
         """Processes restarted less than ``grace`` s ago (their blackboard may be away)."""
         now = self._clock()
-        return {i.name for i in self.items.values() if now - i.restarted_at < grace}
+        return {i.name for i in self._items() if now - i.restarted_at < grace}
 
     def stop(self, *, grace: float = 5.0, names: Sequence[str] | None = None) -> None:
         self.stopping = True
-        chosen = [i for n, i in self.items.items() if names is None or n in names]
+        chosen = [i for i in self._items() if names is None or i.name in names]
         stop_children([i.child for i in chosen if i.child is not None], grace=grace)
 
     def summary(self) -> dict[str, Any]:
         return {
-            "restarts": {n: i.restarts for n, i in self.items.items() if i.restarts},
+            "restarts": {i.name: i.restarts for i in self._items() if i.restarts},
             "events": list(self.events),
         }
 

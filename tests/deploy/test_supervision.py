@@ -81,6 +81,50 @@ def test_a_vehicle_is_not_restarted(tmp_path):
         sup.stop(grace=1.0)
 
 
+def test_a_fault_takes_a_child_out_while_the_loop_checks_them(tmp_path):
+    """FaultActions kills and restarts from the injector's thread while the launcher's loop
+    checks the children: a Lousã kill-dacle run died of "dictionary changed size during
+    iteration". A child taken out is not seen dead, hence not restarted by the loop."""
+    import threading
+
+    from deploy.faults import FaultActions
+    from deploy.plan import NodeSpec
+
+    sup = Supervisor()
+    for name in ("dacle", "aiip-heliv-ir", "control", "sim-karma"):
+        sup.add(name, SLEEPER, log_path=tmp_path / f"{name}.log")
+    actions = FaultActions(sup, [NodeSpec("dacle", "ground")])
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def loop() -> None:
+        try:
+            while not done.is_set():
+                sup.check()
+                sup.restarting(1.0)
+                sup.children  # noqa: B018 - the property iterates them
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    checker = threading.Thread(target=loop)
+    checker.start()
+    try:
+        for _ in range(3):
+            actions.kill("dacle")  # SIGKILL: seen dead by a check that still held it
+            time.sleep(0.05)
+            assert "dacle" not in sup.items
+            actions.restart("dacle")
+        for _ in range(3000):  # the bare take / put back, as fast as they go
+            sup.put_back(sup.take("control"))
+    finally:
+        done.set()
+        checker.join(timeout=30)
+        sup.stop(grace=1.0)
+    assert not errors, errors
+    assert sup.summary()["restarts"] == {"dacle": 3}  # the faults' restarts, none of check's
+    assert [e["event"] for e in sup.events].count("restarted") == 0
+
+
 class FakeBoard:
     def __init__(self):
         self.cbs = []
