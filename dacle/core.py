@@ -122,40 +122,75 @@ class Outbound:
 class SeenIds:
     """The record ids already taken, in bounded memory.
 
-    Per slot run ``(key, writer, incarnation)`` it keeps the highest sequence number and the
-    numbers of the last ``window`` records; an id more than ``window`` records behind the highest
-    counts as seen (the blackboard's replica never delivers a slot's older records anyway, so
-    only an offline replay in a scrambled order could tell the difference).
+    Per slot run ``(key, writer, incarnation)`` it keeps the highest sequence number and which
+    of the last ``window`` numbers below it were taken, as the bits of one integer (bit ``i``:
+    ``top - i``): ``window / 8`` bytes per slot run, where a set of numbers took ~60 bytes per
+    record (a soak's DACLE grew by 3 MiB filling them). An id more than ``window`` records
+    behind the highest counts as seen (the blackboard's replica never delivers a slot's older
+    records anyway, so only an offline replay in a scrambled order could tell the difference).
+
+    >>> seen = SeenIds(window=8)
+    >>> for q in (1, 2, 5, 20):
+    ...     seen.add(("k", "w", 1, q))
+    >>> [q for q in range(10, 22) if ("k", "w", 1, q) in seen]
+    [10, 11, 12, 20]
     """
 
     def __init__(self, window: int = 4096) -> None:
         self.window = int(window)
-        self._slots: dict[tuple[str, str, int], list[Any]] = {}
+        self._slots: dict[tuple[str, str, int], list[int]] = {}  # run -> [top, taken bits]
         self.n = 0
 
     def __contains__(self, rid: tuple[str, str, int, int]) -> bool:
         entry = self._slots.get(rid[:3])
         if entry is None:
             return False
-        top, recent = entry
-        seq = rid[3]
-        if seq > top:
+        behind = entry[0] - rid[3]
+        if behind < 0:
             return False
-        return seq <= top - self.window or seq in recent
+        return behind >= self.window or bool(entry[1] >> behind & 1)
 
     def add(self, rid: tuple[str, str, int, int]) -> None:
-        entry = self._slots.setdefault(rid[:3], [-1, set()])
-        seq = rid[3]
-        entry[1].add(seq)
+        run, seq = rid[:3], rid[3]
         self.n += 1
-        if seq > entry[0]:
-            entry[0] = seq
-        if len(entry[1]) > 2 * self.window:
-            low = entry[0] - self.window
-            entry[1] = {q for q in entry[1] if q > low}
+        entry = self._slots.get(run)
+        if entry is None:
+            self._slots[run] = [seq, 1]
+            return
+        top, bits = entry
+        if seq > top:
+            ahead = seq - top
+            bits = (bits << ahead | 1) & ((1 << self.window) - 1) if ahead < self.window else 1
+            entry[0], entry[1] = seq, bits
+        elif top - seq < self.window:
+            entry[1] = bits | 1 << (top - seq)
+
+    def runs(self) -> dict[tuple[str, str, int], list[Any]]:
+        """Per slot run ``[top, [the numbers taken within the window]]`` (the snapshot's form)."""
+        out = {}
+        for run, (top, bits) in self._slots.items():
+            flags = bin(bits)[:1:-1]  # bit 0 first
+            out[run] = [top, [top - i for i, f in enumerate(flags) if f == "1"]]
+        return out
+
+    def restore_runs(self, runs: dict[tuple[str, str, int], Any]) -> None:
+        """Take back what :meth:`runs` gave (``window`` already set)."""
+        self._slots = {}
+        for run, (top, taken) in runs.items():
+            bits = 0
+            for q in taken:
+                if 0 <= top - q < self.window:
+                    bits |= 1 << (top - q)
+            self._slots[tuple(run)] = [int(top), bits]
 
     def __len__(self) -> int:
         return self.n
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # a version-1 (pickle) snapshot kept the numbers taken as a set per slot run
+        self.__dict__.update(state)
+        if any(not isinstance(e[1], int) for e in self._slots.values()):
+            self.restore_runs({run: (top, taken) for run, (top, taken) in self._slots.items()})
 
 
 def classify(key: str) -> tuple[str, str, str] | None:

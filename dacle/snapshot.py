@@ -257,7 +257,7 @@ def snapshot_document(core: DacleCore, *, segment: int, published: int) -> dict[
         "core": state,
         "grid": _take(core.grid, GRID_STATE),
         "tracker": _take(core.tracker, TRACKER_STATE),
-        "seen": _take(core.seen, SEEN_STATE),
+        "seen": {**_take(core.seen, ("window", "n")), "_slots": encode(core.seen.runs())},
     }
 
 
@@ -312,8 +312,10 @@ def _restore_value(obj: Any, name: str, value: Any) -> Any:
             return OrderedDict((k, _message("view", v)) for k, v in value.items())
         if name == "_frames_done":
             return OrderedDict(value)
-    if isinstance(obj, SeenIds) and name == "_slots":
-        return {k: [top, set(recent)] for k, (top, recent) in value.items()}
+    if isinstance(obj, SeenIds) and name == "_slots":  # its bits, from the numbers taken
+        restored = SeenIds(obj.window)
+        restored.restore_runs(value)
+        return restored._slots
     return value
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -174,4 +176,11 @@ def test_seen_ids_are_bounded_and_exact_within_the_window() -> None:
     assert ("k", "w", 1, 5000) not in seen  # newer
     assert ("k", "w", 1, 10) in seen  # far behind: counted as seen
     assert ("k", "w", 2, 4998) not in seen and ("other", "w", 1, 4998) not in seen
-    assert sum(len(e[1]) for e in seen._slots.values()) <= 200
+    ((top, taken),) = seen.runs().values()
+    assert top == 4998 and taken == list(range(4998, 4898, -2))  # exact within the window
+    # the window's bits, not a set of numbers: a few hundred bytes for any number of records
+    assert sys.getsizeof(seen._slots[("k", "w", 1)][1]) <= 100 // 8 + 40
+    for q in (10**18, 10**18 + 3):  # a jump far ahead does not grow a huge integer
+        seen.add(("k", "w", 1, q))
+    assert ("k", "w", 1, 10**18) in seen and ("k", "w", 1, 10**18 + 1) not in seen
+    assert sys.getsizeof(seen._slots[("k", "w", 1)][1]) <= 100 // 8 + 40

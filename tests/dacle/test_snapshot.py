@@ -60,6 +60,8 @@ def test_restored_core_continues_exactly_like_the_original(story) -> None:
     assert doc["format"] == snap.FORMAT and doc["format_version"] == snap.FORMAT_VERSION == 4
     restored, segment, published = snap.restore_core(doc)
     assert (segment, published) == (3, core.n_events)
+    assert restored.seen._slots == core.seen._slots and len(restored.seen) == len(core.seen)
+    assert all(r.id in restored.seen for r in recs[:600] if r.seq >= 0)  # replayed: duplicates
     assert _run(restored, recs[600:]) == _run(core, recs[600:])
 
 
