@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import logging
 import os
 import platform
@@ -43,11 +44,17 @@ TRIM_EVERY = 60.0
 _M_ARENA_MAX = -8  # mallopt's parameter number, glibc's malloc.h
 
 
+@functools.cache
 def _libc() -> ctypes.CDLL | None:
+    """glibc, loaded once (``find_library`` runs a subprocess: not at every start and trim)."""
     if platform.libc_ver()[0] != "glibc":
         return None
     try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return ctypes.CDLL("libc.so.6", use_errno=True)
+    except OSError:
+        name = ctypes.util.find_library("c")  # another soname: ask the system
+    try:
+        return ctypes.CDLL(name, use_errno=True) if name else None
     except OSError as exc:
         log.debug("no C library to tune: %s", exc)
         return None
