@@ -112,6 +112,14 @@ class AiipNode:
         self._stab_shape: tuple[int, ...] | None = None
 
     def start(self) -> AiipNode:
+        # its slots taken before the first frame: readers find a new writer only after a few
+        # milliseconds, and what it sent before could be lost (blackboard.Blackboard.claim)
+        for key, channel in (
+            (self.measures_key, self._control),
+            (self.view_key, self._control),
+            (self.stabilized_key, self._bulk),
+        ):
+            self.bb.claim(key, channel)
         register_checks(self.bb, (self.task_key, self.frame_key))  # invalid ones never arrive
         self._task_watch = self.bb.watch(self.task_key, self._on_task)
         if self.ack_frames:

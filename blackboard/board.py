@@ -50,6 +50,11 @@ class Board(Protocol):
         transport batches); their sequence numbers."""
         ...
 
+    def claim(self, key: str, channel: Channel = Channel.CONTROL) -> None:
+        """Take slot ``key`` on ``channel`` before its first record (readers see the writer
+        before anything is sent: nothing is lost while they find it)."""
+        ...
+
     def delete(self, key: str) -> int:
         """Delete slot ``key`` (this node writes it); the deletion's seq."""
         ...

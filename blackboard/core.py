@@ -65,6 +65,7 @@ class Blackboard:
         batching: Batching = DEFAULT_BATCHING,
         authenticate: Authenticate | None = None,
         key_writers: KeyWriters | None = None,
+        lossless: bool = False,
     ) -> None:
         self.mission = check_chunk(mission, "mission")
         self.node = check_chunk(node, "node")
@@ -72,6 +73,7 @@ class Blackboard:
         self.max_future = float(max_future)
         self.limits = limits
         self.claim_timeout = float(claim_timeout)
+        self.lossless = bool(lossless)
         self.prefix = mission_prefix(mission)
         conf, self.listen = build_config(mode, connect, listen, config_file)
         self.connect = tuple(connect) if not isinstance(connect, str) else (connect,)
@@ -154,7 +156,9 @@ class Blackboard:
         node name an authenticated session speaks for; records of another writer from it are
         refused as ``impersonation``), ``key_writers`` (a :data:`~blackboard.identity.KeyWriters`
         hook: the writers allowed on a key; records of any other are refused as
-        ``impersonation``).
+        ``impersonation``), ``lossless`` (a full queue blocks the writer on every channel
+        instead of dropping telemetry and bulk samples: for lockstep simulations, which must
+        reproduce whatever the machine's load; default false).
         """
         return cls(mission, node, mode, connect, listen, config_file, **kwargs)
 
@@ -215,6 +219,26 @@ class Blackboard:
             slot = self._write_slot(key, values[0], channel)
         return self._writer.send_burst(slot, values)
 
+    def claim(self, key: str, channel: Channel = Channel.CONTROL) -> None:
+        """Take slot ``key`` on ``channel`` now, before its first record is written.
+
+        A reader's watch sees a new writer some milliseconds after its publisher appears and
+        asks the writer's cache meanwhile; on the classes without recovery (telemetry, bulk)
+        records sent in that window can be lost (measured: 600 bulk records of 60 kB written at
+        once by a new reliable writer, and a watch lost 1 to 37 of them in 3 runs of 5; none in
+        5 runs once the slot had been claimed half a second before). A node that must lose
+        nothing, a lockstep one, claims its slots when it starts. :class:`SecondWriterError`
+        as :meth:`write`; ``ValueError`` if the slot is this node's on another channel.
+        """
+        if self._closed:
+            raise BlackboardError(f"blackboard {self.node!r} is closed: cannot claim {key!r}")
+        channel = Channel(channel)
+        slot = self._slots.get(key) or self._claim(key, channel)
+        if slot.channel != channel:
+            raise ValueError(
+                f"slot {key!r} was opened on channel {slot.channel.name}, not {channel.name}"
+            )
+
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this node writes; the deletion's seq.
 
@@ -262,7 +286,7 @@ class Blackboard:
             token = self._ownership.claim(key)
             slot = Slot(key, self.prefix + key, channel)
             slot.token = token
-            slot.pub = declare_publisher(self._session, slot.full, channel)
+            slot.pub = declare_publisher(self._session, slot.full, channel, lossless=self.lossless)
             self._writer.attach(slot)
             self._replica.own(key, self.node)
             self._slots[key] = slot

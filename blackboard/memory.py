@@ -176,6 +176,21 @@ class MemoryBoard:
         """:meth:`write` of each value in order (in memory, a burst is no different)."""
         return [self.write(key, v, channel) for v in values]
 
+    def claim(self, key: str, channel: Channel = Channel.CONTROL) -> None:
+        """Take slot ``key`` on ``channel`` without writing (in memory nothing can be lost
+        meanwhile: this only checks the owner and the channel, as :meth:`write` would)."""
+        if self.closed:
+            raise BlackboardError(f"board {self.node!r} is closed: cannot claim {key!r}")
+        check_key(key, pattern=False)
+        channel = Channel(channel)
+        with self.bus.lock:
+            if self._channel.setdefault(key, channel) is not channel:
+                raise ValueError(
+                    f"slot {key!r} was opened on channel {self._channel[key].name}, "
+                    f"not {channel.name}"
+                )
+            self.bus._claim(key, self.node)
+
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this board writes: every board forgets it."""
         with self.bus.lock:

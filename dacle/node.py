@@ -102,6 +102,10 @@ class DacleNode:
         """Recover the saved state, republish it, and start watching."""
 
         self._channels = {"control": Channel.CONTROL, "telemetry": Channel.TELEMETRY}
+        # taken before anything is written: what a new writer sends while its readers are
+        # still finding it could be lost (blackboard.Blackboard.claim)
+        self.bb.claim(keys.DACLE_EVENTS, Channel.CONTROL)
+        self.bb.claim(keys.DACLE_GRID, Channel.TELEMETRY)
         self.durable, pending = DurableCore.open(
             self.state_dir,
             self.config,

@@ -28,7 +28,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from blackboard import Mesh
+from blackboard import Blackboard, Mesh
 from deploy import nodes
 from deploy.delivery import final_counters, wait_quiet
 from deploy.mission_summary import format_table
@@ -133,6 +133,11 @@ class Mission:
         end = "not started"
         interrupted = False
         counted: dict[str, Any] = {}  # node name → the node whose own counters it reports
+
+        def board(name: str) -> Blackboard:
+            # lockstep: no sample dropped on a busy machine, or the seeded run would differ
+            return mesh.node(name, lossless=lockstep)
+
         try:
             mon_bb = mesh.node("monitor")
             if self.opts.record or self.opts.live_port is not None:
@@ -149,25 +154,25 @@ class Mission:
                 recorder.attach(mon_bb, "**")
             monitor.attach(mon_bb)
             dacle = nodes.build_dacle(
-                mesh.node(nodes.DACLE), world, topo, self.out / "dacle_state", lockstep=lockstep
+                board(nodes.DACLE), world, topo, self.out / "dacle_state", lockstep=lockstep
             ).start()
             stoppers.append(dacle.stop)
             counted[nodes.DACLE] = dacle
             for uav, cam in topo.cameras:
-                bb = mesh.node(nodes.aiip_name(uav, cam))
+                bb = board(nodes.aiip_name(uav, cam))
                 aiip = nodes.build_aiip(bb, world, topo, uav, cam, lockstep=lockstep)
                 stoppers.append(aiip.start().stop)
                 counted[nodes.aiip_name(uav, cam)] = aiip
             control = nodes.build_control(
-                mesh.node(nodes.CONTROL), world, topo, lockstep=lockstep
+                board(nodes.CONTROL), world, topo, lockstep=lockstep
             ).start()
             stoppers.append(control.stop)
             counted[nodes.CONTROL] = control
-            boards = {name: mesh.node(name) for name in world.vehicles}
+            boards = {name: board(name) for name in world.vehicles}
             sim = nodes.build_simulation(
                 world,
                 boards,
-                mesh.node("sim"),
+                board("sim"),
                 "sim",
                 speed=self.opts.speed,
                 step=self.opts.step,

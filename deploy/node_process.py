@@ -59,8 +59,10 @@ def open_board(
     connect: str | None,
     listen: str | None = None,
     config: str | Path | None = None,
+    lossless: bool = False,
 ) -> Any:
-    """A blackboard node, in the mode its Zenoh configuration file says (client without one)."""
+    """A blackboard node, in the mode its Zenoh configuration file says (client without one);
+    ``lossless`` for a lockstep node (:class:`blackboard.Blackboard`: nothing dropped)."""
     import json
 
     from blackboard import Blackboard
@@ -81,6 +83,7 @@ def open_board(
         listen=(listen,) if listen else (),
         config_file=None if config is None else str(config),
         key_writers=key_writers,
+        lossless=lossless,
     )
 
 
@@ -157,7 +160,14 @@ class NodeProcess:
         connect = o.connect
         if self.uav is not None and o.local_router:
             connect = self._open_router()
-        bb = open_board(o.mission, name, connect=connect, listen=o.listen, config=o.config)
+        bb = open_board(
+            o.mission,
+            name,
+            connect=connect,
+            listen=o.listen,
+            config=o.config,
+            lossless=not o.realtime,  # lockstep: a seeded run reproduces (deploy.nodes)
+        )
         self.boards[name] = bb
         return bb
 

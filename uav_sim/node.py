@@ -120,6 +120,7 @@ class SimulationNode:
     # ------------------------------------------------------------------ life cycle
 
     def start(self) -> SimulationNode:
+        self._claim_outputs()
         for uav, bb in self.boards.items():
             register_checks(bb, (keys.uav_task(uav),))  # invalid tasks never arrive
             self._watches.append(bb.watch(keys.uav_task(uav), self._on_task))
@@ -223,6 +224,22 @@ class SimulationNode:
             now = self.mission_now()
             chans = {f"{u}/{c}": ch.report(now) for (u, c), ch in sorted(self.channels.items())}
         return {"published": dict(self.published), "image_channel": chans}
+
+    def _claim_outputs(self) -> None:
+        """Every slot this node writes, claimed before the first step: readers take a few
+        milliseconds to find a new writer, and a pose or frame sent before that could be lost
+        (:meth:`blackboard.Blackboard.claim`), which in lockstep would change the run."""
+        for uav, bb in self.boards.items():
+            vehicle = self.world.vehicles.get(uav)
+            if vehicle is None:
+                continue
+            bb.claim(keys.uav_pose(uav), Channel.TELEMETRY)
+            if vehicle.model.fire_sensor is not None:
+                bb.claim(keys.uav_firesensor(uav), Channel.CONTROL)
+            for cam in vehicle.model.cameras:
+                bb.claim(keys.uav_frame(uav, cam.name), Channel.BULK)
+        if self.write_clock:
+            self.clock_board.claim(keys.CLOCK, Channel.TELEMETRY)
 
     # ------------------------------------------------------------------ loop
 

@@ -292,3 +292,52 @@ def test_a_closed_blackboard_refuses_writes_and_stops_membership_callbacks(mesh)
     b.close()  # b leaving is no event for a closed node
     time.sleep(0.3)
     assert len(events) == seen
+
+
+def test_a_claimed_lossless_slot_delivers_a_whole_burst(mesh):
+    """A watch finds a new writer a few milliseconds after its publisher appears, and a burst
+    of bulk records sent meanwhile can be lost (Blackboard.claim: in 3 of 5 standalone runs,
+    though rarely inside this suite). Claimed first, by a lossless node, all arrive."""
+    a = mesh.node("a", lossless=True)
+    b = mesh.node("b")
+    got: list[int] = []
+    b.watch("f", lambda r: got.append(r.seq), maxsize=1000)
+    a.claim("f", Channel.BULK)
+    assert a.read("f") is None  # a claim writes nothing
+    time.sleep(0.5)  # the reader finds the writer (what a lockstep node's start-up gives)
+    blob = bytes(60_000)
+    for i in range(600):
+        a.write("f", {"i": i, "b": blob}, channel=Channel.BULK)
+    assert wait_for(lambda: got and got[-1] == 600)
+    assert got == list(range(1, 601)), sorted(set(range(1, 601)) - set(got))[:10]
+
+
+def test_claim_checks_the_owner_and_the_channel(mesh):
+    a, b = mesh.node("a"), mesh.node("b")
+    a.claim("c", Channel.TELEMETRY)
+    a.claim("c", Channel.TELEMETRY)  # again: nothing changes
+    with pytest.raises(ValueError, match="channel TELEMETRY"):
+        a.claim("c", Channel.BULK)
+    assert wait_for(lambda: _refused(b, "c"))
+    assert a.write("c", 1, channel=Channel.TELEMETRY) == 1
+
+
+def _refused(node, key: str) -> bool:
+    try:
+        node.claim(key, Channel.TELEMETRY)
+    except SecondWriterError:
+        return True
+    return False
+
+
+def test_lossless_publishers_block(mesh):
+    """Lockstep nodes: no class drops a sample at a full queue (blackboard.qos)."""
+    import zenoh
+
+    plain, lossless = mesh.node("p"), mesh.node("l", lossless=True)
+    for ch in (Channel.TELEMETRY, Channel.BULK):
+        plain.claim(f"p{ch.name}", ch)
+        lossless.claim(f"l{ch.name}", ch)
+        assert plain._slots[f"p{ch.name}"].pub.congestion_control == zenoh.CongestionControl.DROP
+        pub = lossless._slots[f"l{ch.name}"].pub
+        assert pub.congestion_control == zenoh.CongestionControl.BLOCK

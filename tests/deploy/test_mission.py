@@ -140,6 +140,15 @@ def test_scoring() -> None:
 
 
 @pytest.mark.slow
+def test_lockstep_loses_no_record_on_any_class(small_run: tuple[Path, dict]) -> None:
+    """A lost frame or pose would change a seeded run (its nodes are lossless and claim their
+    slots at start: blackboard.Blackboard.claim); a machine's load must not."""
+    _, summary = small_run
+    for ch in ("control", "telemetry", "bulk"):
+        m = summary["messages"][ch]
+        assert m["lost"] == 0 and m["received"] == m["expected"], (ch, m)
+
+
 def test_same_seed_same_summary(small_run: tuple[Path, dict], tmp_path: Path) -> None:
     _, first = small_run
     second = _run(tmp_path, report=False)
