@@ -235,7 +235,7 @@ class AiipNode:
                 self._publish(result)
         finally:
             if self.barrier is not None:
-                self.barrier.processed(rec.key, rec.seq)
+                self.barrier.processed(rec.key, rec.seq, rec.incarnation)
 
     def _publish(self, result: FrameResult) -> None:
         with self._lock:
@@ -246,8 +246,8 @@ class AiipNode:
             if self._observing:
                 self._stabilize(result)
         if self.barrier is not None:
-            self.barrier.wrote(self.measures_key, seq_m)
-            self.barrier.wrote(self.view_key, seq_v)
+            self.barrier.wrote(self.measures_key, seq_m, self.bb.incarnation)
+            self.barrier.wrote(self.view_key, seq_v, self.bb.incarnation)
         if self.on_result is not None:
             self.on_result(result)
 

@@ -38,6 +38,7 @@ class Board(Protocol):
 
     node: str
     mission: str
+    incarnation: int  # of this run of the node: in each record it writes
 
     def write(self, key: str, value: Any, channel: Channel = Channel.CONTROL) -> int:
         """Publish ``value`` to slot ``key``; its sequence number."""

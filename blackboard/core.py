@@ -172,6 +172,12 @@ class Blackboard:
         return f"Blackboard(mission={self.mission!r}, node={self.node!r}, mode={self.mode!r})"
 
     @property
+    def incarnation(self) -> int:
+        """This node's incarnation: a random number of this run, in every record it writes
+        (a restarted node's records are told from its predecessor's by it)."""
+        return self._incarnation
+
+    @property
     def session(self) -> zenoh.Session:
         """The underlying Zenoh session (for tools and tests; nodes should not need it)."""
         return self._session

@@ -4,14 +4,19 @@ A simulated mission is a pipeline of nodes (vehicles → AIIP → DACLE → cont
 vehicles) that talk only through the blackboard. Run freely, its outcome would depend on thread
 timing. Instead every node publishes a *progress* slot ``progress/<node>`` after each step::
 
-    {"step": k, "t": t_k, "outputs": {key: seq, ...}}
+    {"step": k, "t": t_k, "outputs": {key: [seq, incarnation], ...}}
 
-``outputs`` names the sequence number of the last record the node wrote on each of its keys up
-to step ``k``. A downstream node acknowledges step ``k`` only when every upstream node has
-acknowledged ``k`` *and* it has processed each of those records (or a newer one on the same
-key). This is a watermark, as in stream processing: it does not rely on records of different
-keys or channel classes arriving in order, and a record a consumer never saw (a bulk frame
-replaced by a fresher one) is covered by the newer one it did process.
+``outputs`` names the last record the node wrote on each of its keys up to step ``k``: its
+sequence number and the incarnation of the board that wrote it. A downstream node acknowledges
+step ``k`` only when every upstream node has acknowledged ``k`` *and* it has processed each of
+those records (or a newer one of the same incarnation on the same key). Sequence numbers start
+afresh with a restarted writer, so the incarnation is part of the watermark: a restarted AIIP's
+first measures (seq 1) are not "covered" by its dead predecessor's seq 50, which the consumer
+did process (seen once in CI: DACLE acknowledged the mission's last step before the restarted
+AIIP's last measures had reached it, and never counted them). This is a watermark, as in
+stream processing: it does not rely on records of different keys or channel classes arriving
+in order, and a record a consumer never saw (a bulk frame replaced by a fresher one) is covered
+by the newer one it did process.
 
 The simulator is the source: it waits for the last node of the loop (the control centre) to
 acknowledge step ``k`` before it computes step ``k + 1``, so the tasks it obeys at ``k + 1``
@@ -27,6 +32,7 @@ without taking part in any barrier.
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -35,9 +41,38 @@ from blackboard import Board, Channel, Record
 
 PROGRESS_PREFIX = "progress"
 
+log = logging.getLogger("comets.lockstep")
+
 
 def progress_key(node: str) -> str:
     return f"{PROGRESS_PREFIX}/{node}"
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def parse_progress(value: Any) -> dict[str, Any] | None:
+    """A progress record's value with its outputs as ``{key: (seq, incarnation)}``, or None
+    if it is not one (a barrier must not fail on a malformed record from the network).
+
+    >>> parse_progress({"step": 2, "t": 2.0, "outputs": {"uav/a/pose": [7, 42]}})
+    {'step': 2, 't': 2.0, 'outputs': {'uav/a/pose': (7, 42)}}
+    >>> parse_progress({"step": 2, "t": 2.0, "outputs": {"uav/a/pose": 7}}) is None
+    True
+    """
+    if not isinstance(value, dict) or not _is_int(value.get("step")):
+        return None
+    t = value.get("t")
+    outputs = value.get("outputs", {})
+    if not isinstance(t, (int, float)) or isinstance(t, bool) or not isinstance(outputs, dict):
+        return None
+    runs: dict[str, tuple[int, int]] = {}
+    for key, run in outputs.items():
+        if not (isinstance(run, (list, tuple)) and len(run) == 2 and all(map(_is_int, run))):
+            return None
+        runs[str(key)] = (run[0], run[1])
+    return {"step": value["step"], "t": float(t), "outputs": runs}
 
 
 class StepBarrier:
@@ -68,9 +103,9 @@ class StepBarrier:
         self.node = node
         self.upstream = tuple(upstream)
         self._consumes = consumes or (lambda key: True)
-        self._processed: dict[str, int] = {}
+        self._processed: dict[tuple[str, int], int] = {}  # (key, incarnation) -> seq
         self._progress: dict[str, dict[str, Any]] = {}
-        self._outputs: dict[str, int] = {}
+        self._outputs: dict[str, tuple[int, int]] = {}  # key -> (seq, incarnation)
         self._cond = threading.Condition()
         self._watches = [
             bb.watch(
@@ -84,21 +119,28 @@ class StepBarrier:
     # -- inputs -------------------------------------------------------------------------
     def _on_progress(self, rec: Record) -> None:
         node = rec.key.rsplit("/", 1)[-1]
+        progress = parse_progress(rec.value)
+        if progress is None:
+            log.warning("lockstep: malformed %s from %s ignored", rec.key, rec.writer)
+            return
         with self._cond:
-            self._progress[node] = rec.value
+            self._progress[node] = progress
             self._cond.notify_all()
 
-    def processed(self, key: str, seq: int) -> None:
-        """Call after a record of ``key`` with sequence ``seq`` has been fully handled."""
+    def processed(self, key: str, seq: int, incarnation: int) -> None:
+        """Call after the record ``seq`` of ``key``, written by a board of ``incarnation``
+        (its :class:`~blackboard.Record`'s), has been fully handled."""
         with self._cond:
-            if seq > self._processed.get(key, -1):
-                self._processed[key] = seq
+            run = (key, incarnation)
+            if seq > self._processed.get(run, -1):
+                self._processed[run] = seq
             self._cond.notify_all()
 
-    def wrote(self, key: str, seq: int) -> None:
-        """Call after this node wrote ``seq`` on ``key`` (declared at the next ack)."""
+    def wrote(self, key: str, seq: int, incarnation: int) -> None:
+        """Call after this node's board of ``incarnation`` wrote ``seq`` on ``key`` (declared
+        at the next ack)."""
         with self._cond:
-            self._outputs[key] = seq
+            self._outputs[key] = (seq, incarnation)
 
     # -- barrier ------------------------------------------------------------------------
     def upstream_step(self) -> int:
@@ -116,8 +158,8 @@ class StepBarrier:
         if self._upstream_step() < k:
             return False
         for u in self.upstream:
-            for key, seq in self._progress[u].get("outputs", {}).items():
-                if self._consumes(key) and self._processed.get(key, -1) < seq:
+            for key, (seq, incarnation) in self._progress[u].get("outputs", {}).items():
+                if self._consumes(key) and self._processed.get((key, incarnation), -1) < seq:
                     return False
         return True
 
@@ -135,7 +177,7 @@ class StepBarrier:
     def ack(self, k: int, t: float) -> None:
         """Declare step ``k`` (sensing time ``t``) done, with the outputs written so far."""
         with self._cond:
-            outputs = dict(self._outputs)
+            outputs = {key: list(run) for key, run in self._outputs.items()}
         self.bb.write(
             progress_key(self.node),
             {"step": int(k), "t": float(t), "outputs": outputs},
@@ -170,10 +212,10 @@ class ProgressReporter:
         self._t = float("-inf")
         self._lock = threading.Lock()
 
-    def processed(self, key: str, seq: int) -> None:
+    def processed(self, key: str, seq: int, incarnation: int) -> None:
         """Nothing to wait for: kept for the nodes' common code path."""
 
-    def wrote(self, key: str, seq: int) -> None:
+    def wrote(self, key: str, seq: int, incarnation: int) -> None:
         """Nothing downstream waits for outputs: kept for the nodes' common code path."""
 
     def wait(self, k: int, timeout: float | None = None) -> bool:

@@ -186,7 +186,7 @@ class DacleNode:
             log.exception("dacle: failed on %s", rec.key)
         finally:
             if self.barrier is not None:
-                self.barrier.processed(rec.key, rec.seq)
+                self.barrier.processed(rec.key, rec.seq, rec.incarnation)
 
     def _drain(self) -> None:
         """Release the reorder window and publish what comes out (never raises)."""
@@ -223,7 +223,7 @@ class DacleNode:
         for o in outs:
             seq = self.bb.write(o.key, o.value, channel=self._channels[o.channel])
             if self.barrier is not None:
-                self.barrier.wrote(o.key, seq)
+                self.barrier.wrote(o.key, seq, self.bb.incarnation)
 
     def stats(self) -> dict[str, Any]:
         with self._lock:

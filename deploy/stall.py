@@ -1,12 +1,12 @@
 """The lockstep never waits forever: the launcher's stall watch (``comets launch
 --stall-timeout``).
 
-Every lockstep node writes ``progress/<node>`` = ``{"step", "t", "outputs": {key: seq}}`` after
-each step (:mod:`comets_core.lockstep`). When no node's progress moves for ``timeout`` s of
-wall time, the mission is stalled: the watch names the node that is furthest behind, the step
-it has not completed, and the keys (with the sequence numbers) that the nodes ahead of it wrote
-for that step: one of those records never reached it, or it cannot process it. The launcher
-then ends the mission with that reason instead of hanging.
+Every lockstep node writes ``progress/<node>`` = ``{"step", "t", "outputs": {key: [seq,
+incarnation]}}`` after each step (:mod:`comets_core.lockstep`). When no node's progress moves
+for ``timeout`` s of wall time, the mission is stalled: the watch names the node that is
+furthest behind, the step it has not completed, and the keys (with the sequence numbers) that
+the nodes ahead of it wrote for that step: one of those records never reached it, or it cannot
+process it. The launcher then ends the mission with that reason instead of hanging.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from blackboard.board import Board
-from comets_core.lockstep import PROGRESS_PREFIX
+from comets_core.lockstep import PROGRESS_PREFIX, parse_progress
 
 #: Lockstep order (deploy/nodes.py): vehicles → AIIPs → DACLE → control centre.
 _PIPELINE = {"sim": 0, "aiip": 1, "dacle": 2, "control": 3}
@@ -38,10 +38,11 @@ class StallWatch:
         bb.watch(f"{PROGRESS_PREFIX}/*", self._on_progress)
 
     def _on_progress(self, rec: Any) -> None:
-        if not isinstance(rec.value, dict):
+        progress = parse_progress(rec.value)
+        if progress is None:
             return
         with self._lock:
-            self._progress[rec.key.rsplit("/", 1)[-1]] = rec.value
+            self._progress[rec.key.rsplit("/", 1)[-1]] = progress
             self._moved = self._clock()
 
     def pause(self, seconds: float) -> None:
@@ -72,7 +73,7 @@ def describe_stall(progress: dict[str, dict[str, Any]], idle: float) -> str:
     ahead = sorted(n for n, s in steps.items() if s >= k)
     waited = []
     for n in ahead:
-        for key, seq in sorted((progress[n].get("outputs") or {}).items()):
+        for key, (seq, _) in sorted((progress[n].get("outputs") or {}).items()):
             waited.append(f"{key}#{seq} ({n})")
     what = ", ".join(waited[:6]) + (" …" if len(waited) > 6 else "")
     return (

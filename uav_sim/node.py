@@ -183,7 +183,7 @@ class SimulationNode:
             log.warning("rejected task on %s from %s: %s", rec.key, rec.writer, exc)
         finally:  # queued (or rejected) before the step that must obey it may start
             if self.barrier is not None:
-                self.barrier.processed(rec.key, rec.seq)
+                self.barrier.processed(rec.key, rec.seq, rec.incarnation)
 
     def mission_now(self) -> float:
         """The vehicle's mission clock: ``speed`` × wall seconds since the loop started (the
@@ -316,9 +316,9 @@ class SimulationNode:
                     break
                 time.sleep(0.002)
 
-    def _wrote(self, key: str, seq: int) -> None:
+    def _wrote(self, bb: Board, key: str, seq: int) -> None:
         if self.barrier is not None:
-            self.barrier.wrote(key, seq)
+            self.barrier.wrote(key, seq, bb.incarnation)
 
     def _publish(self, sensed: Sensed) -> None:
         # a vehicle's poses (and readings) of one step go as one burst, one sample: a router's
@@ -329,18 +329,19 @@ class SimulationNode:
             bb = self.boards.get(uav)
             if bb is not None:
                 key = keys.uav_pose(uav)
-                self._wrote(key, bb.write_many(key, values, Channel.TELEMETRY)[-1])
+                self._wrote(bb, key, bb.write_many(key, values, Channel.TELEMETRY)[-1])
                 self.published["pose"] += len(values)
         for uav, values in _per_vehicle(sensed.readings, lambda r: r.to_dict()):
             bb = self.boards.get(uav)
             if bb is not None:
                 key = keys.uav_firesensor(uav)
-                self._wrote(key, bb.write_many(key, values, Channel.CONTROL)[-1])
+                self._wrote(bb, key, bb.write_many(key, values, Channel.CONTROL)[-1])
                 self.published["firesensor"] += len(values)
         for f in sensed.frames:
             bb = self.boards.get(f.uav)
             if bb is not None:
                 self._wrote(
+                    bb,
                     keys.uav_frame(f.uav, f.cam),
                     bb.write(keys.uav_frame(f.uav, f.cam), f.to_dict(), Channel.BULK),
                 )
@@ -367,7 +368,7 @@ class SimulationNode:
         key = keys.uav_frame(raw.uav, raw.cam)
         # without the simulator's truth (mask PNG, true pose): ~600 B a frame that no AIIP
         # reads, as much as a floor-quality JPEG on a modem
-        self._wrote(key, bb.write(key, frame.to_dict(truth=False), Channel.BULK))
+        self._wrote(bb, key, bb.write(key, frame.to_dict(truth=False), Channel.BULK))
         self.published["frame"] += 1
         now = self.mission_now()
         channel.sent(raw.t, now, enc.nbytes, enc.rung)
@@ -516,7 +517,7 @@ class ControlCentreNode:
             key = keys.uav_task(task.uav)
             seq = self.bb.write(key, task.to_dict(), Channel.CONTROL)
             if self.barrier is not None:
-                self.barrier.wrote(key, seq)
+                self.barrier.wrote(key, seq, self.bb.incarnation)
             self.sent.append(task)
 
     def _on_pose(self, rec: Record) -> None:
@@ -541,7 +542,7 @@ class ControlCentreNode:
             self.errors += 1
         finally:
             if self.barrier is not None:
-                self.barrier.processed(rec.key, rec.seq)
+                self.barrier.processed(rec.key, rec.seq, rec.incarnation)
 
     def _on_event(self, rec: Record) -> None:
         try:
@@ -550,7 +551,7 @@ class ControlCentreNode:
             self.errors += 1
             log.warning("rejected event from %s: %s", rec.writer, exc)
             if self.barrier is not None:
-                self.barrier.processed(rec.key, rec.seq)
+                self.barrier.processed(rec.key, rec.seq, rec.incarnation)
             return
         with self._lock:
             if self.barrier is None:
@@ -558,7 +559,7 @@ class ControlCentreNode:
             else:  # acted on at the end of the step (_ack_loop)
                 self._pending.append((event.t, rec.seq, event))
         if self.barrier is not None:
-            self.barrier.processed(rec.key, rec.seq)
+            self.barrier.processed(rec.key, rec.seq, rec.incarnation)
 
     def _on_channel(self, rec: Record) -> None:
         try:

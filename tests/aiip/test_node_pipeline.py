@@ -90,13 +90,13 @@ def test_node_publishes_and_acks_steps(ir_frames: tuple[World, list]) -> None:
         dacle.watch(progress_key("aiip-heliv-ir"), acks.append)
         for k, frame in enumerate(frames[:3]):
             seq = sim.write(frame_key, frame.to_dict(), Channel.BULK)
-            sim_barrier.wrote(frame_key, seq)
+            sim_barrier.wrote(frame_key, seq, sim.incarnation)
             sim_barrier.ack(k, frame.t)
         assert done.wait(10.0)
         waiter = StepBarrier(dacle, "dacle", upstream=["aiip-heliv-ir"])
         for rec in got:
-            waiter.processed(rec.key, rec.seq)
-        waiter.processed(keys.aiip_view("heliv", "ir"), 1 << 30)
+            waiter.processed(rec.key, rec.seq, rec.incarnation)
+        waiter.processed(keys.aiip_view("heliv", "ir"), 1 << 30, got[0].incarnation)
         assert waiter.wait(2, timeout=10.0)  # the AIIP acknowledged all three steps
         assert node.frames_processed == 3 and node.frames_failed == 0
         assert all(Measures.from_dict(r.value).uav == "heliv" for r in got)

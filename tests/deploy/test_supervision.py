@@ -143,10 +143,10 @@ def test_the_stall_watch_names_the_node_and_the_records_it_waits_for():
     bb = FakeBoard()
     watch = StallWatch(bb, timeout=10.0, clock=lambda: now[0])
     progress = {
-        "sim-heliv": {"step": 5, "outputs": {"uav/heliv/firesensor": 6}},
-        "aiip-heliv-ir": {"step": 5, "outputs": {"aiip/heliv/ir/measures": 4}},
-        "dacle": {"step": 4, "outputs": {}},
-        "control": {"step": 4, "outputs": {}},
+        "sim-heliv": {"step": 5, "t": 5.0, "outputs": {"uav/heliv/firesensor": [6, 11]}},
+        "aiip-heliv-ir": {"step": 5, "t": 5.0, "outputs": {"aiip/heliv/ir/measures": [4, 12]}},
+        "dacle": {"step": 4, "t": 4.0, "outputs": {}},
+        "control": {"step": 4, "t": 4.0, "outputs": {}},
     }
     for node, p in progress.items():
         bb.cbs[0](Rec(f"progress/{node}", p))
@@ -159,7 +159,7 @@ def test_the_stall_watch_names_the_node_and_the_records_it_waits_for():
     assert "uav/heliv/firesensor#6 (sim-heliv)" in reason
     watch.pause(30.0)
     assert watch.check() is None
-    bb.cbs[0](Rec("progress/dacle", {"step": 5}))
+    bb.cbs[0](Rec("progress/dacle", {"step": 5, "t": 5.0}))
     now[0] = 12.0
     assert watch.check() is None
     assert "no node completed a step" in describe_stall({}, 10.0)
@@ -261,8 +261,9 @@ def test_kill_9_during_launch_is_restarted_with_the_fault_free_outcome(tmp_path,
     counts = sup["dacle_counts"]
     recorded = recorded_readings(tmp_path / "run")
     # every reading fused exactly once (a redelivered one is dropped as a duplicate)
-    assert counts["accepted:reading"] == recorded["reading"], (counts, recorded)
-    assert counts["accepted:measures"] == recorded["measures"], (counts, recorded)
+    why = (counts, recorded)
+    assert counts["accepted:reading"] == recorded["reading"], why
+    assert counts["accepted:measures"] == recorded["measures"], why
 
     assert mission_processes(mission) == []
 
