@@ -20,6 +20,9 @@
   share its poses and Zenoh leave, ``FRAME_SHARE``), bytes/s against the frames at the
   cameras' own settings and against the AIIP on board, and the frames' delay p95 against the
   channel's 2 s bound.
+- **Recovery** (:mod:`benchmarks.links_recovery`): seconds until every client is back after the
+  router is killed and restarted, and until every replica agrees after a partition of the fleet
+  heals (20 s; 8 s with ``--quick``), against the issue's bounds of 5 s and 3 s.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import numpy as np
 import zenoh
 
 from benchmarks.harness import Row
+from benchmarks.links_recovery import partition_heal_agreement, router_restart_rejoin
 from blackboard.config import build_config
 from deploy.linkproxy import LinkParams, LinkProxy, parse_endpoint
 
@@ -333,6 +337,26 @@ def run(quick: bool) -> list[Row]:
             "s",
             "the channel's delay bound",
             2.0,
+        )
+    )
+    rejoin = router_restart_rejoin()
+    rows.append(
+        Row.compare(
+            "links.router_restart_rejoin_s",
+            rejoin["seconds"],
+            "s",
+            "the issue's bound: every client back within 5 s",
+            5.0,
+        )
+    )
+    heal = partition_heal_agreement(cut_s=8.0 if quick else 20.0)
+    rows.append(
+        Row.compare(
+            "links.partition_heal_agree_s",
+            heal["seconds"],
+            "s",
+            "the issue's bound: every replica agrees within 3 s of the heal",
+            3.0,
         )
     )
     return rows
