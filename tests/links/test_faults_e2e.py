@@ -54,7 +54,7 @@ def _launch(tmp_path: Path, profile: str) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("profile", ["kill-dacle", "kill-router", "partition"])
+@pytest.mark.parametrize("profile", ["kill-dacle", "kill-aiip", "kill-router", "partition"])
 def test_fault_profile_loses_no_control_record(tmp_path: Path, profile: str) -> None:
     s = _launch(tmp_path, profile)
     assert s["end"] in ("observation done", "patrol done", "time limit")
@@ -64,6 +64,19 @@ def test_fault_profile_loses_no_control_record(tmp_path: Path, profile: str) -> 
         assert any(w.startswith("restart") for w in applied)
     else:
         assert any(w.startswith("heal") for w in applied)
+    control = s["messages"]["control"]
+    assert control["expected"] > 0 and control["lost"] == 0, control["consumers"]
+    assert min(a["error_m"] for a in s["alarms"]) < 3.0  # the fire was found
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("profile", ["degraded-wifi", "blackouts"])
+def test_link_profile_with_outages_loses_no_control_record(tmp_path: Path, profile: str) -> None:
+    s = _launch(tmp_path, profile)
+    assert s["end"] in ("observation done", "patrol done", "time limit")
+    assert all(v["profile"] == profile for v in s["links"].values())
+    # the links did drop out (random outages, mean up 40-60 s, over a mission of minutes)
+    assert sum(v["outages"] for v in s["links"].values()) > 0, s["links"]
     control = s["messages"]["control"]
     assert control["expected"] > 0 and control["lost"] == 0, control["consumers"]
     assert min(a["error_m"] for a in s["alarms"]) < 3.0  # the fire was found
