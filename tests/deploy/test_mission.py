@@ -146,7 +146,12 @@ def test_lockstep_loses_no_record_on_any_class(small_run: tuple[Path, dict]) -> 
     _, summary = small_run
     for ch in ("control", "telemetry", "bulk"):
         m = summary["messages"][ch]
-        assert m["lost"] == 0 and m["received"] == m["expected"], (ch, m)
+        assert m["expected"] > 0 and m["lost"] == 0, (ch, m)
+        # per consumer: every record on a slot it watches, each once (the channel's own
+        # "received" also counts the launcher's stats/ and launch/ bookkeeping and start-up
+        # queries, so it is no measure of loss)
+        for node, c in m["consumers"].items():
+            assert c["received"] == c["expected"], (ch, node, c)
 
 
 def test_same_seed_same_summary(small_run: tuple[Path, dict], tmp_path: Path) -> None:
