@@ -48,19 +48,33 @@ def lawnmower(
     *,
     start: np.ndarray | None = None,
     step: float = 50.0,
+    offset: float = 0.0,
 ) -> np.ndarray:
     """Boustrophedon search path over ``area`` at ``altitude`` m above the terrain, (N, 3).
 
-    Legs run north-south, ``spacing`` m apart, inset by half a spacing from the edges; points
-    every ``step`` m along the legs let the vehicle follow the terrain. The sweep starts from
-    the west or east side, whichever is nearer ``start``.
+    Legs run north-south, ``spacing`` m apart, inset by half a spacing from the edges and
+    shifted east by ``offset`` m (modulo the spacing; never past the east edge); points every
+    ``step`` m along the legs let the vehicle follow the terrain. The sweep starts from the
+    west or east side, whichever is nearer ``start``.
+
+    Examples
+    --------
+    >>> from uav_sim.scenario import Area
+    >>> area = Area(29, True, 0.0, 0.0, e_min=0.0, e_max=120.0, n_min=0.0, n_max=100.0)
+    >>> flat = lambda e, n: 0.0 * e
+    >>> np.unique(lawnmower(area, 30.0, 40.0, flat)[:, 0]).tolist()
+    [15.0, 45.0, 75.0, 105.0]
+    >>> np.unique(lawnmower(area, 30.0, 40.0, flat, offset=15.0)[:, 0]).tolist()
+    [30.0, 60.0, 90.0, 120.0]
     """
     if spacing <= 0 or altitude <= 0:
         raise ValueError("spacing and altitude must be positive")
     e0, e1 = area.e_min + spacing / 2, area.e_max - spacing / 2
     n0, n1 = area.n_min + spacing / 2, area.n_max - spacing / 2
-    n_legs = max(1, int(math.floor((e1 - e0) / spacing)) + 1)
-    es = e0 + spacing * np.arange(n_legs)
+    shift = float(offset) % spacing
+    last = min(e1 + shift, area.e_max)
+    n_legs = max(1, int(math.floor((last - e0 - shift) / spacing + 1e-9)) + 1)
+    es = e0 + shift + spacing * np.arange(n_legs)
     if start is not None and abs(start[0] - e1) < abs(start[0] - e0):
         es = es[::-1]
     south_first = start is None or abs(start[1] - n0) <= abs(start[1] - n1)
@@ -177,6 +191,7 @@ class ControlCentre:
         self.patrol_budget = config.patrol_budget
         self.revisit_period = config.revisit_period
         self.priority_areas = config.priority_areas
+        self.patrol_stagger = config.patrol_stagger
         self.passes = 0  # sweeps started
         self._pass_t0 = 0.0
         self._pass_over = False
@@ -198,6 +213,7 @@ class ControlCentre:
                 patrol_budget=scenario.patrol_budget,
                 revisit_period=scenario.revisit_period,
                 priority_areas=scenario.priority_areas,
+                patrol_stagger=scenario.patrol_stagger,
             ),
         )
 
@@ -379,24 +395,26 @@ class ControlCentre:
         """Start another patrol sweep (priority areas first) from where the searcher is."""
         searcher = self._pick(SEARCH_PREFERENCE)
         start = self._pos(searcher) if searcher else None
+        # every other pass flies its legs between the previous pass's: a spot that lay at
+        # the edge of the fire sensor's footprint in one pass lies near its middle in the next
+        offset = self.patrol_stagger * self.search_spacing * (self.passes % 2)
         parts = []
-        for e0, e1, n0, n1 in self.priority_areas:
-            sub = replace(self.area, e_min=e0, e_max=e1, n_min=n0, n_max=n1)
+        areas = [
+            replace(self.area, e_min=e0, e_max=e1, n_min=n0, n_max=n1)
+            for e0, e1, n0, n1 in self.priority_areas
+        ]
+        for sub in (*areas, self.area):
             parts.append(
                 lawnmower(
-                    sub, self.search_spacing, self.search_altitude, self.ground_height, start=start
+                    sub,
+                    self.search_spacing,
+                    self.search_altitude,
+                    self.ground_height,
+                    start=start,
+                    offset=offset,
                 )
             )
             start = parts[-1][-1]
-        parts.append(
-            lawnmower(
-                self.area,
-                self.search_spacing,
-                self.search_altitude,
-                self.ground_height,
-                start=start,
-            )
-        )
         self.search_path = np.concatenate(parts)
         self.search_progress = 0
         self.searcher = searcher

@@ -20,6 +20,8 @@ pydantic_core._pydantic_core.ValidationError: 1 validation error for ControlCent
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from pydantic import Field
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
@@ -90,6 +92,11 @@ class ControlCentreConfig:
     )
     revisit_period: NonNegativeReal = Field(
         0.0, description="s between the starts of two patrol sweeps (0: back to back)"
+    )
+    patrol_stagger: Annotated[NonNegativeReal, Field(lt=1.0)] = Field(
+        0.5,
+        description="fraction of search_spacing by which every other patrol pass shifts its "
+        "legs east (0.5: midway between the previous pass's legs; 0: the same legs each pass)",
     )
     max_image_period: PositiveReal = Field(
         16.0,

@@ -168,6 +168,7 @@ class Scenario:
     patrol_budget: float = 0.0  # s of mission time during which new patrol sweeps start
     revisit_period: float = 0.0  # s between the starts of two patrol sweeps (0: back to back)
     priority_areas: tuple[tuple[float, float, float, float], ...] = ()  # (e0, e1, n0, n1) first
+    patrol_stagger: float = 0.5  # fraction of the spacing every other pass shifts its legs east
     source: str = ""
 
     @property
@@ -280,6 +281,7 @@ def parse_scenario(
         patrol_budget=d.search.patrol_budget,
         revisit_period=d.search.revisit_period,
         priority_areas=d.search.priority_areas,
+        patrol_stagger=d.search.patrol_stagger,
         source=source,
     )
 

@@ -123,6 +123,9 @@ class SearchTable(StrictModel):
     priority_areas: tuple[tuple[Real, Real, Real, Real], ...] = Field(
         (), description="[[e_min, e_max, n_min, n_max], …] m: swept first in every pass"
     )
+    patrol_stagger: Annotated[NonNegativeReal, Field(lt=1.0)] = Field(
+        0.5, description="fraction of the spacing every other patrol pass shifts its legs east"
+    )
 
 
 class CoverTable(StrictModel):

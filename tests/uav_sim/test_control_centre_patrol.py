@@ -75,6 +75,33 @@ def test_patrol_sweeps_again_after_the_revisit_period_until_the_budget() -> None
     assert any("patrol done" in m for _, m in cc.log)
 
 
+def _legs(path: np.ndarray) -> list[float]:
+    return np.unique(np.round(path[:, 0], 6)).tolist()
+
+
+def test_every_other_patrol_pass_flies_between_the_previous_legs() -> None:
+    """A weak fire between two legs is at the fan's far edge in one pass, so the next pass
+    flies midway (patrol_stagger 0.5) and the one after on the first pass's legs again."""
+    cc = _centre(patrol_budget=100.0, revisit_period=40.0)
+    cc.start(0.0)
+    legs = [_legs(cc.search_path)]
+    t = 1.0
+    while cc.stage == "search" and t < 400:
+        t = _fly(cc, t)
+        if cc.stage == "search" and cc._next_pass_at is not None:
+            t = max(t, cc._next_pass_at)
+            cc.on_pose(_pose("marvin", cc.search_path[-1], t))
+            legs.append(_legs(cc.search_path))
+    assert len(legs) == 3 and legs[0] == legs[2]
+    half = cc.search_spacing / 2
+    assert legs[1] == [e + half for e in legs[0] if e + half <= AREA.e_max]
+    same = _centre(patrol_budget=100.0, revisit_period=40.0, patrol_stagger=0.0)
+    same.start(0.0)
+    t = _fly(same, 1.0)
+    same.on_pose(_pose("marvin", same.search_path[-1], 40.0))
+    assert _legs(same.search_path) == legs[0]
+
+
 def test_a_fire_confirmed_on_patrol_is_observed_after_the_patrol() -> None:
     cc = _centre(patrol_budget=60.0, revisit_period=30.0)
     cc.start(0.0)
