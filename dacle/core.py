@@ -62,6 +62,11 @@ class DacleConfig:
     )
     grid_cell: PositiveReal = Field(1.0, description="m: side of a grid cell")
     grid_threshold: Real = Field(0.7, description="p above which grid cells form an alarm")
+    grid_alarm_std: NonNegativeReal = Field(
+        8.0,
+        description="m: horizontal std added to a grid alarm's covariance (the fire's place in "
+        "the sensor's footprint; 0: the region's moments alone, as in the paper)",
+    )
     grid_every: Count = Field(1, description="extract grid alarms every N readings")
     grid_publish_period: PositiveReal = Field(
         10.0, description="s of sensing time between published grids"
@@ -222,6 +227,7 @@ class DacleCore:
             heights,
             cfg.sensor,
             threshold=cfg.grid_threshold,
+            alarm_std=cfg.grid_alarm_std,
         )
         self.tracker = AlarmTracker(cfg.tracker, dem)
         self.seen = SeenIds()

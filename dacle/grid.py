@@ -85,6 +85,10 @@ class FireGrid:
         Cells above it form alarm regions (0.7 in the paper).
     height_sigma
         Standard deviation added to the height of an alarm (terrain model error), metres.
+    alarm_std
+        Horizontal standard deviation (m) added to an alarm's covariance in east and north:
+        where in the sensor's footprint the fire lies, which the region's own spread does not
+        say (module docstring). 0: the region's moments alone.
     """
 
     def __init__(
@@ -99,6 +103,7 @@ class FireGrid:
         p_max: float = 0.999,
         threshold: float = 0.7,
         height_sigma: float = 1.0,
+        alarm_std: float = 0.0,
     ) -> None:
         rows, cols = (int(s) for s in shape)
         if rows <= 0 or cols <= 0:
@@ -120,6 +125,9 @@ class FireGrid:
         self.model = model or FireSensorModel()
         self.p_min, self.p_max, self.threshold = float(p_min), float(p_max), float(threshold)
         self.height_sigma = float(height_sigma)
+        if not (math.isfinite(alarm_std) and alarm_std >= 0):
+            raise ValueError(f"alarm_std must be a finite non-negative number, got {alarm_std}")
+        self.alarm_std = float(alarm_std)
         self.p = np.full(self.shape, float(p0))
         self.e = self.origin[0] + (np.arange(cols) + 0.5) * self.cell  # column centres
         self.n = self.origin[1] + (np.arange(rows) + 0.5) * self.cell  # row centres
@@ -342,8 +350,9 @@ class FireGrid:
                 s = np.bincount(lab, weights=d[:, a] * d[:, b], minlength=count + 1)[1:] / n
                 second[:, a, b] = second[:, b, a] = s
         # one cell's own spread (uniform over a square) and the terrain model's height error
-        second[:, 0, 0] += self.cell**2 / 12.0
-        second[:, 1, 1] += self.cell**2 / 12.0
+        # ... and where in the footprint the fire is (alarm_std, module docstring)
+        second[:, 0, 0] += self.cell**2 / 12.0 + self.alarm_std**2
+        second[:, 1, 1] += self.cell**2 / 12.0 + self.alarm_std**2
         second[:, 2, 2] += self.height_sigma**2
         out = [
             GridAlarm(

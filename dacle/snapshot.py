@@ -92,6 +92,7 @@ GRID_DERIVED = (
     "p_max",
     "threshold",
     "height_sigma",
+    "alarm_std",
     "e",
     "n",
 )

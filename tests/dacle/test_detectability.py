@@ -112,7 +112,9 @@ def test_paper_switch_reproduces_the_equations_on_the_recorded_story() -> None:
     """One recorded sequence (the §5 story), two configurations: the defaults and the paper's
     equations literally. Both tell the story; the paper's fuses every frame as independent."""
     story, _, alarms_d, true_d = _run(DacleConfig())
-    _, core_p, alarms_p, true_p = _run(DacleConfig(tracker=TrackerConfig.paper()))
+    _, core_p, alarms_p, true_p = _run(
+        DacleConfig(tracker=TrackerConfig.paper(), grid_alarm_std=0.0)
+    )
     for alarms, true in ((alarms_d, true_d), (alarms_p, true_p)):
         assert true.status == "confirmed"
         assert np.linalg.norm(true.position[:2] - story.fire[:2]) < 3.0

@@ -129,6 +129,20 @@ def test_alarm_moments_of_a_painted_region() -> None:
     np.linalg.cholesky(a.cov)
 
 
+def test_alarm_std_widens_the_horizontal_covariance_only() -> None:
+    """The region's cells are where the readings agree most, not where the fire is: grid
+    alarms of evaluation missions lay 8-17 m from their fire, so alarm_std is added in E, N."""
+    plain = FireGrid(origin=(0.0, 0.0), shape=(50, 40), heights=2.0, height_sigma=0.5)
+    wide = FireGrid(origin=(0.0, 0.0), shape=(50, 40), heights=2.0, height_sigma=0.5, alarm_std=8.0)
+    for g in (plain, wide):
+        g.p[10:13, 20:26] = 0.9
+    (a,), (b,) = plain.alarms(0.0), wide.alarms(0.0)
+    np.testing.assert_allclose(b.position, a.position)
+    np.testing.assert_allclose(b.cov - a.cov, np.diag([64.0, 64.0, 0.0]), atol=1e-12)
+    with pytest.raises(ValueError, match="alarm_std"):
+        FireGrid(shape=(10, 10), alarm_std=math.nan)
+
+
 def test_one_cell_region_has_positive_definite_covariance() -> None:
     g = FireGrid(shape=(10, 10))
     g.p[4, 4] = 0.95
