@@ -244,6 +244,11 @@ class Blackboard:
             raise ValueError(
                 f"slot {key!r} was opened on channel {slot.channel.name}, not {channel.name}"
             )
+        # two nodes that claim at once both hold the slot until the earlier claim reaches
+        # the later one; from then on it is refused, to a claim as to a write
+        lost_to = self._lost.get(key)
+        if lost_to is not None:
+            raise SecondWriterError(f"slot {key!r} is owned by node {lost_to!r}; claim refused")
 
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this node writes; the deletion's seq.
