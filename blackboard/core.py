@@ -239,16 +239,7 @@ class Blackboard:
         if self._closed:
             raise BlackboardError(f"blackboard {self.node!r} is closed: cannot claim {key!r}")
         channel = Channel(channel)
-        slot = self._slots.get(key) or self._claim(key, channel)
-        if slot.channel != channel:
-            raise ValueError(
-                f"slot {key!r} was opened on channel {slot.channel.name}, not {channel.name}"
-            )
-        # two nodes that claim at once both hold the slot until the earlier claim reaches
-        # the later one; from then on it is refused, to a claim as to a write
-        lost_to = self._lost.get(key)
-        if lost_to is not None:
-            raise SecondWriterError(f"slot {key!r} is owned by node {lost_to!r}; claim refused")
+        self._checked(self._slots.get(key) or self._claim(key, channel), channel, "claim")
 
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this node writes; the deletion's seq.
@@ -277,13 +268,21 @@ class Blackboard:
         if slot is None:
             validate_value(value, self.limits)  # do not claim a slot for an invalid value
             slot = self._claim(key, channel)
-        elif slot.channel != channel:
+        return self._checked(slot, channel, "write")
+
+    def _checked(self, slot: Slot, channel: Channel, verb: str) -> Slot:
+        """``slot``, if this node may still ``verb`` it on ``channel``. Two nodes that claim
+        at once both hold the slot until the earlier claim reaches the later one; from then
+        on the later one is refused, a claim as a write."""
+        if slot.channel != channel:
             raise ValueError(
-                f"slot {key!r} was opened on channel {slot.channel.name}, not {channel.name}"
+                f"slot {slot.key!r} was opened on channel {slot.channel.name}, not {channel.name}"
             )
-        lost_to = self._lost.get(key)
+        lost_to = self._lost.get(slot.key)
         if lost_to is not None:
-            raise SecondWriterError(f"slot {key!r} is owned by node {lost_to!r}; write refused")
+            raise SecondWriterError(
+                f"slot {slot.key!r} is owned by node {lost_to!r}; {verb} refused"
+            )
         return slot
 
     def _claim(self, key: str, channel: Channel) -> Slot:

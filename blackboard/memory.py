@@ -156,12 +156,7 @@ class MemoryBoard:
         channel = Channel(channel)
         validate_value(value, self.bus.limits)
         with self.bus.lock:
-            if self._channel.setdefault(key, channel) is not channel:
-                raise ValueError(
-                    f"slot {key!r} was opened on channel {self._channel[key].name}, "
-                    f"not {channel.name}"
-                )
-            self.bus._claim(key, self.node)
+            self._take(key, channel)
             seq = self._seq[key] = self._seq.get(key, 0) + 1
             rec = Record(
                 key, value, self.node, seq, time.time(), channel, self.incarnation, self.born
@@ -184,12 +179,15 @@ class MemoryBoard:
         check_key(key, pattern=False)
         channel = Channel(channel)
         with self.bus.lock:
-            if self._channel.setdefault(key, channel) is not channel:
-                raise ValueError(
-                    f"slot {key!r} was opened on channel {self._channel[key].name}, "
-                    f"not {channel.name}"
-                )
-            self.bus._claim(key, self.node)
+            self._take(key, channel)
+
+    def _take(self, key: str, channel: Channel) -> None:
+        """Open slot ``key`` on ``channel`` for this board, or check it is (the bus lock held)."""
+        if self._channel.setdefault(key, channel) is not channel:
+            raise ValueError(
+                f"slot {key!r} was opened on channel {self._channel[key].name}, not {channel.name}"
+            )
+        self.bus._claim(key, self.node)
 
     def delete(self, key: str) -> int:
         """Delete slot ``key``, which this board writes: every board forgets it."""
