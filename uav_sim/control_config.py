@@ -34,7 +34,7 @@ __all__ = ["ControlCentreConfig"]
 class ControlCentreConfig:
     """Mission-planning parameters of the control centre (the stages of paper §5)."""
 
-    search_altitude: PositiveReal = Field(40.0, description="m AGL of the lawnmower sweep")
+    search_altitude: PositiveReal = Field(30.0, description="m AGL of the lawnmower sweep")
     search_spacing: PositiveReal = Field(30.0, description="m between lawnmower legs")
     safe_distance: NonNegativeReal = Field(
         60.0, description="m the searcher holds from an alarm being confirmed"

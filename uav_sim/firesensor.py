@@ -178,3 +178,51 @@ def read_sensor(
     if model.spike_rate and rng.random() < model.spike_rate:
         value += model.threshold * (1.0 + 2.0 * rng.random())
     return value, bool(value > model.threshold), contrib
+
+
+def pass_reading(
+    model: FireSensorModel,
+    altitude: float,
+    offset: float,
+    intensity: float,
+    *,
+    spacing_along: float = 10.0,
+    flame_centre: float = 0.5,
+) -> float:
+    """Best noise-free reading of a level pass over flat ground, ``offset`` m beside a fire.
+
+    The sensor flies a straight leg at ``altitude`` m above the fire's base, wings level,
+    reading every ``spacing_along`` m (Marvin: 5 m/s × 2 s); the value is the largest
+    expected reading over the pass (every phase of the reading grid), background excluded.
+    It is what the sweep planner needs (docs/sim.md, "Sweep altitude"): a fire is found on a
+    pass when this clears the threshold with room for the flicker.
+
+    Examples
+    --------
+    >>> m = FireSensorModel()
+    >>> round(pass_reading(m, 40.0, 0.0, 2400.0), 2)  # 0.2 × Lousã's fire under a 40 m leg
+    0.88
+    >>> pass_reading(m, 30.0, 0.0, 2400.0) > 1.5 * m.threshold  # the same under a 30 m leg
+    True
+    """
+    if altitude <= 0 or spacing_along <= 0:
+        raise ValueError("altitude and spacing_along must be positive")
+    reach = model.max_range + altitude
+    along = np.arange(-reach, reach, spacing_along / 5.0)  # five phases of the reading grid
+    # the sensor stays at the origin and the fire moves past it: one source per position
+    rel = np.column_stack(
+        [np.full(along.size, -float(offset)), -along, np.full(along.size, flame_centre - altitude)]
+    )
+    n = along.size
+    sources = UVSources(
+        positions=rel,
+        intensity=np.full(n, float(intensity)),
+        flicker=np.zeros(n),
+        lobe=np.full(n, np.inf),
+        mirror=np.zeros((n, 3)),
+        start=np.full(n, -np.inf),
+        names=("fire",) * n,
+        is_fire=np.ones(n, bool),
+    )
+    _, _, R = model.axis_world(np.array([0.0, 0.0, math.pi / 2]))  # flying north
+    return float(expected_radiation(model, np.zeros(3), R, sources, 0.0).max())

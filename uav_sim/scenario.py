@@ -162,8 +162,8 @@ class Scenario:
     sun_azimuth: float  # rad, clockwise from north (compass)
     sun_elevation: float  # rad
     wind: np.ndarray  # [vE, vN] m/s, the velocity of the air
-    search_altitude: float = 40.0  # m AGL for the fire-sensor sweep
-    search_spacing: float = 40.0  # m between lawnmower legs
+    search_altitude: float = 30.0  # m AGL for the fire-sensor sweep (docs/sim.md)
+    search_spacing: float = 30.0  # m between lawnmower legs
     sweep_first: bool = False  # confirm alarms only after the whole sweep (ControlCentre)
     patrol_budget: float = 0.0  # s of mission time during which new patrol sweeps start
     revisit_period: float = 0.0  # s between the starts of two patrol sweeps (0: back to back)

@@ -111,8 +111,8 @@ class WindTable(StrictModel):
 class SearchTable(StrictModel):
     """``[search]``: the fire-sensor sweep (see :class:`uav_sim.control_config`)."""
 
-    altitude: PositiveReal = Field(40.0, description="m AGL of the sweep")
-    spacing: PositiveReal = Field(40.0, description="m between lawnmower legs")
+    altitude: PositiveReal = Field(30.0, description="m AGL of the sweep")
+    spacing: PositiveReal = Field(30.0, description="m between lawnmower legs")
     sweep_first: Flag = Field(False, description="confirm alarms only after the whole sweep")
     patrol_budget: NonNegativeReal = Field(
         0.0, description="s of mission time during which new patrol sweeps start (0: one sweep)"
