@@ -14,8 +14,10 @@ Each run is a full ``comets mission`` (embedded, in lockstep) on a variant of th
   later discarded counts);
 * a missed fire gets one cause, checked in this order: ``still_tentative`` (an alarm within
   ``match_radius`` is still tentative), ``discarded_by_cameras`` (one was discarded),
-  ``started_after_last_look`` (the fire sensor's grid never changed at the fire's place after
-  the fire started), ``never_sensed`` (no alarm ever came near it).
+  ``in_another_region`` (the fire sensor's grid stood above its alarm threshold at the fire's
+  place after the fire started, yet no alarm came near it: the cells joined another alarm's
+  region, docs/dacle.md), ``started_after_last_look`` (the grid never changed at the fire's
+  place after the fire started), ``never_sensed`` (no alarm ever came near it).
 """
 
 from __future__ import annotations
@@ -33,7 +35,13 @@ import numpy as np
 
 CHI2_2DOF_95 = 5.991
 SMALL_FIRE_RADIUS = 0.6  # m: the issue's "small fire" class
-MISS_CAUSES = ("still_tentative", "discarded_by_cameras", "started_after_last_look", "never_sensed")
+MISS_CAUSES = (
+    "still_tentative",
+    "discarded_by_cameras",
+    "in_another_region",
+    "started_after_last_look",
+    "never_sensed",
+)
 
 
 @dataclass
@@ -142,6 +150,9 @@ def _miss_cause(
         return "still_tentative"
     if "discarded" in statuses:
         return "discarded_by_cameras"
+    above = None if history is None else history.grid_changes.last_above(fire)
+    if above is not None and above >= fi["start"]:
+        return "in_another_region"
     last = _last_look(history, fire)
     if last is not None and last < fi["start"]:
         return "started_after_last_look"

@@ -125,33 +125,48 @@ class Trajectory:
 
 class GridChanges:
     """When the fire sensor's belief last changed at each cell of the grid (NaN: never since
-    the first snapshot). Kept from every snapshot as it comes, so that thinning the snapshots
-    themselves loses nothing of it. A grid of another shape or place starts it anew.
+    the first snapshot), and when it last stood above the alarm threshold. Kept from every
+    snapshot as it comes, so that thinning the snapshots themselves loses nothing of it. A grid
+    of another shape or place starts it anew.
+
+    ``threshold`` is the grid's alarm threshold (``DacleConfig.grid_threshold``, default 0.7).
 
     >>> ch = GridChanges()
     >>> for t, v in ((0.0, 0.5), (10.0, 0.5), (20.0, 0.7), (30.0, 0.7)):
     ...     ch.add(GridSnapshot(t, np.full((2, 2), v), (0.0, 0.0), 5.0))
-    >>> ch.last_change((1.0, 1.0)), ch.last_change((50.0, 1.0))
-    (20.0, None)
+    >>> ch.last_change((1.0, 1.0)), ch.last_change((50.0, 1.0)), ch.last_above((1.0, 1.0))
+    (20.0, None, 30.0)
     """
 
-    def __init__(self) -> None:
+    def __init__(self, threshold: float = 0.7) -> None:
+        self.threshold = float(threshold)
         self._last: GridSnapshot | None = None
         self._changed_at: np.ndarray | None = None
+        self._above_at: np.ndarray | None = None
 
     def add(self, snapshot: GridSnapshot) -> None:
         prev = self._last
         if prev is None or not self._same_cells(prev, snapshot):
             self._changed_at = np.full(snapshot.probabilities.shape, np.nan)
+            self._above_at = np.full(snapshot.probabilities.shape, np.nan)
         else:
             moved = np.abs(snapshot.probabilities - prev.probabilities) > 1e-6
             self._changed_at[moved] = snapshot.t
+        self._above_at[snapshot.probabilities >= self.threshold - 1e-9] = snapshot.t
         self._last = snapshot
 
     def last_change(self, position: Any) -> float | None:
         """The last time the belief changed at the cell under ``position`` (E, N), or ``None``
         (never, outside the grid, or no grid yet)."""
-        g, changed = self._last, self._changed_at
+        return self._at(self._changed_at, position)
+
+    def last_above(self, position: Any) -> float | None:
+        """The last time the belief at the cell under ``position`` stood at or above the
+        threshold, or ``None``."""
+        return self._at(self._above_at, position)
+
+    def _at(self, changed: np.ndarray | None, position: Any) -> float | None:
+        g = self._last
         if g is None or changed is None:
             return None
         col = int((position[0] - g.origin[0]) // g.resolution)

@@ -58,6 +58,7 @@ def _alarm(aid, status, pos, cov=None):
 
 def test_transient_ghost_and_causes_of_misses() -> None:
     fires = [[0.0, 0.0, 200.0], [100.0, 0.0, 200.0], [0.0, 100.0, 200.0], [100.0, 100.0, 200.0]]
+    fires.append([162.0, 162.0, 200.0])  # read by the grid, but its cells joined another region
     summary = {
         "seed": 3,
         "true_fires": fires,
@@ -80,6 +81,7 @@ def test_transient_ghost_and_causes_of_misses() -> None:
     g1 = g0.copy()
     g1[0, 0] = 0.2
     g1[25, 25] = 0.3
+    g1[40, 40] = 0.8  # above the grid's alarm threshold from t=50 on
     for k in range(30):
         h.add_grid(GridSnapshot(10.0 * k, g0 if k < 5 else g1, (0.0, 0.0), 4.0))
     info = [
@@ -87,6 +89,7 @@ def test_transient_ghost_and_causes_of_misses() -> None:
         {"radius": 1.0, "start": 0.0},
         {"radius": 1.0, "start": 0.0},
         {"radius": 1.0, "start": 400.0},
+        {"radius": 1.0, "start": 20.0},
     ]
     o = score_run(summary, fire_info=info, history=h)
     assert o.detected == 0 and o.false_confirmations == 0
@@ -94,6 +97,7 @@ def test_transient_ghost_and_causes_of_misses() -> None:
     assert o.misses == {
         "still_tentative": 1,
         "discarded_by_cameras": 1,
+        "in_another_region": 1,
         "started_after_last_look": 1,
         "never_sensed": 1,
     }
@@ -129,6 +133,7 @@ def test_evaluate_json_with_two_jobs(capsys: pytest.CaptureFixture[str], tmp_pat
     assert set(metrics["misses"]) == {
         "still_tentative",
         "discarded_by_cameras",
+        "in_another_region",
         "started_after_last_look",
         "never_sensed",
     }
