@@ -216,6 +216,7 @@ class Launcher:
             config=config,
             local_router=local,
             on_board=self._on_board_cameras(spec),
+            observe_time=self.mission_file.observe_time,
         )
 
     @property

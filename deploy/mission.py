@@ -100,6 +100,8 @@ class Mission:
         }
         if patrol:
             self.scenario = replace(self.scenario, **patrol)
+        # each confirmed fire is orbited observe_time s (uav_sim.observation)
+        self.scenario = replace(self.scenario, observe_dwell=float(options.observe_time))
         self.label = given if isinstance(given, str) else self.scenario.name
         self.seed = self.scenario.seed if options.seed is None else int(options.seed)
         self.out = Path(options.out) if options.out else default_out_dir(self.label, self.seed)

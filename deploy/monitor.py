@@ -82,6 +82,8 @@ class MissionMonitor:
     overview_where: list[tuple[float, float, float, float] | None] = field(default_factory=list)
     sample_frames: list[dict[str, Any]] = field(default_factory=list)
     observing_since: float | None = None
+    #: alarm id -> mission time of its first observe task (the observation round's fires)
+    observe_starts: dict[int, float] = field(default_factory=dict)
     rejected: int = 0
     _searched: bool = False  # a search task was seen (all-idle after it: the patrol is done)
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -139,6 +141,8 @@ class MissionMonitor:
         if task is not None:
             with self.lock:
                 self.tasks[task.uav] = task
+                if task.kind == "observe" and task.alarm is not None:
+                    self.observe_starts.setdefault(task.alarm, task.t)
                 self._searched |= task.kind == "search"
 
     def _on_progress(self, rec: Any) -> None:
@@ -234,9 +238,11 @@ class MissionMonitor:
 
         The end is a mission time fixed by the mission itself, not by when this loop looks:
         ``max_sim_time``, or ``observe_time`` after the sensing time of the first ``observe``
-        task. ``stop_at(t)`` tells the simulator(s) to stop stepping at ``t`` (called with the
-        time limit first, then with the observation's end), so runs of the same seed end on
-        the same step.
+        task of the last fire observed (the control centre orbits each confirmed fire in turn,
+        ``uav_sim.observation``, and sends the observers on before that time). ``stop_at(t)``
+        tells the simulator(s) to stop stepping at ``t`` (called with the time limit first,
+        then with each new end of the observation), so runs of the same seed end on the same
+        step.
         """
         last_print = -math.inf
         end = float(max_sim_time)
@@ -246,12 +252,16 @@ class MissionMonitor:
             time.sleep(0.05)
             t = self.sim_time()
             stage = self.stage()
-            if self.observing_since is None:
-                with self.lock:
-                    starts = [x.t for x in self.tasks.values() if x.kind == "observe"]
-                if starts:
-                    self.observing_since = min(starts)
-                    end = min(end, self.observing_since + observe_time)
+            with self.lock:
+                starts = [x.t for x in self.tasks.values() if x.kind == "observe"]
+                latest = max(self.observe_starts.values(), default=None)
+            if self.observing_since is None and starts:
+                self.observing_since = min(starts)
+            if self.observing_since is not None:
+                last = self.observing_since if latest is None else max(latest, self.observing_since)
+                observed_end = min(float(max_sim_time), last + observe_time)
+                if observed_end != end:
+                    end = observed_end
                     if stop_at is not None:
                         stop_at(end)
             if say is not None and t - last_print >= print_every:

@@ -45,11 +45,12 @@ def node_command(
     realtime: bool = False,
     local_router: str | None = None,
     on_board: Sequence[str] = (),
+    observe_time: float | None = None,
 ) -> list[str]:
     """``comets node ...`` for one node (what the launcher runs; ``realtime``: free-running,
     every node gets ``--realtime``; ``local_router``: a vehicle opens its on-board router
     there, connected to ``connect``; ``on_board``: a vehicle's cameras whose AIIP runs on
-    board)."""
+    board; ``observe_time``: the control centre's observation round, s per fire)."""
     cmd = ["comets", "node", spec.name, "--scenario", str(scenario), "--seed", str(seed)]
     cmd += ["--mission", mission, "--connect", connect]
     cmd += ["--config", str(config if config is not None else config_for(spec))]
@@ -61,6 +62,8 @@ def node_command(
         cmd += ["--out", str(out)]
     if realtime:
         cmd.append("--realtime")
+    if observe_time is not None and spec.name == "control":
+        cmd += ["--observe-time", repr(float(observe_time))]
     if spec.is_vehicle:
         if speed is not None:
             cmd += ["--speed", repr(float(speed))]

@@ -14,7 +14,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +109,7 @@ class NodeOptions:
     realtime: bool = False  # free-running (deploy.nodes): nobody waits for the lockstep
     local_router: str | None = None  # vehicles: the on-board router's endpoint (docs/deploy.md)
     on_board: tuple[str, ...] = ()  # vehicles: cameras whose AIIP runs on board (no channel)
+    observe_time: float | None = None  # control: s each confirmed fire is orbited
 
 
 class NodeProcess:
@@ -119,6 +120,8 @@ class NodeProcess:
 
         self.opts = opts
         self.scenario = load_scenario(opts.scenario)
+        if opts.observe_time is not None:  # the mission's, for the observation round
+            self.scenario = replace(self.scenario, observe_dwell=float(opts.observe_time))
         self.seed = self.scenario.seed if opts.seed is None else int(opts.seed)
         vehicles = [v.name for v in self.scenario.vehicles]
         specs = {s.name for s in plan(MissionFile(Path("-"), "-", opts.scenario), self.scenario)}

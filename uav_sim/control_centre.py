@@ -28,6 +28,7 @@ import numpy as np
 
 from comets_core.messages import ChannelCommand, ChannelStatus, Event, Pose, Task
 from uav_sim.control_config import ControlCentreConfig
+from uav_sim.observation import ObservationRound
 from uav_sim.scenario import Area, Scenario
 
 CAPABILITIES = {
@@ -186,6 +187,7 @@ class ControlCentre:
         self.confirming: int | None = None  # alarm id being viewed
         self.observing: int | None = None
         self.watched: set[int] = set()  # the confirmed fires the observers orbit
+        self.round = ObservationRound(config.observe_dwell)
         self.tasks: dict[str, Task] = {}
         self.log: list[tuple[float, str]] = []
         self.patrol_budget = config.patrol_budget
@@ -214,6 +216,7 @@ class ControlCentre:
                 revisit_period=scenario.revisit_period,
                 priority_areas=scenario.priority_areas,
                 patrol_stagger=scenario.patrol_stagger,
+                observe_dwell=scenario.observe_dwell if scenario.observe_each_fire else 0.0,
             ),
         )
 
@@ -286,6 +289,8 @@ class ControlCentre:
             return self._new_pass(pose.t)
         if self.stage == "confirmation" and self.confirming is not None:
             return self._revisit(pose)
+        if self.stage == "observation":
+            return self._observe_next(pose.t)
         return []
 
     def _revisit(self, pose: Pose) -> list[Task]:
@@ -336,12 +341,18 @@ class ControlCentre:
     def _confirmed(self) -> list[AlarmInfo]:
         return [a for a in self.alarms.values() if a.status == "confirmed"]
 
-    def _observe(self, t: float) -> list[Task]:
-        """Observation of the first confirmed fire (paper §5.3)."""
+    def _observe(self, t: float, alarm: int | None = None) -> list[Task]:
+        """Observation of the first confirmed fire (paper §5.3), or of ``alarm``."""
         self.stage = "observation"
-        self.observing = self._confirmed()[0].id
+        self.observing = self._confirmed()[0].id if alarm is None else alarm
+        self.round.begin(t, self.observing)
         self.log.append((t, f"observation of fire {self.observing}"))
         return self._plan(t)
+
+    def _observe_next(self, t: float) -> list[Task]:
+        """The observation round's move to the next confirmed fire, when it is due."""
+        nxt = self.round.next_fire(t, {a.id: a.position for a in self._confirmed()})
+        return [] if nxt is None else self._observe(t, nxt)
 
     @property
     def sweep_done(self) -> bool:
@@ -494,10 +505,7 @@ class ControlCentre:
                 self.log.append((t, f"fire {aid} confirmed; observation after the other alarms"))
                 return self._resume(t) if self.stage == "confirmation" else []
             if self.stage != "observation":
-                self.stage = "observation"
-                self.observing = aid
-                self.log.append((t, f"observation of fire {aid}"))
-                return self._plan(t)
+                return self._observe(t, aid)
             return []
         raise ValueError(f"unknown event type {event.type!r}")
 
@@ -643,12 +651,16 @@ class ControlCentre:
     def _observed_fires(self, observers: list[str]) -> list[int]:
         """The confirmed fire each observer orbits: the first observed one, then the others.
 
-        With one confirmed fire both observers orbit it 120° apart (paper §5.3). With more, the
-        second observer orbits the nearest other confirmed fire: an orbit alone already sees a
-        fire from every side, and a fire confirmed from one viewpoint keeps that viewpoint's
-        along-ray error until some camera goes round it.
+        With one confirmed fire both observers orbit it 120° apart (paper §5.3). With the
+        observation round (``observe_dwell`` > 0) they do so for each fire in turn
+        (:mod:`uav_sim.observation`). Without it, the second observer orbits the nearest other
+        confirmed fire: an orbit alone already sees a fire from every side, and a fire
+        confirmed from one viewpoint keeps that viewpoint's along-ray error until some camera
+        goes round it.
         """
         first = self.alarms[self.observing]
+        if self.round.enabled:  # the round: both on one fire, the others in turn
+            return [first.id, first.id][: len(observers)]
         others = sorted(
             (a for a in self._confirmed() if a.id != first.id),
             key=lambda a: float(np.linalg.norm(a.position[:2] - first.position[:2])),

@@ -56,6 +56,13 @@ class ControlCentreConfig:
         description="m the second observer's orbit lies above the first's: the two fly at "
         "their own speeds, so the faster one overtakes the other on the circle",
     )
+    observe_dwell: NonNegativeReal = Field(
+        60.0,
+        description="s both observers orbit each confirmed fire before flying on to the "
+        "nearest one not orbited yet (uav_sim.observation; the mission sets it to its "
+        "observe_time); 0: the first confirmed fire only, and the nearest other for the second "
+        "observer (paper §5.3)",
+    )
     overview_altitude: PositiveReal = Field(100.0, description="m AGL of the airship's overview")
     rediscover_radius: NonNegativeReal = Field(
         20.0,

@@ -169,6 +169,8 @@ class Scenario:
     revisit_period: float = 0.0  # s between the starts of two patrol sweeps (0: back to back)
     priority_areas: tuple[tuple[float, float, float, float], ...] = ()  # (e0, e1, n0, n1) first
     patrol_stagger: float = 0.5  # fraction of the spacing every other pass shifts its legs east
+    observe_each_fire: bool = True  # orbit every confirmed fire in turn (uav_sim.observation)
+    observe_dwell: float = 60.0  # s per fire of that round; the mission sets its observe_time
     source: str = ""
 
     @property
@@ -282,6 +284,7 @@ def parse_scenario(
         revisit_period=d.search.revisit_period,
         priority_areas=d.search.priority_areas,
         patrol_stagger=d.search.patrol_stagger,
+        observe_each_fire=d.search.observe_each_fire,
         source=source,
     )
 

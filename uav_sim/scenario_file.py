@@ -126,6 +126,11 @@ class SearchTable(StrictModel):
     patrol_stagger: Annotated[NonNegativeReal, Field(lt=1.0)] = Field(
         0.5, description="fraction of the spacing every other patrol pass shifts its legs east"
     )
+    observe_each_fire: Flag = Field(
+        True,
+        description="orbit every confirmed fire in turn, the mission's observe_time each; "
+        "false: the first confirmed fire only (paper §5.3)",
+    )
 
 
 class CoverTable(StrictModel):

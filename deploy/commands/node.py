@@ -43,6 +43,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--clock", action="store_true", help="vehicles: this one writes the clock")
     p.add_argument(
+        "--observe-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="control: s each confirmed fire is orbited (the mission's observe_time; default: 60)",
+    )
+    p.add_argument(
         "--on-board",
         action="append",
         default=[],
@@ -59,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.speed is not None and not args.speed > 0:
         raise UsageError("--speed must be positive")
+    if args.observe_time is not None and not args.observe_time > 0:
+        raise UsageError("--observe-time must be positive")
     if args.connect is None and args.config is None:
         raise UsageError("give --connect (the router) or a --config file")
     if logging.getLogger().level > logging.INFO:
@@ -78,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         local_router=args.local_router,
         on_board=tuple(args.on_board),
+        observe_time=args.observe_time,
     )
     try:
         return run_node(opts)

@@ -115,7 +115,8 @@ def test_a_fire_confirmed_on_patrol_is_observed_after_the_patrol() -> None:
 
 
 def test_two_fires_confirmed_on_patrol_are_each_orbited_by_one_observer() -> None:
-    cc = _centre(patrol_budget=60.0, revisit_period=30.0)
+    # without the observation round (paper §5.3): the second observer takes the other fire
+    cc = _centre(patrol_budget=60.0, revisit_period=30.0, observe_dwell=0.0)
     cc.start(0.0)
     for aid, pos, t in ((1, (50, 50), 5.0), (2, (20, 80), 12.0)):
         cc.on_event(_event("detected", aid, pos, t))
@@ -151,3 +152,34 @@ def test_detection_after_done_is_still_confirmed() -> None:
     assert cc.stage == "done"
     tasks = cc.on_event(_event("detected", 4, (20, 20), 200.0))
     assert cc.stage == "confirmation" and any(t.kind == "goto_view" for t in tasks)
+
+
+def test_the_observation_round_orbits_every_confirmed_fire_in_turn_nearest_next() -> None:
+    cc = _centre(patrol_budget=60.0, revisit_period=30.0, observe_dwell=40.0)
+    cc.start(0.0)
+    fires = {1: (50, 50), 2: (20, 90), 3: (60, 20)}  # 3 is nearer 1 than 2 is
+    for aid, t in ((1, 5.0), (2, 12.0), (3, 14.0)):
+        cc.on_event(_event("detected", aid, fires[aid], t))
+        cc.on_event(_event("confirmed", aid, fires[aid], t + 1.0))
+    t = _patrol_until_over(cc, 16.0)
+    assert cc.stage == "observation"
+
+    def orbited() -> set[int | None]:
+        return {task.alarm for task in cc.tasks.values() if task.kind == "observe"}
+
+    order, t0 = [cc.observing], t
+    assert orbited() == {cc.observing}  # both observers on the first fire
+    while t < t0 + 200.0:
+        t += 1.0
+        cc.on_pose(_pose("heliv", np.array([*fires[cc.observing], 35.0]), t))
+        if cc.observing != order[-1]:
+            order.append(cc.observing)
+            assert orbited() == {cc.observing}
+    assert order == [1, 3, 2]
+    # each move came 5 s (the lead) before the previous fire's 40 s were up
+    assert [round(x) for x in np.diff(_starts(cc, order, t0))] == [35, 35]
+
+
+def _starts(cc: ControlCentre, order: list[int], t0: float) -> list[float]:
+    starts = {aid: t for t, msg in cc.log for aid in order if msg == f"observation of fire {aid}"}
+    return [starts[a] for a in order]
