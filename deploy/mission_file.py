@@ -52,7 +52,9 @@ class MissionTable(StrictModel):
     )
     seed: Integer | None = Field(None, description="default: the scenario's; --seed overrides")
     observe_time: PositiveReal = Field(
-        60.0, description="s of observation once no alarm is tentative"
+        60.0,
+        description="s of observation of each confirmed fire, once no alarm is tentative "
+        "(the observation round, docs/sim.md)",
     )
     max_time: PositiveReal = Field(1800.0, description="s: mission time limit")
     speed: PositiveReal | None = Field(

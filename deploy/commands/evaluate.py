@@ -24,7 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="output folder")
     p.add_argument("--jobs", type=int, default=1, help="missions run in parallel processes")
     p.add_argument("--max-time", type=float, default=2400.0, help="mission time limit (s)")
-    p.add_argument("--observe", type=float, default=60.0, help="observation stage length (s)")
+    p.add_argument(
+        "--observe", type=float, default=60.0, help="observation of each confirmed fire (s)"
+    )
     p.add_argument("--patrol", type=float, default=1600.0, help="patrol budget (s)")
     p.add_argument("--revisit", type=float, default=800.0, help="revisit period (s)")
     p.add_argument("--keep", action="store_true", help="keep each run's summary under --out")

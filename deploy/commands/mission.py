@@ -31,7 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the consumers keep up; default: lockstep (deterministic)",
     )
     p.add_argument("--max-time", type=float, default=1800.0, help="mission time limit (s)")
-    p.add_argument("--observe", type=float, default=60.0, help="observation stage length (s)")
+    p.add_argument(
+        "--observe", type=float, default=60.0, help="observation of each confirmed fire (s)"
+    )
     p.add_argument(
         "--patrol",
         type=float,
