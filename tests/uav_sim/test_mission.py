@@ -42,7 +42,7 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
     for task in cc.start(0.0):
         w.set_task(task)
     proc = FrameProcessor(FireDetector.load("ir"), w.dem)
-    seq = 0
+    seq = frame_no = 0
     events: list[Event] = []
     stages = []
     observe_t = None
@@ -54,7 +54,8 @@ def test_lousa_mission_detects_confirms_and_observes_the_fire():
             for task in cc.on_pose(p):  # revisits, resumed search, sweep end
                 w.set_task(task)
         for f in out.frames:
-            res = proc.process(f, seq)
+            frame_no += 1  # DACLE pairs a frame's measures with its view by this number
+            res = proc.process(f, frame_no)
             writer = f"aiip-{f.uav}-{f.cam}"
             records.append((keys.aiip_measures(f.uav, f.cam), res.measures.to_dict(), writer))
             records.append((keys.aiip_view(f.uav, f.cam), res.view.to_dict(), writer))
