@@ -188,6 +188,7 @@ class ControlCentre:
         self.observing: int | None = None
         self.watched: set[int] = set()  # the confirmed fires the observers orbit
         self.round = ObservationRound(config.observe_dwell)
+        self._blind_path = False  # the sweep was planned without the searcher's position
         self.tasks: dict[str, Task] = {}
         self.log: list[tuple[float, str]] = []
         self.patrol_budget = config.patrol_budget
@@ -270,6 +271,14 @@ class ControlCentre:
         viewpoint or, after ``max_looks``, the resumed search. The caller must apply them.
         """
         self.positions[pose.uav] = np.asarray(pose.position, np.float64)
+        if self._blind_path and self.stage == "search" and pose.uav == self.searcher:
+            # the sweep was planned before the searcher's first pose (a control centre started
+            # before its fleet): plan it again from where the searcher is, if it has not begun
+            self._blind_path = False
+            if self.search_progress == 0:
+                self.search_path = None
+                self.log.append((pose.t, "sweep planned again from the searcher's position"))
+                return self._plan_search(pose.t) + self.on_pose(pose)
         if self.stage == "search" and pose.uav == self.searcher and self.search_path is not None:
             path = self.search_path
             k = self.search_progress
@@ -587,6 +596,7 @@ class ControlCentre:
         if searcher != self.searcher or self.search_path is None:
             start = self._pos(searcher) if searcher else None
             if self.search_path is None and searcher is not None:
+                self._blind_path = start is None
                 self.search_path = lawnmower(
                     self.area,
                     self.search_spacing,

@@ -183,3 +183,13 @@ def test_the_observation_round_orbits_every_confirmed_fire_in_turn_nearest_next(
 def _starts(cc: ControlCentre, order: list[int], t0: float) -> list[float]:
     starts = {aid: t for t, msg in cc.log for aid in order if msg == f"observation of fire {aid}"}
     return [starts[a] for a in order]
+
+
+def test_a_sweep_planned_before_the_searchers_first_pose_is_planned_again_from_it() -> None:
+    cc = _centre()
+    first = next(task for task in cc.start(0.0) if task.uav == "marvin")
+    assert first.waypoints[0][0] < 50.0  # no pose yet: from the west side
+    east = np.array([99.0, 1.0, 40.0])
+    again = [task for task in cc.on_pose(_pose("marvin", east, 0.5)) if task.uav == "marvin"]
+    assert again and again[0].kind == "search" and again[0].waypoints[0][0] > 50.0
+    assert cc.on_pose(_pose("marvin", east, 1.0)) == []  # once only
