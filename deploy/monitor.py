@@ -83,7 +83,8 @@ class MissionMonitor:
     sample_frames: list[dict[str, Any]] = field(default_factory=list)
     observing_since: float | None = None
     #: alarm id -> mission time of its first observe task (the observation round's fires)
-    observe_starts: dict[int, float] = field(default_factory=dict)
+    #: (None: an observe task without an alarm)
+    observe_starts: dict[int | None, float] = field(default_factory=dict)
     rejected: int = 0
     _searched: bool = False  # a search task was seen (all-idle after it: the patrol is done)
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -141,7 +142,7 @@ class MissionMonitor:
         if task is not None:
             with self.lock:
                 self.tasks[task.uav] = task
-                if task.kind == "observe" and task.alarm is not None:
+                if task.kind == "observe":
                     self.observe_starts.setdefault(task.alarm, task.t)
                 self._searched |= task.kind == "search"
 
@@ -253,13 +254,10 @@ class MissionMonitor:
             t = self.sim_time()
             stage = self.stage()
             with self.lock:
-                starts = [x.t for x in self.tasks.values() if x.kind == "observe"]
-                latest = max(self.observe_starts.values(), default=None)
-            if self.observing_since is None and starts:
+                starts = list(self.observe_starts.values())
+            if starts:
                 self.observing_since = min(starts)
-            if self.observing_since is not None:
-                last = self.observing_since if latest is None else max(latest, self.observing_since)
-                observed_end = min(float(max_sim_time), last + observe_time)
+                observed_end = min(float(max_sim_time), max(starts) + observe_time)
                 if observed_end != end:
                     end = observed_end
                     if stop_at is not None:

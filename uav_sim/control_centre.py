@@ -360,6 +360,8 @@ class ControlCentre:
 
     def _observe_next(self, t: float) -> list[Task]:
         """The observation round's move to the next confirmed fire, when it is due."""
+        if not self.round.due(t):  # on every pose: the confirmed fires only when it is time
+            return []
         nxt = self.round.next_fire(t, {a.id: a.position for a in self._confirmed()})
         return [] if nxt is None else self._observe(t, nxt)
 

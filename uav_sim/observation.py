@@ -60,12 +60,16 @@ class ObservationRound:
         if alarm not in self.visited:
             self.visited.append(int(alarm))
 
+    def due(self, t: float) -> bool:
+        """Whether at ``t`` the observers are to leave the current fire."""
+        if not self.enabled or self.current is None:
+            return False
+        return t >= self.since + self.dwell - min(self.lead, 0.5 * self.dwell)
+
     def next_fire(self, t: float, confirmed: dict[int, np.ndarray]) -> int | None:
         """The fire to fly to at ``t`` (nearest to the current one among those not orbited
         yet), or None to keep orbiting. ``confirmed``: alarm id → position (ENU m)."""
-        if not self.enabled or self.current is None:
-            return None
-        if t < self.since + self.dwell - min(self.lead, 0.5 * self.dwell):
+        if not self.due(t):
             return None
         left = {a: p for a, p in confirmed.items() if a not in self.visited}
         if not left:
