@@ -4,8 +4,9 @@ BBCS is "a master-less distributed shared memory kept coherent by a real-time-aw
 Here each node owns a Zenoh session; a slot is a key; its single writer publishes records through
 an AdvancedPublisher (cache for late joiners and gap recovery); readers keep a replica of the
 slots they watch, fed by AdvancedSubscribers. :class:`Blackboard` is the facade that wires the
-rooms doing the work (writer, ownership, membership, identity, receive, replica, watches, serve);
-docs/blackboard.md ("Inside") lists them and follows a record from ``write`` to a callback.
+rooms doing the work (writer, ownership, membership, identity, receive, replica, watches,
+repair, serve); docs/blackboard.md ("Inside") lists them and follows a record from ``write``
+to a callback.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from blackboard.qos import QOS, declare_publisher, declare_watch_subscriber
 from blackboard.receive import Receiver
 from blackboard.record import Record
 from blackboard.rejections import Rejections
+from blackboard.repair import Repairer
 from blackboard.replica import Replica
 from blackboard.serve import Server
 from blackboard.validators import Check, Validators
@@ -120,6 +122,12 @@ class Blackboard:
             key_writers,
         )
         self._records = self._replica.records
+        self._repairer = Repairer(
+            self._session,
+            self.prefix,
+            self._receiver.accept,
+            closed=lambda: self._closed,
+        )
         self._writer = Writer(
             self.node,
             self._incarnation,
@@ -338,14 +346,22 @@ class Blackboard:
         callback: Callable[[Record], Any] | None = None,
         *,
         maxsize: int | None = None,
+        repair: bool | None = None,
     ) -> Watch:
         """Watch slots matching ``keyexpr`` (relative, with ``*``/``**``).
 
         With ``callback``, it is called with each new :class:`Record` on the watch's own thread;
         without, the returned :class:`Watch` is an iterator. Current values (from the writers'
         caches) arrive first. ``maxsize`` bounds the queue (default 4096).
+
+        ``repair``: a CONTROL record that skips seqs of its slot first has the records in
+        between asked of their writer (:mod:`blackboard.repair`). On by default; off by default
+        for a watch given its own ``maxsize``, which keeps the freshest records as it asked.
         """
-        return self._watch(keyexpr, callback, maxsize or QOS[Channel.CONTROL].watch_queue)
+        if repair is None:
+            repair = maxsize is None
+        bound = maxsize or QOS[Channel.CONTROL].watch_queue
+        return self._watch(keyexpr, callback, bound, repair=repair)
 
     def _watch(
         self,
@@ -353,6 +369,7 @@ class Blackboard:
         callback: Callable[[Record], Any] | None,
         maxsize: int,
         deliver: bool = True,
+        repair: bool = False,
     ) -> Watch:
         check_key(keyexpr, pattern=True)
         if self._closed:
@@ -366,6 +383,7 @@ class Blackboard:
             node_closed=lambda: self._closed,
             on_close=self._drop_watch,
             name=f"{self.node}-{keyexpr}",
+            repair=self._repairer if repair else None,
         )
         ke = zenoh.KeyExpr(self.prefix + keyexpr)
         prefix = self.prefix
@@ -465,6 +483,8 @@ class Blackboard:
             "restarts": self._replica.restarts,
             "takeovers": self._replica.takeovers,
             "gaps": gaps,
+            "repaired": self._repairer.repaired,
+            "repair_queries": self._repairer.queries,
             "out_of_order": ooo,
             "duplicates": dups,
             "watch_overflow": overflow,

@@ -1,7 +1,8 @@
 """What a node answers: the current values of the slots it writes, and its counters.
 
 Each node declares a queryable on ``comets/<mission>/**`` that replies with the last record of
-each of its slots matching the query (``Blackboard.query`` and ``comets bb get`` ask it), and
+each of its slots matching the query (``Blackboard.query`` and ``comets bb get`` ask it), or
+with the kept records of a CONTROL slot to a history query (:mod:`blackboard.repair`); and
 one on ``@bb/stats/<node>`` that replies with its ``stats()`` as a msgpack map.
 """
 
@@ -16,6 +17,7 @@ import zenoh
 
 from blackboard.keys import stats_key
 from blackboard.lifecycle import undeclare
+from blackboard.repair import parse_history
 from blackboard.writer import Slot, Writer
 
 log = logging.getLogger("blackboard")
@@ -43,11 +45,16 @@ class Server:
     def _on_query(self, query: zenoh.Query) -> None:
         try:
             ke = query.key_expr
+            wanted = parse_history(query.parameters)  # a reader repairing a gap
             for slot in list(self._slots.values()):
                 if ke.intersects(zenoh.KeyExpr(slot.full)):
-                    current = self._writer.current(slot)
-                    if current is not None:
-                        query.reply(slot.full, current[0], attachment=current[1])
+                    if wanted is None:
+                        current = self._writer.current(slot)
+                        samples = [current] if current is not None else []
+                    else:
+                        samples = self._writer.history(slot, *wanted)
+                    for payload, attachment in samples:
+                        query.reply(slot.full, payload, attachment=attachment)
         except Exception:  # a query must never take the node down: say what failed
             log.exception("blackboard %s: query failed", self.node)
 

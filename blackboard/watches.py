@@ -6,7 +6,9 @@ receive path: decode, check, apply to the replica; :mod:`blackboard.receive`) an
 the accepted records that are new *to this watch* -- by the same :func:`~blackboard.replica.order`
 rule as the replica -- to the callback, or to a bounded queue for the iterating code. A slow
 watcher thus only loses its own oldest records (seen as ``gaps``/``watch_overflow``), it never
-stalls a writer. A watch knows nothing of the Blackboard: the data flows one way.
+stalls a writer. A CONTROL record that skips seqs of its slot first has the records in between
+asked of their writer (``repair``, :mod:`blackboard.repair`), so that they are delivered in
+order before it. A watch knows nothing of the Blackboard: the data flows one way.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from blackboard.channel import CHANNEL_COUNT
+from blackboard.channel import CHANNEL_COUNT, Channel
 from blackboard.errors import BlackboardError
 from blackboard.lifecycle import undeclare
 from blackboard.record import Record
@@ -27,6 +29,7 @@ from blackboard.replica import ADVANCE, DUPLICATE, OUT_OF_ORDER, REPLAY, order
 log = logging.getLogger("blackboard")
 
 _STOP = object()
+CONTROL = Channel.CONTROL
 #: a draining watch is done once its thread has waited this long (s) on an empty ring
 DRAIN_SETTLE = 0.05
 
@@ -50,6 +53,7 @@ class Watch:
         node_closed: Callable[[], bool] = lambda: False,
         on_close: Callable[[Watch], None] = lambda w: None,
         name: str = "",
+        repair: Callable[[Record, Record], Sequence[Record]] | None = None,
     ) -> None:
         self.keyexpr = keyexpr
         self._slot_key = None if "*" in keyexpr else keyexpr  # the one slot it covers, if so
@@ -60,6 +64,7 @@ class Watch:
         self._node_closed = node_closed
         self._on_close = on_close
         self._name = name or keyexpr
+        self._repair = repair if deliver else None  # a replicating watch needs only the latest
         self._queue: queue.SimpleQueue | None = (
             queue.SimpleQueue() if callback is None and deliver else None
         )
@@ -69,6 +74,7 @@ class Watch:
         self.received = [0] * CHANNEL_COUNT  # per channel; only the watch thread writes these
         self.overflow = 0
         self.gaps = 0
+        self.repaired = 0  # records of CONTROL gaps fetched from their writer
         self.out_of_order = 0
         self.duplicates = 0
         self.delivered: dict[str, int] = {}  # per slot: records handed to the callback/queue
@@ -121,6 +127,13 @@ class Watch:
             if first.seq <= prev.seq:  # part of a batch this watch has already delivered
                 recs = [r for r in recs if r.seq > prev.seq]
                 first = recs[0]
+            if first.seq > prev.seq + 1 and self._repair is not None and first.channel is CONTROL:
+                found = self._repair(prev, first)  # blocks this watch only, a few s at most
+                if found:
+                    self.repaired += len(found)
+                    self.received[CONTROL] += len(found)
+                    recs = [*found, *recs]
+                    first = recs[0]
             self.gaps += first.seq - prev.seq - 1
         elif verdict == DUPLICATE:
             self.duplicates += 1

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -37,6 +38,7 @@ from blackboard.fixedlayout import (
     record_prefix,
 )
 from blackboard.record import Record
+from blackboard.repair import HISTORY_RECORDS
 from blackboard.values import INT_MIN, UINT_MAX, Limits, validate_value
 
 log = logging.getLogger("blackboard")
@@ -98,6 +100,7 @@ class Slot:
         "send",
         "bytes",
         "bursting",
+        "history",
     )
 
     def __init__(self, key: str, full: str, channel: Channel) -> None:
@@ -116,6 +119,10 @@ class Slot:
         self.last_end = 0.0  # perf_counter() when the last write returned: is this a burst?
         self.send: Callable[[Any], int] | None = None
         self.bursting = False  # inside Writer.send_burst: every record joins the batch
+        # CONTROL only: the last records sent, for readers that repair a gap (blackboard.repair)
+        self.history: deque[Record] | None = (
+            deque(maxlen=HISTORY_RECORDS) if channel is Channel.CONTROL else None
+        )
 
 
 class _Batch:
@@ -176,6 +183,7 @@ class Writer:
         packer = slot.packer
         put = slot.pub.put
         replica, limits = self._replica, self.limits
+        keep = slot.history.append if slot.history is not None else None
         max_bin, max_str, max_rec = limits.max_bin_len, limits.max_str_len, limits.max_record_bytes
         cfg = self.batching
         window, delay = cfg.window, cfg.delay
@@ -201,7 +209,10 @@ class Writer:
                 slot.last_end = perf()
                 slot.seq = seq
                 slot.sent += 1
-                replica[key] = _tuple_new(Record, (key, value, node, seq, t, chan, inc, born))
+                rec = _tuple_new(Record, (key, value, node, seq, t, chan, inc, born))
+                replica[key] = rec
+                if keep is not None:
+                    keep(rec)
             return seq
 
         def send(value: Any) -> int:
@@ -286,7 +297,10 @@ class Writer:
                 slot.last_end = now
                 slot.seq = seq
                 slot.sent += 1
-                replica[key] = _tuple_new(Record, (key, value, node, seq, t, chan, inc, born))
+                rec = _tuple_new(Record, (key, value, node, seq, t, chan, inc, born))
+                replica[key] = rec
+                if keep is not None:
+                    keep(rec)
             return seq
 
         return send
@@ -420,6 +434,21 @@ class Writer:
         rec = self._replica.get(slot.key)
         if rec is None or rec.writer != self.node or rec.incarnation != self.incarnation:
             return None
+        return self._sample(slot, rec)
+
+    def history(
+        self, slot: Slot, since: int, until: int, incarnation: int
+    ) -> list[tuple[bytes, bytes | None]]:
+        """Samples of the slot's kept records with ``since <= seq <= until`` (CONTROL slots
+        keep their last :data:`~blackboard.repair.HISTORY_RECORDS`; none of another
+        incarnation: a restarted writer holds nothing of its predecessor's)."""
+        if slot.history is None or incarnation != self.incarnation:
+            return []
+        with self._lock:
+            recs = [r for r in slot.history if since <= r.seq <= until]
+        return [self._sample(slot, r) for r in recs]
+
+    def _sample(self, slot: Slot, rec: Record) -> tuple[bytes, bytes | None]:
         packer = new_packer()  # queries run on zenoh's threads: not the slot's packer
         fields = [ENVELOPE_VERSION, self.node, self.incarnation, self.born, rec.seq, rec.timestamp]
         fields.append(slot.ch)

@@ -1,0 +1,154 @@
+"""Gap repair of CONTROL slots: a watch that sees a slot's seq jump asks the writer for the
+records in between, before it delivers the one that revealed the gap.
+
+Zenoh's own recovery (the AdvancedSubscriber's heartbeat and history queries,
+:mod:`blackboard.qos`) covers most losses. It gives up on a race measured here: after an
+air-ground link is reset, the first live samples can reach the ground before the route of the
+writer's cache query does. The recovery query then finds no queryable, the subscriber reports
+the samples as missed and moves on. Over the ``blackouts`` link profile this lost 11-23 of
+Marvin's fire-sensor readings in 3 launches of 12 (docs/links.md, "Gap repair").
+
+The writer keeps its last :data:`HISTORY_RECORDS` records of each CONTROL slot
+(:class:`blackboard.writer.Slot`); its :class:`~blackboard.serve.Server` answers a query on
+the slot's key with the selector parameters of :func:`history_parameters` from that history.
+:class:`Repairer` asks, with retries until :data:`REPAIR_FOR_S`. It does not wait for the writer's
+liveliness: right after a reset its token can lag seconds behind its records (measured).
+Replies take the receive path of every record (identity, validators, replica). So a forged
+reply is refused like a forged sample. No Zenoh entity is declared here.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import zenoh
+
+from blackboard.record import Record
+
+log = logging.getLogger("blackboard")
+
+#: records of each CONTROL slot a writer keeps for repairs (a gap of 12 records was measured)
+HISTORY_RECORDS = 256
+#: how long (s) a watch keeps asking for a gap's records before it counts them as gaps
+REPAIR_FOR_S = 5.0
+#: the timeout (s) of one repair query
+QUERY_TIMEOUT_S = 1.0
+#: the pause (s) between two repair queries of one gap
+RETRY_PAUSE_S = 0.25
+#: selector parameters of a history query: first and last seq wanted, writer incarnation
+SINCE, UNTIL, INCARNATION = "_bb_since", "_bb_until", "_bb_inc"
+
+
+def history_parameters(since: int, until: int, incarnation: int) -> str:
+    """The selector parameters asking a writer for its records ``since..until`` (inclusive).
+
+    Examples
+    --------
+    >>> history_parameters(21, 32, 7)
+    '_bb_since=21;_bb_until=32;_bb_inc=7'
+    >>> parse_history(zenoh.Parameters(history_parameters(21, 32, 7)))
+    (21, 32, 7)
+    """
+    return f"{SINCE}={since};{UNTIL}={until};{INCARNATION}={incarnation}"
+
+
+def parse_history(params: zenoh.Parameters) -> tuple[int, int, int] | None:
+    """``(since, until, incarnation)`` of a history query, or ``None`` for any other query
+    (no such parameters, or values that are not integers: a malformed query gets no history).
+
+    Examples
+    --------
+    >>> parse_history(zenoh.Parameters("")) is None
+    True
+    >>> parse_history(zenoh.Parameters("_bb_since=x;_bb_until=3;_bb_inc=1")) is None
+    True
+    """
+    raw = (params.get(SINCE), params.get(UNTIL), params.get(INCARNATION))
+    if any(v is None for v in raw):
+        return None
+    try:
+        since, until, inc = (int(v) for v in raw)  # type: ignore[arg-type]
+    except ValueError:
+        return None
+    return (since, until, inc) if 0 < since <= until else None
+
+
+class Repairer:
+    """Fetches the records of a CONTROL gap from their writer.
+
+    Parameters
+    ----------
+    session : the node's Zenoh session.
+    prefix : the mission prefix of every key (``comets/<mission>/``).
+    accept : the node's receive path (:meth:`blackboard.receive.Receiver.accept`).
+    closed : whether the node is closing (a repair in progress stops).
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        prefix: str,
+        accept: Callable[[Any, str | None, str | None], Sequence[Record] | None],
+        closed: Callable[[], bool],
+    ) -> None:
+        self._session = session
+        self._prefix = prefix
+        self._accept = accept
+        self._closed = closed
+        self.queries = 0  # repair queries sent
+        self.repaired = 0  # records they brought back
+
+    def __call__(self, prev: Record, nxt: Record) -> list[Record]:
+        """The records of ``prev``'s writer incarnation on ``prev.key`` with a seq strictly
+        between ``prev.seq`` and ``nxt.seq`` that its writer still holds, in seq order."""
+        want = set(range(prev.seq + 1, nxt.seq))
+        got: dict[int, Record] = {}
+        deadline = time.monotonic() + REPAIR_FOR_S
+        while want and not self._closed():
+            # no liveliness check: the record that showed the gap has just come from the
+            # writer, while its token can lag seconds behind after a reset link (measured)
+            for rec in self._ask(prev, min(want), max(want)):
+                if rec.seq in want:
+                    want.discard(rec.seq)
+                    got[rec.seq] = rec
+            if not want or time.monotonic() + RETRY_PAUSE_S >= deadline:
+                break
+            time.sleep(RETRY_PAUSE_S)
+        self.repaired += len(got)
+        if want:
+            log.info(
+                "blackboard: %d record(s) of %s on %r could not be repaired",
+                len(want),
+                prev.writer,
+                prev.key,
+            )
+        return [got[s] for s in sorted(got)]
+
+    def _ask(self, prev: Record, since: int, until: int) -> list[Record]:
+        self.queries += 1
+        selector = zenoh.Selector(
+            self._prefix + prev.key, history_parameters(since, until, prev.incarnation)
+        )
+        out: list[Record] = []
+        try:
+            replies = self._session.get(
+                selector,
+                target=zenoh.QueryTarget.ALL,
+                # every record: the default consolidation keeps one reply per key
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=QUERY_TIMEOUT_S,
+            )
+            for reply in replies:
+                if reply.ok is None:
+                    continue
+                replier = getattr(reply.replier_id, "zid", None)
+                recs = self._accept(reply.ok, prev.key, None if replier is None else str(replier))
+                for rec in recs or ():
+                    if rec.writer == prev.writer and rec.incarnation == prev.incarnation:
+                        out.append(rec)
+        except zenoh.ZError as exc:  # the session is closing: the gap stays a gap
+            log.debug("blackboard: repair query on %r failed: %s", prev.key, exc)
+        return out
