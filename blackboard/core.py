@@ -31,7 +31,7 @@ from blackboard.qos import QOS, declare_publisher, declare_watch_subscriber
 from blackboard.receive import Receiver
 from blackboard.record import Record
 from blackboard.rejections import Rejections
-from blackboard.repair import Repairer
+from blackboard.repair import Repairer, Resync
 from blackboard.replica import Replica
 from blackboard.serve import Server
 from blackboard.validators import Check, Validators
@@ -140,6 +140,8 @@ class Blackboard:
         self._server = Server(
             self._session, self.prefix, self.node, self._slots, self._writer, self.stats
         )
+        self._resync = Resync(self._repairer, self._repairing_watches)
+        self._members.on_nodes(self._resync.on_member)
 
     @classmethod
     def open(
@@ -397,6 +399,10 @@ class Blackboard:
         w.start(recv, initial, entities)
         return w
 
+    def _repairing_watches(self) -> list[Watch]:
+        with self._watch_lock:
+            return [w for w in self._watches if w.repairs]
+
     def _forgotten(self, keys: list[str]) -> None:
         """The receive path forgot ``keys``: so do the watches."""
         with self._watch_lock:
@@ -485,6 +491,7 @@ class Blackboard:
             "gaps": gaps,
             "repaired": self._repairer.repaired,
             "repair_queries": self._repairer.queries,
+            "resyncs": self._resync.resyncs,
             "out_of_order": ooo,
             "duplicates": dups,
             "watch_overflow": overflow,
@@ -512,6 +519,7 @@ class Blackboard:
             return
         self._closed = True  # from now on write() raises and membership events are dropped
         self._members.stop()
+        self._resync.close()
         self._identities.stop()
         self._ownership.stop()
         try:

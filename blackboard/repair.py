@@ -14,14 +14,21 @@ the slot's key with the selector parameters of :func:`history_parameters` from t
 :class:`Repairer` asks, with retries until :data:`REPAIR_FOR_S`. It does not wait for the writer's
 liveliness: right after a reset its token can lag seconds behind its records (measured).
 Replies take the receive path of every record (identity, validators, replica). So a forged
-reply is refused like a forged sample. No Zenoh entity is declared here.
+reply is refused like a forged sample.
+
+A gap no later record reveals (the last records before a link went down, a slot written once)
+is found when its writer comes back: :class:`Resync` asks a node that left and rejoined for the
+current records of the slots each repairing watch covers, and the watch repairs up to them.
+No Zenoh entity is declared here.
 """
 
 from __future__ import annotations
 
 import logging
+import queue
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import zenoh
@@ -40,6 +47,8 @@ QUERY_TIMEOUT_S = 1.0
 RETRY_PAUSE_S = 0.25
 #: selector parameters of a history query: first and last seq wanted, writer incarnation
 SINCE, UNTIL, INCARNATION = "_bb_since", "_bb_until", "_bb_inc"
+#: selector parameter of a resync query: only this node's CONTROL slots answer
+CONTROL_OF = "_bb_control_of"
 
 
 def history_parameters(since: int, until: int, incarnation: int) -> str:
@@ -127,6 +136,28 @@ class Repairer:
             )
         return [got[s] for s in sorted(got)]
 
+    def current(self, keyexpr: str, writer: str) -> list[Record]:
+        """The current records of ``writer``'s CONTROL slots matching ``keyexpr`` (only that
+        node answers, with only those slots: no frame crosses a link for a resync)."""
+        self.queries += 1
+        out: list[Record] = []
+        try:
+            replies = self._session.get(
+                zenoh.Selector(self._prefix + keyexpr, f"{CONTROL_OF}={writer}"),
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=QUERY_TIMEOUT_S,
+            )
+            for reply in replies:
+                if reply.ok is None:
+                    continue
+                replier = getattr(reply.replier_id, "zid", None)
+                recs = self._accept(reply.ok, None, None if replier is None else str(replier))
+                out.extend(r for r in recs or () if r.writer == writer)
+        except zenoh.ZError as exc:
+            log.debug("blackboard: resync query on %r failed: %s", keyexpr, exc)
+        return out
+
     def _ask(self, prev: Record, since: int, until: int) -> list[Record]:
         self.queries += 1
         selector = zenoh.Selector(
@@ -152,3 +183,56 @@ class Repairer:
         except zenoh.ZError as exc:  # the session is closing: the gap stays a gap
             log.debug("blackboard: repair query on %r failed: %s", prev.key, exc)
         return out
+
+
+class Resync:
+    """After a node rejoins, each repairing watch catches up on that node's slots.
+
+    A node seen to leave and then to join again (a link reset, a partition healed) is handed,
+    from the membership thread, to :meth:`rejoined`; this class's own thread asks it for the
+    current records of each watch's slots (:meth:`Repairer.current`) and offers them to the
+    watch (:meth:`blackboard.watches.Watch.resync`), which repairs the gap before each one.
+
+    Parameters
+    ----------
+    repairer : the node's :class:`Repairer`.
+    watches : the node's watches that repair gaps, at the time of the call.
+    """
+
+    def __init__(self, repairer: Repairer, watches: Callable[[], Iterable[Any]]) -> None:
+        self._repairer = repairer
+        self._watches = watches
+        self._left: set[str] = set()
+        self._todo: queue.SimpleQueue[str | None] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self.resyncs = 0  # rejoins caught up on
+
+    def on_member(self, event: str, node: str) -> None:
+        """A membership event (``on_nodes`` callback): remember leaves, act on rejoins."""
+        with self._lock:
+            if event == "leave":
+                self._left.add(node)
+                return
+            if node not in self._left:
+                return  # a first join: the watch's initial values cover it
+            self._left.discard(node)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="bb-resync", daemon=True)
+                self._thread.start()
+        self._todo.put(node)
+
+    def _run(self) -> None:
+        while (node := self._todo.get()) is not None:
+            try:
+                for w in list(self._watches()):
+                    recs = self._repairer.current(w.keyexpr, node)
+                    for rec in sorted(recs, key=lambda r: (r.key, r.seq)):
+                        w.resync(rec)
+                self.resyncs += 1
+            except Exception:  # noqa: BLE001 - one failed catch-up must not end the others
+                log.exception("blackboard: resync after %s rejoined failed", node)
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._todo.put(None)

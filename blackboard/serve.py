@@ -15,9 +15,10 @@ from typing import Any
 import msgpack
 import zenoh
 
+from blackboard.channel import Channel
 from blackboard.keys import stats_key
 from blackboard.lifecycle import undeclare
-from blackboard.repair import parse_history
+from blackboard.repair import CONTROL_OF, parse_history
 from blackboard.writer import Slot, Writer
 
 log = logging.getLogger("blackboard")
@@ -45,8 +46,14 @@ class Server:
     def _on_query(self, query: zenoh.Query) -> None:
         try:
             ke = query.key_expr
-            wanted = parse_history(query.parameters)  # a reader repairing a gap
+            params = query.parameters
+            wanted = parse_history(params)  # a reader repairing a gap
+            control_of = params.get(CONTROL_OF)  # a reader catching up after this node rejoined
+            if control_of is not None and control_of != self.node:
+                return
             for slot in list(self._slots.values()):
+                if control_of is not None and slot.channel is not Channel.CONTROL:
+                    continue
                 if ke.intersects(zenoh.KeyExpr(slot.full)):
                     if wanted is None:
                         current = self._writer.current(slot)

@@ -24,7 +24,7 @@ from blackboard.channel import CHANNEL_COUNT, Channel
 from blackboard.errors import BlackboardError
 from blackboard.lifecycle import undeclare
 from blackboard.record import Record
-from blackboard.replica import ADVANCE, DUPLICATE, OUT_OF_ORDER, REPLAY, order
+from blackboard.replica import ADVANCE, DUPLICATE, OUT_OF_ORDER, REPLAY, RESTART, order
 
 log = logging.getLogger("blackboard")
 
@@ -65,6 +65,7 @@ class Watch:
         self._on_close = on_close
         self._name = name or keyexpr
         self._repair = repair if deliver else None  # a replicating watch needs only the latest
+        self._offer_lock = threading.Lock()  # the watch thread and a resync both offer
         self._queue: queue.SimpleQueue | None = (
             queue.SimpleQueue() if callback is None and deliver else None
         )
@@ -112,11 +113,28 @@ class Watch:
                 recs = accept(sample, key)
                 if recs is not None:
                     received[recs[0].channel] += len(recs)
-                    offer(recs)
+                    with self._offer_lock:
+                        offer(recs)
             except Exception:  # never let one record kill the watch
                 log.exception("watch %s: unexpected error on a sample", self._name)
         if self._queue is not None:
             self._queue.put(_STOP)
+
+    @property
+    def repairs(self) -> bool:
+        """Whether this watch repairs CONTROL gaps (:mod:`blackboard.repair`)."""
+        return self._repair is not None and not self._closed
+
+    def resync(self, rec: Record) -> None:
+        """Offer ``rec``, a slot's current record asked of its rejoined writer: delivered (after
+        the gap before it is repaired) only if it is new to this watch."""
+        with self._offer_lock:
+            prev = self._last.get(rec.key)
+            if prev is not None:
+                verdict = order(prev, rec.writer, rec.incarnation, rec.born, rec.seq)
+                if verdict not in (ADVANCE, RESTART):
+                    return  # nothing missed (or not this writer's slot for this watch)
+            self._offer((rec,))
 
     def _offer(self, recs: Sequence[Record]) -> None:
         """Deliver what is new in ``recs``: records of one slot and writer, in increasing seq."""

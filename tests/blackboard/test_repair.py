@@ -127,3 +127,43 @@ def test_a_malformed_history_query_gets_the_current_value_only(mesh) -> None:
         )
     )
     assert len([r for r in replies if r.ok is not None]) == 1  # the current record, as a get
+
+
+def test_a_rejoined_writer_is_asked_for_what_no_later_record_revealed(mesh) -> None:
+    """The last record before a link went down (nothing after it shows the gap) arrives
+    once its writer is seen to leave and come back."""
+    a, b = mesh.node("a"), mesh.node("b")
+    got: list[int] = []
+    b.watch("uav/x/task", lambda r: got.append(r.value))
+    assert wait_for(lambda: "a" in b.nodes())
+    a.write("uav/x/task", 0)
+    assert wait_for(lambda: got == [0])
+    _lossy(a, "uav/x/task", {1, 2})
+    a.write("uav/x/task", 1)
+    a.write("uav/x/task", 2)
+    time.sleep(0.3)
+    assert got == [0]  # lost, and no later record tells
+    b._resync.on_member("leave", "a")  # what membership reports across a link reset
+    b._resync.on_member("join", "a")
+    assert wait_for(lambda: got == [0, 1, 2]), got
+    assert b.stats()["resyncs"] == 1 and b.stats()["repaired"] == 1
+
+
+def test_a_first_join_asks_nothing(mesh) -> None:
+    a, b = mesh.node("a"), mesh.node("b")
+    b.watch("k", lambda r: None)
+    assert wait_for(lambda: "a" in b.nodes())
+    a.write("k", 1)
+    time.sleep(0.2)
+    s = b.stats()
+    assert s["resyncs"] == 0 and s["repair_queries"] == 0
+
+
+def test_a_resync_query_is_answered_by_that_writer_with_its_control_slots_only(mesh) -> None:
+    a, b, c = mesh.node("a"), mesh.node("b"), mesh.node("c")
+    a.write("s/ctl", 1)
+    a.write("s/pose", 2, Channel.TELEMETRY)
+    c.write("s/other", 3)
+    assert wait_for(lambda: {"a", "c"} <= b.nodes())
+    repair = Repairer(b._session, b.prefix, b._receiver.accept, lambda: False)
+    assert wait_for(lambda: [r.key for r in repair.current("s/**", "a")] == ["s/ctl"])
