@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import pkgutil
 import re
 import signal
@@ -94,6 +95,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if os.environ.get("RUST_LOG"):  # Zenoh's own log, on stderr (each node's log file)
+        import zenoh
+
+        zenoh.try_init_log_from_env()
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -61,10 +61,12 @@ def key_matches(expr: str, key: str) -> bool:
     return go(0, 0)
 
 
-def wait_quiet(bb: Board, keyexpr: str, *, quiet: float = 1.0, timeout: float = 15.0) -> bool:
-    """Free-running end: wait until no record on ``keyexpr`` arrived for ``quiet`` wall
-    seconds (measures of frames still crossing a slow link, still to reach DACLE before the
-    nodes stop); False if it was still busy after ``timeout``."""
+def wait_quiet(
+    bb: Board, keyexpr: str | tuple[str, ...], *, quiet: float = 1.0, timeout: float = 15.0
+) -> bool:
+    """Free-running end: wait until no record on ``keyexpr`` (one or several) arrived for
+    ``quiet`` wall seconds (measures of frames still crossing a slow link, still to reach
+    DACLE before the nodes stop); False if it was still busy after ``timeout``."""
     import threading
     import time
 
@@ -75,7 +77,8 @@ def wait_quiet(bb: Board, keyexpr: str, *, quiet: float = 1.0, timeout: float = 
         with lock:
             last[0] = time.monotonic()
 
-    w = bb.watch(keyexpr, seen)
+    exprs = (keyexpr,) if isinstance(keyexpr, str) else keyexpr
+    watches = [bb.watch(e, seen) for e in exprs]
     try:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -86,7 +89,8 @@ def wait_quiet(bb: Board, keyexpr: str, *, quiet: float = 1.0, timeout: float = 
             time.sleep(0.05)
         return False
     finally:
-        w.close()
+        for w in watches:
+            w.close()
 
 
 def final_counters(bb: Blackboard, node: Any = None) -> dict[str, Any]:

@@ -61,6 +61,13 @@ NODE_LOST = "a node stopped"
 CHECKPOINT_EVERY_S = 5.0
 #: s the vehicles' last step and DACLE's and the centre's completion of it are waited for.
 LAST_STEP_TIMEOUT_S = 15.0
+#: free-running end: wall s the boards cut off by a link still down are waited for, and the
+#: quiet (no measure arriving) that then ends the wait for their records
+REJOIN_AT_END_S = 15.0
+QUIET_AT_END_S = 2.0
+#: ... on these keys: measures still crossing a slow link, and what the ground still writes
+#: for the vehicles and the centre (tasks, DACLE's alarms and events) in answer to them
+CONSUMED_AT_END = ("aiip/*/*/measures", "uav/*/task", "dacle/**")
 
 
 @dataclass
@@ -381,7 +388,10 @@ class Launcher:
                     ):
                         log.warning("the last step did not complete within 15 s")
                     if opts.realtime:  # measures of frames still on a slow link reach DACLE
-                        wait_quiet(mon_bb, "aiip/*/*/measures")
+                        missing = health.wait_rejoined(timeout=REJOIN_AT_END_S)
+                        if missing:
+                            log.warning("not back at the end: %s", ", ".join(sorted(missing)))
+                        wait_quiet(mon_bb, CONSUMED_AT_END, quiet=QUIET_AT_END_S)
                 mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)
                 health.wait_stopped(timeout=20.0 if end != NODE_LOST else 5.0)
             except KeyboardInterrupt:

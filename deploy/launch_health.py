@@ -149,6 +149,17 @@ class MissionHealth:
                 )
             time.sleep(2 * POLL_S)
 
+    def wait_rejoined(self, timeout: float) -> set[str]:
+        """Free-running end: wait until every node's blackboard is present again (a link
+        that was down when the mission ended holds the vehicles' last records until it is
+        back, and their readers catch up on a writer's return: blackboard.repair). The
+        boards still missing after ``timeout`` (empty when all came back)."""
+        want = self.expected_boards()
+        deadline = time.monotonic() + timeout
+        while (missing := want - self.board.nodes()) and time.monotonic() < deadline:
+            time.sleep(POLL_S)
+        return missing
+
     def wait_vehicles_stopped(self, timeout: float) -> float | None:
         """The mission time of the last step every vehicle completed (None on timeout).
 

@@ -177,7 +177,8 @@ class NodeProcess:
     def _open_router(self) -> str:
         """The vehicle's on-board router (``deploy/zenoh/uav-router.json5``) on
         ``--local-router``, connected to the mission router through ``--connect``: the
-        vehicle's boards and its on-board AIIPs are its clients."""
+        vehicle's boards and its on-board AIIPs are its clients. It is a Zenoh client with a
+        south-region gateway, not a router (the config file says why)."""
         o = self.opts
         assert o.local_router is not None
         if self._router is None:
@@ -188,7 +189,7 @@ class NodeProcess:
 
             connect = [o.connect] if o.connect else []
             conf, _ = build_config(
-                "router", connect, [o.local_router], config_file=UAV_ROUTER_CONFIG
+                "client", connect, [o.local_router], config_file=UAV_ROUTER_CONFIG
             )
             self._router = zenoh.open(conf)
         return o.local_router

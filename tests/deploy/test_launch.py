@@ -151,13 +151,13 @@ def test_zenoh_configs_are_accepted_by_the_blackboard():
     from blackboard.config import build_config
 
     configs = (("router", "router"), ("ground-peer", "peer"), ("uav-client", "client"))
-    for name, mode in (*configs, ("uav-router", "router")):
+    for name, mode in (*configs, ("uav-router", "client")):
         path = node_commands.ZENOH_DIR / f"{name}.json5"
         conf, listen = build_config(mode, ("tcp/127.0.0.1:7447",), (), path)
         assert conf.get_json("mode") == f'"{mode}"'
         assert conf.get_json("scouting/multicast/enabled") == "false"
         assert conf.get_json("connect/endpoints") == '["tcp/127.0.0.1:7447"]'
-        assert (listen == []) == (mode == "client")
+        assert (listen == []) == (name == "uav-client")  # the on-board gateway listens
 
 
 def test_node_opens_in_the_mode_of_its_config(tmp_path):
