@@ -2,11 +2,13 @@
 records in between, before it delivers the one that revealed the gap.
 
 Zenoh's own recovery (the AdvancedSubscriber's heartbeat and history queries,
-:mod:`blackboard.qos`) covers most losses. It gives up on a race measured here: after an
-air-ground link is reset, the first live samples can reach the ground before the route of the
-writer's cache query does. The recovery query then finds no queryable, the subscriber reports
-the samples as missed and moves on. Over the ``blackouts`` link profile this lost 11-23 of
-Marvin's fire-sensor readings in 3 launches of 12 (docs/links.md, "Gap repair").
+:mod:`blackboard.qos`) covers most losses. It needs a route to the writer's cache, and it gives
+up when there is none: the subscriber reports the samples as missed and moves on. Over the
+``blackouts`` link profile, with the vehicles behind on-board Zenoh routers, a reset link left
+the mission router without the vehicle's queryables and tokens for seconds. That lost 11-23 of
+Marvin's fire-sensor readings in 3 launches of 12. The on-board router is now a gateway client
+(deploy/zenoh/uav-router.json5), and this repair stays as the blackboard's own guarantee
+(docs/blackboard.md, "Gap repair").
 
 The writer keeps its last :data:`HISTORY_RECORDS` records of each CONTROL slot
 (:class:`blackboard.writer.Slot`); its :class:`~blackboard.serve.Server` answers a query on
