@@ -65,7 +65,14 @@ class Watch:
         self._on_close = on_close
         self._name = name or keyexpr
         self._repair = repair if deliver else None  # a replicating watch needs only the latest
-        self._offer_lock = threading.Lock()  # the watch thread and a resync both offer
+        # A resync offers from another thread, rarely; the watch thread offers on every
+        # sample, where a lock cost 10-20 % of the in-process 64 B throughput (measured).
+        # So the watch thread takes the lock only while a resync says it is coming, and
+        # the two flags are set and read in Dekker's order (each thread sets its own flag
+        # and then reads the other's).
+        self._offer_lock = threading.Lock()
+        self._resync_on = False  # a resync thread wants to offer
+        self._offering = False  # the watch thread is offering without the lock
         self._queue: queue.SimpleQueue | None = (
             queue.SimpleQueue() if callback is None and deliver else None
         )
@@ -113,8 +120,14 @@ class Watch:
                 recs = accept(sample, key)
                 if recs is not None:
                     received[recs[0].channel] += len(recs)
-                    with self._offer_lock:
+                    self._offering = True
+                    if self._resync_on:
+                        self._offering = False
+                        with self._offer_lock:
+                            offer(recs)
+                    else:
                         offer(recs)
+                        self._offering = False
             except Exception:  # never let one record kill the watch
                 log.exception("watch %s: unexpected error on a sample", self._name)
         if self._queue is not None:
@@ -128,13 +141,19 @@ class Watch:
     def resync(self, rec: Record) -> None:
         """Offer ``rec``, a slot's current record asked of its rejoined writer: delivered (after
         the gap before it is repaired) only if it is new to this watch."""
-        with self._offer_lock:
-            prev = self._last.get(rec.key)
-            if prev is not None:
-                verdict = order(prev, rec.writer, rec.incarnation, rec.born, rec.seq)
-                if verdict not in (ADVANCE, RESTART):
-                    return  # nothing missed (or not this writer's slot for this watch)
-            self._offer((rec,))
+        with self._offer_lock:  # one resync at a time
+            self._resync_on = True
+            try:
+                while self._offering:  # the watch thread finishes its unlocked offer
+                    time.sleep(0.001)
+                prev = self._last.get(rec.key)
+                if prev is not None:
+                    verdict = order(prev, rec.writer, rec.incarnation, rec.born, rec.seq)
+                    if verdict not in (ADVANCE, RESTART):
+                        return  # nothing missed (or not this writer's slot for this watch)
+                self._offer((rec,))
+            finally:
+                self._resync_on = False
 
     def _offer(self, recs: Sequence[Record]) -> None:
         """Deliver what is new in ``recs``: records of one slot and writer, in increasing seq."""
