@@ -62,11 +62,17 @@ def key_matches(expr: str, key: str) -> bool:
 
 
 def wait_quiet(
-    bb: Board, keyexpr: str | tuple[str, ...], *, quiet: float = 1.0, timeout: float = 15.0
+    bb: Board,
+    keyexpr: str | tuple[str, ...],
+    *,
+    quiet: float = 1.0,
+    timeout: float = 15.0,
+    busy: Any = None,
 ) -> bool:
     """Free-running end: wait until no record on ``keyexpr`` (one or several) arrived for
     ``quiet`` wall seconds (measures of frames still crossing a slow link, still to reach
-    DACLE before the nodes stop); False if it was still busy after ``timeout``."""
+    DACLE before the nodes stop); False if it was still busy after ``timeout``. While
+    ``busy()`` is true (a link is down) the quiet does not count."""
     import threading
     import time
 
@@ -82,6 +88,8 @@ def wait_quiet(
     try:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
+            if busy is not None and busy():
+                seen(None)
             with lock:
                 idle = time.monotonic() - last[0]
             if idle >= quiet:

@@ -197,6 +197,10 @@ class FaultInjector:
                 _, planned, what, run = later.pop(0)
                 self._apply(what, run, planned, mission_time())
 
+    def any_link_down(self) -> bool:
+        """Whether some UAV's emulated link is down now (an outage or a partition)."""
+        return any(p.is_down for p in self.proxies.values())
+
     def close(self) -> None:
         self._stop.set()
         if self._thread is not None:

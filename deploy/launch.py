@@ -64,7 +64,10 @@ LAST_STEP_TIMEOUT_S = 15.0
 #: free-running end: wall s the boards cut off by a link still down are waited for, and the
 #: quiet (no measure arriving) that then ends the wait for their records
 REJOIN_AT_END_S = 15.0
-QUIET_AT_END_S = 2.0
+#: (the quiet counts only while every emulated link is up, and lasts longer than Zenoh's
+#: reconnect backoff after one: 0.5 + 1 + 2 s, measured in the router log)
+QUIET_AT_END_S = 5.0
+QUIET_TIMEOUT_S = 30.0
 #: ... on these keys: measures still crossing a slow link, and what the ground still writes
 #: for the vehicles and the centre (tasks, DACLE's alarms and events) in answer to them
 CONSUMED_AT_END = ("aiip/*/*/measures", "uav/*/task", "dacle/**")
@@ -391,7 +394,14 @@ class Launcher:
                         missing = health.wait_rejoined(timeout=REJOIN_AT_END_S)
                         if missing:
                             log.warning("not back at the end: %s", ", ".join(sorted(missing)))
-                        wait_quiet(mon_bb, CONSUMED_AT_END, quiet=QUIET_AT_END_S)
+                        links_down = None if inj is None else inj.any_link_down
+                        wait_quiet(
+                            mon_bb,
+                            CONSUMED_AT_END,
+                            quiet=QUIET_AT_END_S,
+                            timeout=QUIET_TIMEOUT_S,
+                            busy=links_down,
+                        )
                 mon_bb.write(STOP_KEY, {"stage": "all", "end": end}, Channel.CONTROL)
                 health.wait_stopped(timeout=20.0 if end != NODE_LOST else 5.0)
             except KeyboardInterrupt:
