@@ -141,30 +141,18 @@ class Repairer:
     def current(self, keyexpr: str, writer: str) -> list[Record]:
         """The current records of ``writer``'s CONTROL slots matching ``keyexpr`` (only that
         node answers, with only those slots: no frame crosses a link for a resync)."""
-        self.queries += 1
-        out: list[Record] = []
-        try:
-            replies = self._session.get(
-                zenoh.Selector(self._prefix + keyexpr, f"{CONTROL_OF}={writer}"),
-                target=zenoh.QueryTarget.ALL,
-                consolidation=zenoh.ConsolidationMode.NONE,
-                timeout=QUERY_TIMEOUT_S,
-            )
-            for reply in replies:
-                if reply.ok is None:
-                    continue
-                replier = getattr(reply.replier_id, "zid", None)
-                recs = self._accept(reply.ok, None, None if replier is None else str(replier))
-                out.extend(r for r in recs or () if r.writer == writer)
-        except zenoh.ZError as exc:
-            log.debug("blackboard: resync query on %r failed: %s", keyexpr, exc)
-        return out
+        selector = zenoh.Selector(self._prefix + keyexpr, f"{CONTROL_OF}={writer}")
+        return [r for r in self._get(selector, None) if r.writer == writer]
 
     def _ask(self, prev: Record, since: int, until: int) -> list[Record]:
+        params = history_parameters(since, until, prev.incarnation)
+        recs = self._get(zenoh.Selector(self._prefix + prev.key, params), prev.key)
+        return [r for r in recs if r.writer == prev.writer and r.incarnation == prev.incarnation]
+
+    def _get(self, selector: zenoh.Selector, key: str | None) -> list[Record]:
+        """The accepted records of every reply to ``selector`` (none if the query fails: the
+        session is closing, and the gap stays a gap)."""
         self.queries += 1
-        selector = zenoh.Selector(
-            self._prefix + prev.key, history_parameters(since, until, prev.incarnation)
-        )
         out: list[Record] = []
         try:
             replies = self._session.get(
@@ -178,12 +166,10 @@ class Repairer:
                 if reply.ok is None:
                     continue
                 replier = getattr(reply.replier_id, "zid", None)
-                recs = self._accept(reply.ok, prev.key, None if replier is None else str(replier))
-                for rec in recs or ():
-                    if rec.writer == prev.writer and rec.incarnation == prev.incarnation:
-                        out.append(rec)
-        except zenoh.ZError as exc:  # the session is closing: the gap stays a gap
-            log.debug("blackboard: repair query on %r failed: %s", prev.key, exc)
+                recs = self._accept(reply.ok, key, None if replier is None else str(replier))
+                out.extend(recs or ())
+        except zenoh.ZError as exc:
+            log.debug("blackboard: query %s failed: %s", selector, exc)
         return out
 
 
