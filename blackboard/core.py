@@ -22,6 +22,7 @@ import zenoh
 from blackboard.channel import CHANNEL_COUNT, Channel
 from blackboard.config import build_config
 from blackboard.errors import BlackboardError, RecordError, SecondWriterError
+from blackboard.heads import HeadsAnnouncer, HeadsListener
 from blackboard.identity import Authenticate, Identities, KeyWriters
 from blackboard.keys import check_chunk, check_key, mission_prefix
 from blackboard.lifecycle import close_at_exit, undeclare
@@ -86,7 +87,7 @@ class Blackboard:
         self._watches: list[Watch] = []
         self._watch_lock = threading.Lock()
         self._covered: set[str] = set()
-        self._received_gone = [0] * CHANNEL_COUNT  # receive counts of closed watches
+        self._gone = watch_totals([])  # the counters of closed watches (receive, gaps, ...)
         self._ledger_gone: dict[str, dict[str, list[Any]]] = {}  # deliveries of closed watches
         self._missed = 0
         self._claim_lock = threading.Lock()
@@ -142,6 +143,18 @@ class Blackboard:
         )
         self._resync = Resync(self._repairer, self._repairing_watches)
         self._members.on_nodes(self._resync.on_member)
+        self._heads = HeadsAnnouncer(
+            self._session, self.prefix, self.node, self._incarnation, self._born, self._slots
+        )
+        self._heads_in = HeadsListener(
+            self._session,
+            self.prefix,
+            self.node,
+            self._identities.check,
+            self._repairing_watches,
+            self._resync.catch_up,
+            self._rejections,
+        )
 
     @classmethod
     def open(
@@ -418,8 +431,7 @@ class Blackboard:
         with self._watch_lock:
             if w in self._watches:
                 self._watches.remove(w)
-                for n in range(CHANNEL_COUNT):
-                    self._received_gone[n] += w.received[n]
+                self._gone = watch_totals([w], self._gone)
                 add_to_ledger(self._ledger_gone, w)  # what a closed watch delivered stays
             self._covered = {k for k in self._covered if k in self._slots}
 
@@ -475,7 +487,7 @@ class Blackboard:
         for slot in list(self._slots.values()):
             sent[slot.channel] += slot.sent
         with self._watch_lock:
-            recv, overflow, gaps, ooo, dups = watch_totals(self._watches, self._received_gone)
+            recv, overflow, gaps, ooo, dups = watch_totals(self._watches, self._gone)
         rejected = self._rejections.counts()
         return {
             "node": self.node,
@@ -492,6 +504,8 @@ class Blackboard:
             "repaired": self._repairer.repaired,
             "repair_queries": self._repairer.queries,
             "resyncs": self._resync.resyncs,
+            "heads_sent": self._heads.announced,
+            "catch_ups": self._resync.catch_ups,
             "out_of_order": ooo,
             "duplicates": dups,
             "watch_overflow": overflow,
@@ -519,6 +533,7 @@ class Blackboard:
             return
         self._closed = True  # from now on write() raises and membership events are dropped
         self._members.stop()
+        self._heads_in.close()
         self._resync.close()
         self._identities.stop()
         self._ownership.stop()
@@ -531,6 +546,7 @@ class Blackboard:
         for slot in list(self._slots.values()):
             undeclare(slot.pub, f"publisher of {slot.key}")
             undeclare(slot.token, f"claim of {slot.key}")
+        self._heads.close()
         self._members.close()
         self._identities.close()
         self._server.close()

@@ -21,7 +21,10 @@ reply is refused like a forged sample.
 A gap no later record reveals (the last records before a link went down, a slot written once)
 is found when its writer comes back: :class:`Resync` asks a node that left and rejoined for the
 current records of the slots each repairing watch covers, and the watch repairs up to them.
-No Zenoh entity is declared here.
+The last record of a burst whose writer never left is found from its writer's heads
+(:mod:`blackboard.heads`, :meth:`Resync.catch_up`). A watch's first record of a slot brings
+those before it that Zenoh's late-joiner history should have brought (``prev`` ``None`` in
+:meth:`Repairer.__call__`). No Zenoh entity is declared here.
 """
 
 from __future__ import annotations
@@ -47,28 +50,37 @@ REPAIR_FOR_S = 5.0
 QUERY_TIMEOUT_S = 1.0
 #: the pause (s) between two repair queries of one gap
 RETRY_PAUSE_S = 0.25
-#: selector parameters of a history query: first and last seq wanted, writer incarnation
-SINCE, UNTIL, INCARNATION = "_bb_since", "_bb_until", "_bb_inc"
+#: records before its first one a watch asks of a CONTROL slot's writer (the cache that Zenoh's
+#: late-joiner history asks for, blackboard.qos; counted back from the writer's last record)
+LATE_JOIN_RECORDS = 64
+#: selector parameters of a history query: first and last seq wanted, writer incarnation, and
+#: (optional) only records among the writer's last this many of the slot
+SINCE, UNTIL, INCARNATION, RECENT = "_bb_since", "_bb_until", "_bb_inc", "_bb_recent"
 #: selector parameter of a resync query: only this node's CONTROL slots answer
 CONTROL_OF = "_bb_control_of"
 
 
-def history_parameters(since: int, until: int, incarnation: int) -> str:
-    """The selector parameters asking a writer for its records ``since..until`` (inclusive).
+def history_parameters(since: int, until: int, incarnation: int, recent: int | None = None) -> str:
+    """The selector parameters asking a writer for its records ``since..until`` (inclusive),
+    of those among its last ``recent`` records of the slot if given.
 
     Examples
     --------
     >>> history_parameters(21, 32, 7)
     '_bb_since=21;_bb_until=32;_bb_inc=7'
     >>> parse_history(zenoh.Parameters(history_parameters(21, 32, 7)))
-    (21, 32, 7)
+    (21, 32, 7, None)
+    >>> parse_history(zenoh.Parameters(history_parameters(1, 4, 7, recent=64)))
+    (1, 4, 7, 64)
     """
-    return f"{SINCE}={since};{UNTIL}={until};{INCARNATION}={incarnation}"
+    params = f"{SINCE}={since};{UNTIL}={until};{INCARNATION}={incarnation}"
+    return params if recent is None else f"{params};{RECENT}={recent}"
 
 
-def parse_history(params: zenoh.Parameters) -> tuple[int, int, int] | None:
-    """``(since, until, incarnation)`` of a history query, or ``None`` for any other query
-    (no such parameters, or values that are not integers: a malformed query gets no history).
+def parse_history(params: zenoh.Parameters) -> tuple[int, int, int, int | None] | None:
+    """``(since, until, incarnation, recent)`` of a history query, or ``None`` for any other
+    query (no such parameters, or values that are not integers: a malformed query gets no
+    history).
 
     Examples
     --------
@@ -76,15 +88,21 @@ def parse_history(params: zenoh.Parameters) -> tuple[int, int, int] | None:
     True
     >>> parse_history(zenoh.Parameters("_bb_since=x;_bb_until=3;_bb_inc=1")) is None
     True
+    >>> parse_history(zenoh.Parameters("_bb_since=1;_bb_until=3;_bb_inc=1;_bb_recent=0")) is None
+    True
     """
     raw = (params.get(SINCE), params.get(UNTIL), params.get(INCARNATION))
     if any(v is None for v in raw):
         return None
     try:
         since, until, inc = (int(v) for v in raw)  # type: ignore[arg-type]
+        recent = params.get(RECENT)
+        recent = None if recent is None else int(recent)
     except ValueError:
         return None
-    return (since, until, inc) if 0 < since <= until else None
+    if not 0 < since <= until or (recent is not None and recent < 1):
+        return None
+    return since, until, inc, recent
 
 
 class Repairer:
@@ -112,29 +130,38 @@ class Repairer:
         self.queries = 0  # repair queries sent
         self.repaired = 0  # records they brought back
 
-    def __call__(self, prev: Record, nxt: Record) -> list[Record]:
-        """The records of ``prev``'s writer incarnation on ``prev.key`` with a seq strictly
-        between ``prev.seq`` and ``nxt.seq`` that its writer still holds, in seq order."""
-        want = set(range(prev.seq + 1, nxt.seq))
+    def __call__(self, prev: Record | None, nxt: Record) -> list[Record]:
+        """The records of ``nxt``'s writer incarnation on ``nxt.key`` with a seq strictly
+        between ``prev.seq`` and ``nxt.seq`` that its writer still holds, in seq order.
+
+        With ``prev`` ``None`` (``nxt`` is the first record of the slot a watch sees), those
+        before ``nxt`` among the writer's last :data:`LATE_JOIN_RECORDS` of the slot: what
+        Zenoh's late-joiner history asks for, and misses when the watch starts while the
+        writer writes (measured: a task written 0.5 s before an AIIP started never reached
+        it). One query then, no retries: there may well be nothing to fetch."""
+        late = prev is None
+        first = max(1, nxt.seq - LATE_JOIN_RECORDS) if late else prev.seq + 1
+        want = set(range(first, nxt.seq))
         got: dict[int, Record] = {}
         deadline = time.monotonic() + REPAIR_FOR_S
         while want and not self._closed():
             # no liveliness check: the record that showed the gap has just come from the
             # writer, while its token can lag seconds behind after a reset link (measured)
-            for rec in self._ask(prev, min(want), max(want)):
+            recent = LATE_JOIN_RECORDS if late else None
+            for rec in self._ask(nxt, min(want), max(want), recent):
                 if rec.seq in want:
                     want.discard(rec.seq)
                     got[rec.seq] = rec
-            if not want or time.monotonic() + RETRY_PAUSE_S >= deadline:
+            if late or not want or time.monotonic() + RETRY_PAUSE_S >= deadline:
                 break
             time.sleep(RETRY_PAUSE_S)
         self.repaired += len(got)
-        if want:
+        if want and not late:
             log.info(
                 "blackboard: %d record(s) of %s on %r could not be repaired",
                 len(want),
-                prev.writer,
-                prev.key,
+                nxt.writer,
+                nxt.key,
             )
         return [got[s] for s in sorted(got)]
 
@@ -144,10 +171,10 @@ class Repairer:
         selector = zenoh.Selector(self._prefix + keyexpr, f"{CONTROL_OF}={writer}")
         return [r for r in self._get(selector, None) if r.writer == writer]
 
-    def _ask(self, prev: Record, since: int, until: int) -> list[Record]:
-        params = history_parameters(since, until, prev.incarnation)
-        recs = self._get(zenoh.Selector(self._prefix + prev.key, params), prev.key)
-        return [r for r in recs if r.writer == prev.writer and r.incarnation == prev.incarnation]
+    def _ask(self, nxt: Record, since: int, until: int, recent: int | None) -> list[Record]:
+        params = history_parameters(since, until, nxt.incarnation, recent)
+        recs = self._get(zenoh.Selector(self._prefix + nxt.key, params), nxt.key)
+        return [r for r in recs if r.writer == nxt.writer and r.incarnation == nxt.incarnation]
 
     def _get(self, selector: zenoh.Selector, key: str | None) -> list[Record]:
         """The accepted records of every reply to ``selector`` (none if the query fails: the
@@ -191,10 +218,16 @@ class Resync:
         self._repairer = repairer
         self._watches = watches
         self._left: set[str] = set()
-        self._todo: queue.SimpleQueue[str | None] = queue.SimpleQueue()
+        # a rejoined node (all of each watch's slots), or a writer and the (watch, key) pairs
+        # its heads showed behind (blackboard.heads)
+        self._todo: queue.SimpleQueue[tuple[str, list[tuple[Any, str]] | None] | None] = (
+            queue.SimpleQueue()
+        )
+        self._pending: set[tuple[str, str]] = set()  # (writer, key) catch-ups queued
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self.resyncs = 0  # rejoins caught up on
+        self.catch_ups = 0  # slots asked for after their writer's heads showed a watch behind
 
     def on_member(self, event: str, node: str) -> None:
         """A membership event (``on_nodes`` callback): remember leaves, act on rejoins."""
@@ -205,21 +238,46 @@ class Resync:
             if node not in self._left:
                 return  # a first join: the watch's initial values cover it
             self._left.discard(node)
-            if self._thread is None:
-                self._thread = threading.Thread(target=self._run, name="bb-resync", daemon=True)
-                self._thread.start()
-        self._todo.put(node)
+            self._start()
+        self._todo.put((node, None))
+
+    def catch_up(self, writer: str, behind: list[tuple[Any, str]]) -> None:
+        """Have each ``(watch, key)`` of ``behind`` catch up on ``writer``'s current record of
+        ``key`` (its heads said the watch is behind; a pair already queued is not asked twice)."""
+        with self._lock:
+            fresh = [(w, k) for w, k in behind if (writer, k) not in self._pending]
+            if not fresh:
+                return
+            self._pending.update((writer, k) for _, k in fresh)
+            self._start()
+        self._todo.put((writer, fresh))
+
+    def _start(self) -> None:
+        if self._thread is None:  # (called with the lock held)
+            self._thread = threading.Thread(target=self._run, name="bb-resync", daemon=True)
+            self._thread.start()
 
     def _run(self) -> None:
-        while (node := self._todo.get()) is not None:
+        while (job := self._todo.get()) is not None:
+            node, pairs = job
             try:
-                for w in list(self._watches()):
-                    recs = self._repairer.current(w.keyexpr, node)
-                    for rec in sorted(recs, key=lambda r: (r.key, r.seq)):
-                        w.resync(rec)
-                self.resyncs += 1
+                if pairs is None:
+                    for w in list(self._watches()):
+                        self._offer(w, self._repairer.current(w.keyexpr, node))
+                    self.resyncs += 1
+                    continue
+                with self._lock:
+                    self._pending.difference_update((node, k) for _, k in pairs)
+                for w, key in pairs:
+                    self._offer(w, self._repairer.current(key, node))
+                    self.catch_ups += 1
             except Exception:  # noqa: BLE001 - one failed catch-up must not end the others
-                log.exception("blackboard: resync after %s rejoined failed", node)
+                log.exception("blackboard: catching up on %s failed", node)
+
+    @staticmethod
+    def _offer(watch: Any, recs: list[Record]) -> None:
+        for rec in sorted(recs, key=lambda r: (r.key, r.seq)):
+            watch.resync(rec)
 
     def close(self) -> None:
         if self._thread is not None:

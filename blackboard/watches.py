@@ -22,6 +22,7 @@ from typing import Any
 
 from blackboard.channel import CHANNEL_COUNT, Channel
 from blackboard.errors import BlackboardError
+from blackboard.keys import key_matches
 from blackboard.lifecycle import undeclare
 from blackboard.record import Record
 from blackboard.replica import ADVANCE, DUPLICATE, OUT_OF_ORDER, REPLAY, RESTART, order
@@ -53,7 +54,7 @@ class Watch:
         node_closed: Callable[[], bool] = lambda: False,
         on_close: Callable[[Watch], None] = lambda w: None,
         name: str = "",
-        repair: Callable[[Record, Record], Sequence[Record]] | None = None,
+        repair: Callable[[Record | None, Record], Sequence[Record]] | None = None,
     ) -> None:
         self.keyexpr = keyexpr
         self._slot_key = None if "*" in keyexpr else keyexpr  # the one slot it covers, if so
@@ -138,6 +139,15 @@ class Watch:
         """Whether this watch repairs CONTROL gaps (:mod:`blackboard.repair`)."""
         return self._repair is not None and not self._closed
 
+    def behind(self, key: str, writer: str, incarnation: int, born: float, seq: int) -> bool:
+        """Whether this repairing watch covers ``key`` and has not delivered its record ``seq``
+        of ``writer`` (:mod:`blackboard.heads`): it holds none of the slot, or an older one of
+        that writer."""
+        if not self.repairs or not key_matches(self.keyexpr, key):
+            return False
+        prev = self._last.get(key)
+        return prev is None or order(prev, writer, incarnation, born, seq) in (ADVANCE, RESTART)
+
     def resync(self, rec: Record) -> None:
         """Offer ``rec``, a slot's current record asked of its rejoined writer: delivered (after
         the gap before it is repaired) only if it is new to this watch."""
@@ -172,6 +182,15 @@ class Watch:
                     recs = [*found, *recs]
                     first = recs[0]
             self.gaps += first.seq - prev.seq - 1
+        elif (
+            prev is None and first.seq > 1 and self._repair is not None and first.channel is CONTROL
+        ):
+            found = self._repair(None, first)  # the first record seen: those just before it
+            if found:
+                self.repaired += len(found)
+                self.received[CONTROL] += len(found)
+                recs = [*found, *recs]
+                first = recs[0]
         elif verdict == DUPLICATE:
             self.duplicates += 1
             return
@@ -300,13 +319,14 @@ def add_to_ledger(ledger: dict[str, dict[str, list[Any]]], w: Watch) -> None:
         into[key] = [ch, into.get(key, [ch, 0])[1] + n]
 
 
-def watch_totals(
-    watches: list[Watch], received_gone: list[int]
-) -> tuple[list[int], int, int, int, int]:
-    """``(received per channel, overflow, gaps, out_of_order, duplicates)`` over ``watches``
-    (``received_gone``: what closed watches had received)."""
-    recv = list(received_gone)
-    overflow = gaps = ooo = dups = 0
+#: ``(received per channel, overflow, gaps, out_of_order, duplicates)`` over some watches
+WatchTotals = tuple[list[int], int, int, int, int]
+
+
+def watch_totals(watches: list[Watch], gone: WatchTotals | None = None) -> WatchTotals:
+    """The counters of ``watches`` summed, plus ``gone`` (the totals of closed watches)."""
+    recv = list(gone[0]) if gone is not None else [0] * CHANNEL_COUNT
+    overflow, gaps, ooo, dups = gone[1:] if gone is not None else (0, 0, 0, 0)
     for w in watches:
         for n in range(CHANNEL_COUNT):
             recv[n] += w.received[n]

@@ -437,14 +437,17 @@ class Writer:
         return self._sample(slot, rec)
 
     def history(
-        self, slot: Slot, since: int, until: int, incarnation: int
+        self, slot: Slot, since: int, until: int, incarnation: int, recent: int | None = None
     ) -> list[tuple[bytes, bytes | None]]:
-        """Samples of the slot's kept records with ``since <= seq <= until`` (CONTROL slots
-        keep their last :data:`~blackboard.repair.HISTORY_RECORDS`; none of another
-        incarnation: a restarted writer holds nothing of its predecessor's)."""
+        """Samples of the slot's kept records with ``since <= seq <= until``, and among its
+        last ``recent`` records if given (CONTROL slots keep their last
+        :data:`~blackboard.repair.HISTORY_RECORDS`; none of another incarnation: a restarted
+        writer holds nothing of its predecessor's)."""
         if slot.history is None or incarnation != self.incarnation:
             return []
         with self._lock:
+            if recent is not None:
+                since = max(since, slot.seq - recent + 1)
             recs = [r for r in slot.history if since <= r.seq <= until]
         return [self._sample(slot, r) for r in recs]
 

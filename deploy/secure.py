@@ -17,7 +17,8 @@ Built on Zenoh's own mechanisms (checked on eclipse-zenoh 1.10.2, docs/security.
   declare liveliness tokens only on its own keys. A vehicle writes ``uav/<uav>/…`` (not its
   task), an AIIP ``aiip/<uav>/<cam>/…``, DACLE ``dacle/…``, the control centre the tasks, the
   launcher ``launch/stop``; each node its own ``progress/``, ``stats/`` and blackboard
-  infrastructure tokens (``@bb/node/<node>``, ``@bb/claim/<node>/…``, ``@bb/id/<node>/…``),
+  infrastructure tokens (``@bb/node/<node>``, ``@bb/claim/<node>/…``, ``@bb/id/<node>/…``)
+  and heads (``@bb/heads/<node>``),
   which also keeps anyone from squatting another node's claim or faking its liveliness. A
   denied message is dropped at the router (the sender sees no error). Subjects are the
   certificate's common name *and* the user name, so a stolen password without the certificate
@@ -106,7 +107,8 @@ def principals(specs: Iterable[Any]) -> list[Principal]:
 
 def _own_keys(p: Principal) -> list[str]:
     """Zenoh key expressions ``p`` may write: its slots, their AdvancedPublisher side keys
-    (``<key>/@adv/...``: cache queryable, liveliness, heartbeat), its infrastructure tokens."""
+    (``<key>/@adv/...``: cache queryable, liveliness, heartbeat), its infrastructure tokens
+    and heads."""
     keys: list[str] = []
     for k in p.writes:
         keys += [PREFIX + k, f"{PREFIX}{k}/@adv/**"]
@@ -116,6 +118,7 @@ def _own_keys(p: Principal) -> list[str]:
             f"{PREFIX}@bb/claim/{b}/**",
             f"{PREFIX}@bb/id/{b}/**",
             f"{PREFIX}@bb/stats/{b}",
+            f"{PREFIX}@bb/heads/{b}",
         ]
     return keys
 
