@@ -14,7 +14,9 @@ Defaults chosen here (each can be overridden by a Zenoh json5 file, see :func:`b
 from __future__ import annotations
 
 import json
+import random
 import socket
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,11 +27,44 @@ KEEP_ALIVE = 4
 MODES = ("peer", "client", "router")
 
 
+#: ports :func:`free_port` handed out in this process (never handed out twice)
+_handed_out: set[int] = set()
+_port_lock = threading.Lock()
+#: how far below the kernel's ephemeral range :func:`free_port` looks
+PORT_SPAN = 12000
+
+
+def _ephemeral_low() -> int:
+    """The first port of the kernel's ephemeral range (Linux's default if it cannot be read)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
 def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port that was free a moment ago (bind to port 0 and release it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
+    """A TCP port that was free a moment ago, and that this process has not handed out before.
+
+    It is taken at random below the kernel's ephemeral range: a socket bound to port 0, or an
+    outgoing connection, cannot then take it before its user binds it. Measured: a launch gave
+    two vehicles' on-board routers the same port from two binds to port 0 (the second router
+    could not listen). The choice is not part of any seeded result (a system random source).
+    """
+    low = _ephemeral_low()
+    pick = random.SystemRandom()
+    with _port_lock:
+        for _ in range(200):
+            port = pick.randrange(max(1024, low - PORT_SPAN), low) if low > 2048 else 0
+            with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+                try:
+                    s.bind((host, port))
+                except OSError:
+                    continue
+                got = int(s.getsockname()[1])
+            if got not in _handed_out:
+                _handed_out.add(got)
+                return got
+    raise OSError(f"no free TCP port on {host}")
 
 
 def _endpoints(value: str | Sequence[str] | None) -> list[str]:
