@@ -239,7 +239,7 @@ def adaptive_channel_bytes(seconds: float) -> dict[str, float]:
             ch.expire(world.t)
         for raw in sensed.raw_frames:
             ch = channels[(raw.uav, raw.cam)]
-            enc = encode_to_budget(raw.image, raw.camera, ch.rungs(raw.tracking), ch.budget)
+            enc = encode_to_budget(raw.image, raw.camera, ch.rungs(raw.tracking), ch.frame_budget())
             frame = Frame(raw.t, raw.uav, raw.cam, enc.jpeg, enc.rung.quality, enc.camera, raw.pose)
             n = len(msgpack.packb(frame.to_dict(), use_bin_type=True, default=_plain))
             ch.sent(raw.t, raw.t, enc.nbytes, enc.rung)

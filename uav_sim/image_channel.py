@@ -12,8 +12,11 @@ Measurement (mission seconds, so a ``--speed X`` run measures what the real link
 
 - **goodput** ``G``: bytes acknowledged per second of *busy* channel time over the last
   ``window`` frames (the time a frame of this camera was in flight, from its publication to its
-  acknowledgement, counted once when frames overlap). Round trips count as busy: on a link of
-  long delay it reads low, the safe side.
+  acknowledgement, counted once when frames overlap). Round trips count as busy, so on a link
+  of long delay this reads low. One frame in ``size_probe_every`` is offered twice the budget
+  (:meth:`ImageChannel.frame_budget`): with frames of different sizes in the window, busy time
+  is fitted as ``latency + bytes / G``, and that ``G`` is taken, up to ``max_fit_gain`` times
+  the plain estimate.
 - **delay**: acknowledgement time minus publication time of each frame (how late the AIIP's
   freshest frame is, plus the acknowledgement's way back: an upper bound).
 
@@ -116,6 +119,14 @@ class ChannelConfig:
     probe_period
         while even the floor cannot arrive within ``delay_bound``, one frame every this many
         seconds (the others are held).
+    size_probe_every
+        one frame in this many is offered ``size_probe_factor`` times the budget (a *size
+        probe*): frames of different sizes let the goodput estimate separate the link's rate
+        from its round trip (0: never).
+    size_probe_factor
+        the size probe's budget, as a multiple of the budget.
+    max_fit_gain
+        the latency-corrected goodput is believed up to this multiple of the plain one.
     """
 
     quality: int = 75
@@ -133,6 +144,9 @@ class ChannelConfig:
     up_factor: float = 1.25
     window: int = 8
     probe_period: float = 10.0
+    size_probe_every: int = 4
+    size_probe_factor: float = 2.0
+    max_fit_gain: float = 2.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.floor <= self.quality <= 100:
@@ -308,12 +322,33 @@ class ImageChannel:
             and (g <= 0 or self._cheapest / g > self.config.delay_bound)
         )
 
+    def frame_budget(self) -> float:
+        """The budget (bytes) of the next frame: :attr:`budget`, or more for a size probe."""
+        c = self.config
+        probe = c.size_probe_every > 0 and self.frames_sent % c.size_probe_every == 1
+        if probe and math.isfinite(self.budget) and self.state != "cannot_carry":
+            return self.budget * c.size_probe_factor
+        return self.budget
+
     def goodput(self) -> float | None:
-        """Measured bytes/s (None before two acknowledged frames)."""
+        """Measured bytes/s (None before two acknowledged frames).
+
+        The plain estimate (bytes over busy time) counts each frame's round trip as busy: a
+        stop-and-wait channel of small frames then reads a fraction of the link (measured on
+        the modem: 1.5-2 kB/s where ~5 kB/s were free) and its budget stays small. When the
+        window holds frames of different sizes (the size probes), the busy time is fitted as
+        ``latency + bytes / G`` and ``G`` is taken, up to ``max_fit_gain`` times the plain
+        estimate.
+        """
         if len(self._samples) < 2:
             return None
         b, s = np.asarray(self._samples, np.float64).T
-        return float(b.sum() / s.sum())
+        plain = float(b.sum() / s.sum())
+        if len(b) >= 4 and b.max() >= 1.4 * b.min():
+            slope, latency = np.polyfit(b, s, 1)
+            if slope > 0 and latency >= 0:
+                return float(min(1.0 / slope, self.config.max_fit_gain * plain))
+        return plain
 
     def delay_p95(self) -> float:
         return float(np.percentile(self._delays, 95)) if self._delays else 0.0

@@ -355,7 +355,9 @@ class SimulationNode:
         channel = self.channels[(raw.uav, raw.cam)]
         if bb is None:
             return
-        enc = encode_to_budget(raw.image, raw.camera, channel.rungs(raw.tracking), channel.budget)
+        enc = encode_to_budget(
+            raw.image, raw.camera, channel.rungs(raw.tracking), channel.frame_budget()
+        )
         frame = Frame(
             t=raw.t,
             uav=raw.uav,

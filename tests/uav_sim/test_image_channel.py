@@ -50,7 +50,7 @@ def run(
         if not ch.may_send(t):
             continue
         rungs = ch.rungs(roi)
-        fit = [r for r in rungs if frame_bytes(r) <= ch.budget]
+        fit = [r for r in rungs if frame_bytes(r) <= ch.frame_budget()]
         rung = fit[0] if fit else rungs[-1]
         n = frame_bytes(rung)
         ch.sent(t, t, n, rung)
@@ -146,11 +146,28 @@ def test_region_of_interest_comes_before_lower_resolution() -> None:
 
 
 def test_no_oscillation_at_steady_goodput() -> None:
+    """The setting stays put (the size probes, one frame in ``size_probe_every`` offered more,
+    aside)."""
     ch = ImageChannel(ChannelConfig(quality=75, floor=40), PERIOD)
     sent = run(ch, Link(5_000.0, 0.05), 0.0, 300.0)
-    late = [r for t, r, _ in sent if t > 100.0]
+    every = ch.config.size_probe_every
+    late = [r for i, (t, r, _) in enumerate(sent) if t > 100.0 and i % every != 1]
     changes = sum(a != b for a, b in zip(late, late[1:], strict=False))
     assert changes <= len(late) // 10, changes
+
+
+def test_size_probes_measure_the_link_not_the_round_trip() -> None:
+    """Small frames on a link of long delay: busy time is mostly the round trip. With the
+    size probes the goodput is the link's rate (within 10 %); without, it reads a third."""
+    link_rate = 4_000.0
+    probed = ImageChannel(ChannelConfig(quality=75, floor=40), PERIOD)
+    plain = ImageChannel(ChannelConfig(quality=75, floor=40, size_probe_every=0), PERIOD)
+    run(probed, Link(link_rate, 0.15), 0.0, 120.0, roi=True)
+    run(plain, Link(link_rate, 0.15), 0.0, 120.0, roi=True)
+    assert abs(probed.goodput() - link_rate) < 0.1 * link_rate, probed.goodput()
+    assert plain.goodput() < 0.5 * link_rate
+    assert probed.budget > 2 * plain.budget
+    assert probed.delay_p95() <= probed.config.delay_bound
 
 
 def test_a_lost_frame_is_given_up_and_counted() -> None:
