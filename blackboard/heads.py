@@ -184,7 +184,6 @@ class HeadsListener:
         self._watches = watches
         self._catch_up = catch_up
         self._reject = reject
-        self.behind = 0  # heads that showed a watch behind
         self._sub = session.declare_subscriber(heads_key(prefix, "*"), self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -211,7 +210,6 @@ class HeadsListener:
             (w, key) for key, seq in heads for w in watches if w.behind(key, writer, inc, born, seq)
         ]
         if behind:
-            self.behind += len(behind)
             self._catch_up(writer, behind)
 
     def close(self) -> None:

@@ -142,12 +142,12 @@ class Repairer:
         late = prev is None
         first = max(1, nxt.seq - LATE_JOIN_RECORDS) if late else prev.seq + 1
         want = set(range(first, nxt.seq))
+        recent = LATE_JOIN_RECORDS if late else None
         got: dict[int, Record] = {}
         deadline = time.monotonic() + REPAIR_FOR_S
         while want and not self._closed():
             # no liveliness check: the record that showed the gap has just come from the
             # writer, while its token can lag seconds behind after a reset link (measured)
-            recent = LATE_JOIN_RECORDS if late else None
             for rec in self._ask(nxt, min(want), max(want), recent):
                 if rec.seq in want:
                     want.discard(rec.seq)

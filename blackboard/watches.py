@@ -174,23 +174,13 @@ class Watch:
             if first.seq <= prev.seq:  # part of a batch this watch has already delivered
                 recs = [r for r in recs if r.seq > prev.seq]
                 first = recs[0]
-            if first.seq > prev.seq + 1 and self._repair is not None and first.channel is CONTROL:
-                found = self._repair(prev, first)  # blocks this watch only, a few s at most
-                if found:
-                    self.repaired += len(found)
-                    self.received[CONTROL] += len(found)
-                    recs = [*found, *recs]
-                    first = recs[0]
-            self.gaps += first.seq - prev.seq - 1
-        elif (
-            prev is None and first.seq > 1 and self._repair is not None and first.channel is CONTROL
-        ):
-            found = self._repair(None, first)  # the first record seen: those just before it
-            if found:
-                self.repaired += len(found)
-                self.received[CONTROL] += len(found)
-                recs = [*found, *recs]
+            if first.seq > prev.seq + 1:
+                recs = self._repaired(prev, recs)  # blocks this watch only, a few s at most
                 first = recs[0]
+            self.gaps += first.seq - prev.seq - 1
+        elif prev is None and first.seq > 1:  # the first record seen: those just before it
+            recs = self._repaired(None, recs)
+            first = recs[0]
         elif verdict == DUPLICATE:
             self.duplicates += 1
             return
@@ -231,6 +221,18 @@ class Watch:
                 except queue.Empty:
                     pass
             q.put(rec)
+
+    def _repaired(self, prev: Record | None, recs: Sequence[Record]) -> Sequence[Record]:
+        """``recs`` after the CONTROL records before them that the writer still holds (since
+        ``prev``, or its last few if ``None``: :class:`blackboard.repair.Repairer`)."""
+        if self._repair is None or recs[0].channel is not CONTROL:
+            return recs
+        found = self._repair(prev, recs[0])
+        if not found:
+            return recs
+        self.repaired += len(found)
+        self.received[CONTROL] += len(found)
+        return [*found, *recs]
 
     def ledger(self) -> dict[str, list[Any]]:
         """Per slot ``[channel, records delivered]`` (delivery accounting, ``Board.ledger``)."""
